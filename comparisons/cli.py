@@ -1,0 +1,158 @@
+"""The ``mctopp`` command line (DESIGN.md §6).
+
+Exit codes: 0 when a plan or an infeasibility verdict was produced, 2 on bad
+input (one line on stderr, no traceback), 1 on an internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Sequence
+
+from formulations.errors import MctoppError
+
+EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports bad usage as one line and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"mctopp: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="mctopp", description="Time-optimal multi-contact planning "
+                     "along a fixed centre-of-mass path.")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sub.add_parser("list", help="built-in scenarios")
+
+    check = sub.add_parser("check", help="validate a scenario")
+    check.add_argument("scenario")
+
+    poly = sub.add_parser("polygon", help="admissible (u, b) polygon of a stance at xi")
+    poly.add_argument("scenario")
+    poly.add_argument("--stance", required=True)
+    poly.add_argument("--xi", type=float, required=True)
+    poly.add_argument("--backend", default="faces")
+    poly.add_argument("--json", action="store_true")
+
+    plan = sub.add_parser("plan", help="plan one scenario with one method")
+    plan.add_argument("scenario")
+    plan.add_argument("--method", default="automaton",
+                      choices=["automaton", "socp", "mi", "toppra", "relaxation"])
+    plan.add_argument("--backend", default=None,
+                      help="oracle backend (automaton) or modelling backend (socp)")
+    plan.add_argument("--schedule", default=None,
+                      help="single:NAME | auto | auto-after | auto-before | FILE")
+    plan.add_argument("--grid", type=int, default=None, help="number of grid intervals")
+    plan.add_argument("--solver", default=None, help="MI solver: scip | bonmin | highs")
+    plan.add_argument("--switch-cost", type=float, default=0.0, help="seconds per stance switch")
+    plan.add_argument("--min-dwell", type=float, default=0.0, help="minimum stance length (m)")
+    plan.add_argument("--time-limit", type=float, default=None, help="solver time limit (s)")
+    plan.add_argument("--json", action="store_true")
+
+    compare = sub.add_parser("compare", help="run the comparison harness")
+    compare.add_argument("scenarios", nargs="*")
+    compare.add_argument("--grid", type=int, nargs="+", default=None)
+    compare.add_argument("--quick", action="store_true")
+    compare.add_argument("--jobs", type=int, default=1)
+    compare.add_argument("--random", type=int, default=0, help="number of random scenarios")
+    compare.add_argument("--seed", type=int, default=0)
+    compare.add_argument("--out", default="results")
+
+    figures = sub.add_parser("figures", help="regenerate the figures")
+    figures.add_argument("--scenario", default=None)
+    figures.add_argument("--out", default="results/figures")
+    return parser
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from formulations import builtin_names, load_scenario
+
+    for name in builtin_names():
+        sc = load_scenario(name)
+        first = sc.description.split(".")[0].strip() if sc.description else ""
+        print(f"{name:<28} {sc.dim}-D  {len(sc.stances)} stances  L = {sc.length:.3f} m  {first}")
+    return EXIT_OK
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from formulations import load_scenario
+
+    load_scenario(args.scenario)
+    print("ok")
+    return EXIT_OK
+
+
+def _cmd_polygon(args: argparse.Namespace) -> int:
+    from formulations import ScenarioError, load_scenario
+    from formulations.oracle import make_stance_oracle
+
+    sc = load_scenario(args.scenario)
+    stance = sc.stance(args.stance)
+    if not 0.0 <= args.xi <= sc.length:
+        raise ScenarioError("--xi", f"{args.xi} lies outside the path [0, {sc.length:.6g}]")
+    vertices = make_stance_oracle(sc, stance, args.backend).polygon(args.xi)
+    if args.json:
+        print(json.dumps({"vertices": vertices.tolist()}))
+    else:
+        print(f"{sc.name} / {stance.name} at xi = {args.xi:g} m ({args.backend}):")
+        if not len(vertices):
+            print("  empty: no admissible (u, b)")
+        for u, b in vertices:
+            print(f"  u = {u: .6f} m/s^2   b = {b: .6f} m^2/s^2")
+    return EXIT_OK
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from comparisons.methods import run_method
+    from formulations import load_scenario
+
+    sc = load_scenario(args.scenario)
+    plan = run_method(sc, args.method, backend=args.backend, schedule=args.schedule,
+                      grid=args.grid, solver=args.solver, switch_cost=args.switch_cost,
+                      min_dwell=args.min_dwell, time_limit=args.time_limit)
+    print(plan.to_json() if args.json else plan.summary())
+    return EXIT_OK
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from comparisons.harness import main as harness_main
+
+    return harness_main(args)
+
+
+def _cmd_figures(args: argparse.Namespace) -> int:
+    from comparisons.figures import main as figures_main
+
+    return figures_main(args)
+
+
+_COMMANDS = {
+    "list": _cmd_list, "check": _cmd_check, "polygon": _cmd_polygon, "plan": _cmd_plan,
+    "compare": _cmd_compare, "figures": _cmd_figures,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.verbose:
+        logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    try:
+        return _COMMANDS[args.command](args)
+    except MctoppError as exc:
+        print(f"mctopp: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,69 @@
+"""One entry point per planning method, shared by the CLI and the harness.
+
+Each method takes a scenario and keyword options and returns a
+:class:`~formulations.plan.Plan`. Imports are lazy so that ``mctopp list``
+does not pay for CVXPY or CasADi.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from formulations.errors import SolverNotFound
+from formulations.model import Scenario
+from formulations.plan import Plan
+
+
+def _automaton(scenario: Scenario, *, backend: str | None = None, **_: Any) -> Plan:
+    from automaton import plan_automaton
+
+    return plan_automaton(scenario, backend=backend or "faces")
+
+
+def _socp(scenario: Scenario, *, backend: str | None = None, schedule: str | None = None,
+          grid: int | None = None, **_: Any) -> Plan:
+    from formulations.socp import solve_socp
+
+    return solve_socp(scenario, schedule=schedule or "auto", grid=grid or 200,
+                      backend=backend or "cvxpy")
+
+
+def _toppra(scenario: Scenario, *, schedule: str | None = None, grid: int | None = None,
+            **_: Any) -> Plan:
+    from formulations.toppra_adapter import solve_toppra
+
+    return solve_toppra(scenario, schedule=schedule or "auto", grid=grid or 200)
+
+
+def _mi(scenario: Scenario, *, solver: str | None = None, grid: int | None = None,
+        switch_cost: float = 0.0, min_dwell: float = 0.0, time_limit: float | None = None,
+        **_: Any) -> Plan:
+    from formulations.mixed_integer import solve_mi
+
+    return solve_mi(scenario, grid=grid or 50, solver=solver or "scip", switch_cost=switch_cost,
+                    min_dwell=min_dwell, time_limit=time_limit)
+
+
+def _relaxation(scenario: Scenario, *, grid: int | None = None, switch_cost: float = 0.0,
+                min_dwell: float = 0.0, **_: Any) -> Plan:
+    from formulations.mixed_integer import solve_relaxation
+
+    return solve_relaxation(scenario, grid=grid or 50, switch_cost=switch_cost,
+                            min_dwell=min_dwell)
+
+
+METHODS: dict[str, Callable[..., Plan]] = {
+    "automaton": _automaton,
+    "socp": _socp,
+    "toppra": _toppra,
+    "mi": _mi,
+    "relaxation": _relaxation,
+}
+
+
+def run_method(scenario: Scenario, method: str, **options: Any) -> Plan:
+    """Plan ``scenario`` with ``method`` (a key of :data:`METHODS`)."""
+    if method not in METHODS:
+        raise SolverNotFound(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    return METHODS[method](scenario, **options)

@@ -1,0 +1,347 @@
+"""The face form of the oracle: contact wrench polytope in half-space form.
+
+Zero moment about the CoM (4) holds iff the contact wrench about the origin
+``w = sum_i (f_i, p_i x f_i)`` equals ``w(xi; u, b) = A(xi) (u, b) + c(xi)``
+(:meth:`~formulations.model.Scenario.wrench_map`). The wrenches a stance can
+produce, ``W_S = sum_i conv{0, (b_ji, p_i x b_ji)}`` (Minkowski sum of the
+generator simplices allowed by (1), (2)), do not depend on ``xi``. We convert
+``W_S`` once to
+
+* its affine hull ``{w0 + U y}`` with the equalities ``N^T (w - w0) = 0``
+  (lower-dimensional sets: no friction, collinear contacts, one contact,
+  flight), and
+* half-spaces ``H w <= h`` of the full-dimensional polytope in hull
+  coordinates, from qhull.
+
+At each ``xi`` the polygon is then ``{(u, b) : G (u, b) <= g, M (u, b) = r}``
+with ``G = H A``, ``g = h - H c``, ``M = N^T A``, ``r = N^T (w0 - c)``: a
+matrix product per ``xi``, vectorised over arrays of ``xi``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from ..errors import SolverError
+from ..model import Scenario, Stance, moment
+from .base import EMPTY_HI, EMPTY_LO, StanceOracle, order_ccw
+
+# Relative rank tolerance of the wrench polytope's affine hull (singular values
+# of the centred vertices below this fraction of the largest are dropped).
+_HULL_RANK_TOL = 1e-10
+# Relative feasibility tolerance of half-planes and equalities in (u, b).
+# Three orders above double precision: the polygon data are products of
+# O(1e3) forces and O(1) lever arms.
+_FEAS_TOL = 1e-9
+# Pairs of half-planes processed at once in the exact vectorised b-range.
+_PAIR_CHUNK = 4_000_000
+
+
+def contact_wrench_vertices(stance: Stance, dim: int) -> np.ndarray:
+    """Vertices generating ``W_S`` (Minkowski sum of per-contact simplices)."""
+    wrench_dim = 3 if dim == 2 else 6
+    total = np.zeros((1, wrench_dim))
+    for contact in stance.contacts:
+        forces = contact.generators.T  # (n, dim)
+        torques = moment(np.broadcast_to(contact.position, forces.shape), forces)
+        simplex = np.vstack([np.zeros(wrench_dim), np.hstack([forces, torques])])
+        total = (total[:, None, :] + simplex[None, :, :]).reshape(-1, wrench_dim)
+        total = _reduce_to_hull_vertices(total)
+    return total
+
+
+def _reduce_to_hull_vertices(points: np.ndarray) -> np.ndarray:
+    """Keep only the hull vertices (keeps the Minkowski sum small)."""
+    points = np.unique(np.round(points, 12), axis=0)
+    w0, basis, _ = _affine_hull(points)
+    if basis.shape[1] < 2 or len(points) <= basis.shape[1] + 1:
+        return points
+    try:
+        hull = ConvexHull((points - w0) @ basis)
+    except QhullError:
+        return points
+    return points[np.sort(hull.vertices)]
+
+
+def _affine_hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(w0, U, N)``: centre, orthonormal basis of the hull's span, complement."""
+    w0 = points.mean(axis=0)
+    centred = points - w0
+    if len(points) == 1:
+        return w0, np.zeros((points.shape[1], 0)), np.eye(points.shape[1])
+    _, sing, vt = np.linalg.svd(centred, full_matrices=True)
+    rank = int(np.sum(sing > _HULL_RANK_TOL * max(sing[0], 1e-300)))
+    return w0, vt[:rank].T, vt[rank:].T
+
+
+class WrenchFaces:
+    """``W_S`` as ``{w : H w <= h, E w = e}`` (computed once per stance)."""
+
+    def __init__(self, stance: Stance, dim: int):
+        points = contact_wrench_vertices(stance, dim)
+        w0, basis, complement = _affine_hull(points)
+        rank = basis.shape[1]
+        local = (points - w0) @ basis
+        if rank >= 2:
+            try:
+                hull = ConvexHull(local)
+            except QhullError as exc:  # pragma: no cover - rank was checked
+                raise SolverError(f"qhull failed on stance {stance.name!r}: {exc}") from exc
+            normals, offsets = hull.equations[:, :-1], hull.equations[:, -1]
+            # qhull triangulates facets: merge duplicated hyperplanes.
+            eq = np.unique(np.round(np.column_stack([normals, offsets]), 10), axis=0)
+            normals, offsets = eq[:, :-1], eq[:, -1]
+        elif rank == 1:
+            normals = np.array([[1.0], [-1.0]])
+            offsets = np.array([-local.max(), local.min()])
+        else:
+            normals, offsets = np.zeros((0, 0)), np.zeros(0)
+        # n . U^T (w - w0) + offset <= 0  <=>  (n U^T) w <= n U^T w0 - offset
+        self.H = normals @ basis.T if rank else np.zeros((0, points.shape[1]))
+        self.h = self.H @ w0 - offsets if rank else np.zeros(0)
+        self.E = complement.T
+        self.e = self.E @ w0
+        self.rank = rank
+        self.scale = max(1.0, float(np.max(np.abs(points))))
+
+
+class FacesOracle(StanceOracle):
+    """Vectorised polygon queries from the precomputed wrench faces."""
+
+    backend = "faces"
+
+    def __init__(self, scenario: Scenario, stance: Stance):
+        super().__init__(scenario, stance)
+        self.faces = WrenchFaces(stance, scenario.dim)
+        self.u_box = scenario.u_bound()
+        self.b_cap = scenario.b_cap
+
+    # -- per-xi data ------------------------------------------------------
+    def halfplanes(self, xi: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``G (N,K,2)``, ``g (N,K)``, ``M (N,J,2)``, ``r (N,J)`` incl. the box rows.
+
+        The box ``|u| <= u_box``, ``0 <= b <= s_max^2`` is appended to the
+        half-planes so every query sees a bounded set.
+        """
+        A, c = self.scenario.wrench_map(xi)
+        f = self.faces
+        G = np.einsum("kw,nwj->nkj", f.H, A)
+        g = f.h[None, :] - c @ f.H.T
+        M = np.einsum("kw,nwj->nkj", f.E, A)
+        r = f.e[None, :] - c @ f.E.T
+        box_G = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+        box_g = np.array([self.u_box, self.u_box, self.b_cap, 0.0])
+        n = len(xi)
+        G = np.concatenate([G, np.broadcast_to(box_G, (n, 4, 2))], axis=1)
+        g = np.concatenate([g, np.broadcast_to(box_g, (n, 4))], axis=1)
+        return G, g, M, r
+
+    def _equality_set(self, M: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Solve ``M z = r`` per ``xi``: rank (0, 1, 2), a point, a direction, ok flag."""
+        n = len(M)
+        tol = _FEAS_TOL * self.faces.scale
+        if M.shape[1] == 0:
+            return np.zeros(n, int), np.zeros((n, 2)), np.zeros((n, 2)), np.ones(n, bool)
+        U, s, Vt = np.linalg.svd(M, full_matrices=True)  # U (n,J,J), s (n,q), Vt (n,2,2)
+        q = s.shape[1]
+        rank = np.sum(s > _FEAS_TOL * self.faces.scale, axis=1)
+        # Least-squares point using the retained singular values only.
+        proj = np.einsum("njk,nj->nk", U[:, :, :q], r)
+        keep = np.arange(q)[None, :] < rank[:, None]
+        coef = np.where(keep, proj / np.where(s > 0, s, 1.0), 0.0)
+        z0 = np.einsum("nkj,nk->nj", Vt[:, :q, :], coef)
+        residual = np.linalg.norm(np.einsum("njk,nk->nj", M, z0) - r, axis=1)
+        ok = residual <= tol * np.sqrt(M.shape[1])
+        direction = Vt[:, 1, :]  # spans the solution line when rank == 1
+        return rank, z0, direction, ok
+
+    # -- queries ------------------------------------------------------------
+    def u_range(self, xi, b):
+        xi_arr, b_arr = np.broadcast_arrays(np.atleast_1d(np.asarray(xi, float)),
+                                            np.atleast_1d(np.asarray(b, float)))
+        shape = xi_arr.shape
+        xi_arr, b_arr = xi_arr.ravel(), b_arr.ravel()
+        G, g, M, r = self.halfplanes(xi_arr)
+        tol = _FEAS_TOL * np.maximum(1.0, np.abs(g))
+        rank, z0, d, ok = self._equality_set(M, r)
+        lo = np.full(len(xi_arr), -np.inf)
+        hi = np.full(len(xi_arr), np.inf)
+        feasible = ok.copy()
+
+        free = rank == 0
+        line = rank == 1
+        point = rank == 2
+        # Free: slice the half-planes at b.
+        rhs = g - G[:, :, 1] * b_arr[:, None]
+        a = G[:, :, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = rhs / a
+        pos, neg = a > 1e-12 * np.abs(G).max(axis=2), a < -1e-12 * np.abs(G).max(axis=2)
+        zero = ~(pos | neg)
+        hi_free = np.where(pos, bound, np.inf).min(axis=1)
+        lo_free = np.where(neg, bound, -np.inf).max(axis=1)
+        zero_ok = np.all(~zero | (rhs >= -tol), axis=1)
+        lo[free], hi[free] = lo_free[free], hi_free[free]
+        feasible[free] &= zero_ok[free]
+        # Line: z = z0 + t d meets the row b = const at one t (or along it).
+        b_scale = max(1.0, self.b_cap)
+        crossing = line & (np.abs(d[:, 1]) > 1e-12)
+        t = np.where(crossing, (b_arr - z0[:, 1]) / np.where(crossing, d[:, 1], 1.0), 0.0)
+        zl = z0 + t[:, None] * d
+        inside = np.all(np.einsum("nkj,nj->nk", G, zl) <= g + tol, axis=1)
+        lo[crossing], hi[crossing] = zl[crossing, 0], zl[crossing, 0]
+        feasible[crossing] &= inside[crossing]
+        along = line & ~crossing  # the line is b = z0_b: only that b is admissible
+        on = np.abs(b_arr - z0[:, 1]) <= _FEAS_TOL * b_scale
+        lo[along], hi[along] = lo_free[along], hi_free[along]
+        feasible[along] &= on[along] & zero_ok[along]
+        # Point.
+        at = np.abs(b_arr - z0[:, 1]) <= _FEAS_TOL * b_scale
+        inside0 = np.all(np.einsum("nkj,nj->nk", G, z0) <= g + tol, axis=1)
+        lo[point], hi[point] = z0[point, 0], z0[point, 0]
+        feasible[point] &= at[point] & inside0[point]
+
+        feasible &= lo <= hi + _FEAS_TOL * np.maximum(1.0, np.abs(hi))
+        hi = np.maximum(hi, lo)  # absorb tolerance-sized inversions
+        lo = np.where(feasible, lo, EMPTY_LO)
+        hi = np.where(feasible, hi, EMPTY_HI)
+        return lo.reshape(shape), hi.reshape(shape)
+
+    def b_range(self, xi):
+        xi_arr = np.atleast_1d(np.asarray(xi, float))
+        shape = xi_arr.shape
+        xi_arr = xi_arr.ravel()
+        G, g, M, r = self.halfplanes(xi_arr)
+        rank, z0, d, ok = self._equality_set(M, r)
+        n = len(xi_arr)
+        lo = np.full(n, EMPTY_LO)
+        hi = np.full(n, EMPTY_HI)
+
+        free = np.flatnonzero(rank == 0)
+        if free.size:
+            lo_f, hi_f = _b_range_halfplanes(G[free], g[free])
+            lo[free], hi[free] = lo_f, hi_f
+        line = np.flatnonzero(rank == 1)
+        if line.size:
+            t_lo, t_hi = _interval_on_line(G[line], g[line], z0[line], d[line])
+            bl = z0[line, 1] + t_lo * d[line, 1]
+            bh = z0[line, 1] + t_hi * d[line, 1]
+            good = t_lo <= t_hi
+            lo[line] = np.where(good, np.minimum(bl, bh), EMPTY_LO)
+            hi[line] = np.where(good, np.maximum(bl, bh), EMPTY_HI)
+        point = np.flatnonzero(rank == 2)
+        if point.size:
+            tol = _FEAS_TOL * np.maximum(1.0, np.abs(g[point]))
+            inside = np.all(np.einsum("nkj,nj->nk", G[point], z0[point]) <= g[point] + tol, axis=1)
+            lo[point] = np.where(inside, z0[point, 1], EMPTY_LO)
+            hi[point] = np.where(inside, z0[point, 1], EMPTY_HI)
+        lo = np.where(ok, lo, EMPTY_LO)
+        hi = np.where(ok, hi, EMPTY_HI)
+        return lo.reshape(shape), hi.reshape(shape)
+
+    def polygon(self, xi):
+        G, g, M, r = self.halfplanes(np.atleast_1d(float(xi)))
+        G, g = G[0], g[0]
+        rank, z0, d, ok = self._equality_set(M, r)
+        if not ok[0]:
+            return np.zeros((0, 2))
+        tol = _FEAS_TOL * np.maximum(1.0, np.abs(g))
+        if rank[0] == 2:
+            return z0[:1] if np.all(G @ z0[0] <= g + tol) else np.zeros((0, 2))
+        if rank[0] == 1:
+            t_lo, t_hi = _interval_on_line(G[None], g[None], z0, d)
+            if t_lo[0] > t_hi[0]:
+                return np.zeros((0, 2))
+            return order_ccw(np.array([z0[0] + t_lo[0] * d[0], z0[0] + t_hi[0] * d[0]]))
+        return order_ccw(_clip_box(G, g, self.u_box, self.b_cap))
+
+
+def _interval_on_line(G, g, z0, d):
+    """``t`` interval of ``G (z0 + t d) <= g`` per row-set (vectorised)."""
+    gd = np.einsum("nkj,nj->nk", G, d)
+    slack = g - np.einsum("nkj,nj->nk", G, z0)
+    tol = _FEAS_TOL * np.maximum(1.0, np.abs(g))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = slack / gd
+    pos = gd > 1e-12
+    neg = gd < -1e-12
+    t_hi = np.where(pos, ratio, np.inf).min(axis=1)
+    t_lo = np.where(neg, ratio, -np.inf).max(axis=1)
+    zero_ok = np.all(pos | neg | (slack >= -tol), axis=1)
+    t_lo = np.where(zero_ok, t_lo, np.inf)
+    t_hi = np.where(zero_ok, t_hi, -np.inf)
+    return t_lo, t_hi
+
+
+def _b_range_halfplanes(G: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ``(b_min, b_max)`` of ``{G z <= g}`` for a stack of 2-D LPs.
+
+    The slice at ``b`` is ``[max_{a_k<0} (g_k - G_kb b)/a_k, min_{a_j>0} ...]``
+    with ``a = G[..., 0]``; it is non-empty iff every pair (j upper, k lower)
+    has ``h_jk(b) >= 0``, an affine condition in ``b``, and every row with
+    ``a = 0`` holds. Intersecting those half-lines gives the exact range,
+    without iteration.
+    """
+    n, k, _ = G.shape
+    a, gb = G[:, :, 0], G[:, :, 1]
+    rowmax = np.abs(G).max(axis=2)
+    pos, neg = a > 1e-12 * rowmax, a < -1e-12 * rowmax
+    zero = ~(pos | neg)
+    lo = np.zeros(n)
+    hi = np.zeros(n)
+    # Rows with a == 0 bound b directly: gb * b <= g.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        direct = g / gb
+    hi_zero = np.where(zero & (gb > 0), direct, np.inf).min(axis=1)
+    lo_zero = np.where(zero & (gb < 0), direct, -np.inf).max(axis=1)
+    infeasible_zero = np.any(zero & (gb == 0) & (g < -_FEAS_TOL * np.maximum(1.0, np.abs(g))), axis=1)
+    # Upper bound of u from row j: (g_j - gb_j b) / a_j, lower from row k likewise.
+    # h_jk(b) = alpha_jk + beta_jk * b >= 0.
+    chunk = max(1, _PAIR_CHUNK // max(1, k * k))
+    for start in range(0, n, chunk):
+        sl = slice(start, start + chunk)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            up_c = np.where(pos[sl], g[sl] / a[sl], np.nan)
+            up_s = np.where(pos[sl], -gb[sl] / a[sl], np.nan)
+            lw_c = np.where(neg[sl], g[sl] / a[sl], np.nan)
+            lw_s = np.where(neg[sl], -gb[sl] / a[sl], np.nan)
+        alpha = up_c[:, :, None] - lw_c[:, None, :]
+        beta = up_s[:, :, None] - lw_s[:, None, :]
+        valid = ~np.isnan(alpha)
+        scale = np.maximum(1.0, np.abs(alpha))
+        flat = valid & (np.abs(beta) <= 1e-15 * scale)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = -alpha / beta
+        hi[sl] = np.where(valid & ~flat & (beta < 0), root, np.inf).min(axis=(1, 2))
+        lo[sl] = np.where(valid & ~flat & (beta > 0), root, -np.inf).max(axis=(1, 2))
+        bad_flat = np.any(flat & (alpha < -_FEAS_TOL * scale), axis=(1, 2))
+        hi[sl] = np.where(bad_flat, -np.inf, hi[sl])
+    lo = np.maximum(lo, lo_zero)
+    hi = np.minimum(hi, hi_zero)
+    empty = infeasible_zero | (lo > hi + _FEAS_TOL * np.maximum(1.0, np.abs(hi)))
+    hi = np.maximum(hi, lo)
+    return np.where(empty, EMPTY_LO, lo), np.where(empty, EMPTY_HI, hi)
+
+
+def _clip_box(G: np.ndarray, g: np.ndarray, u_box: float, b_cap: float) -> np.ndarray:
+    """Vertices of ``{G z <= g}`` by clipping the bounding box one row at a time."""
+    poly = np.array([[-u_box, 0.0], [u_box, 0.0], [u_box, b_cap], [-u_box, b_cap]])
+    tol = _FEAS_TOL * np.maximum(1.0, np.abs(g))
+    for row, rhs, eps in zip(G, g, tol):
+        if len(poly) == 0:
+            break
+        side = poly @ row - rhs
+        inside = side <= eps
+        if inside.all():
+            continue
+        out = []
+        nxt = np.roll(np.arange(len(poly)), -1)
+        for i, j in zip(range(len(poly)), nxt):
+            if inside[i]:
+                out.append(poly[i])
+            if inside[i] != inside[j]:
+                w = side[i] / (side[i] - side[j])
+                out.append(poly[i] + w * (poly[j] - poly[i]))
+        poly = np.array(out).reshape(-1, 2)
+    return poly

@@ -1,0 +1,309 @@
+"""LP forms of the oracle (HiGHS): cold (paper baseline) and warm (active-set reuse).
+
+Variables ``z = (phi_1 .. phi_n, u, b)``; rows::
+
+    m x'(xi) u + m x''(xi) b - sum_j b_j phi_j = m g          (5)   d rows
+    sum_j (p_j - x(xi)) x b_j phi_j            = 0            (4)   1 or 3 rows
+    sum_{j in contact i} phi_j                <= 1            (2)   per contact
+    phi >= 0 (1),  0 <= b <= s_max^2
+
+Only the coefficients of ``u``, ``b`` in (5) and of ``phi`` in (4) depend on
+``xi``. ``lp-warm`` keeps one HiGHS model per stance alive and changes just
+those coefficients (and the objective / the bounds of ``b``) between queries,
+so the simplex restarts from the previous basis -- the active set of the
+neighbouring query (paper section V: 15 s -> 0.643 s per 1000 LPs).
+``lp-cold`` builds and solves a fresh model for every query.
+"""
+
+from __future__ import annotations
+
+import highspy
+import numpy as np
+
+from ..errors import SolverError
+from ..model import Scenario, Stance, moment
+from .base import EMPTY_HI, EMPTY_LO, StanceOracle, order_ccw
+
+_INF = highspy.kHighsInf
+# Relative improvement below which support-function expansion of the polygon
+# stops; HiGHS' primal/dual feasibility tolerance is 1e-7 on O(1) scaled data.
+_SUPPORT_TOL = 1e-9
+_MAX_SUPPORT_QUERIES = 400
+
+
+class _StanceLP:
+    """The LP of one stance, with in-place updates for a new ``xi``."""
+
+    def __init__(self, scenario: Scenario, stance: Stance):
+        self.scenario = scenario
+        self.stance = stance
+        dim = scenario.dim
+        self.dim = dim
+        self.B = stance.generators if stance.contacts else np.zeros((dim, 0))
+        self.P = stance.generator_positions if stance.contacts else np.zeros((0, dim))
+        self.owner = stance.generator_contact
+        self.n = self.B.shape[1]
+        self.n_moment = 1 if dim == 2 else 3
+        self.col_u, self.col_b = self.n, self.n + 1
+        self.xi: float | None = None
+
+    def lp(self, xi: float) -> highspy.HighsLp:
+        """The full LP at ``xi`` (objective zero, b in [0, s_max^2])."""
+        sc = self.scenario
+        x, x1, x2 = (v[0] for v in sc.path.evaluate(np.array([xi])))
+        n, d, nm = self.n, self.dim, self.n_moment
+        n_rows = d + nm + len(self.stance.contacts)
+        dense = np.zeros((n_rows, n + 2))
+        dense[:d, :n] = -self.B
+        dense[:d, self.col_u] = sc.mass * x1
+        dense[:d, self.col_b] = sc.mass * x2
+        if n:
+            dense[d:d + nm, :n] = moment(self.P - x, self.B.T).T
+        for i in range(len(self.stance.contacts)):
+            dense[d + nm + i, :n] = (self.owner == i).astype(float)
+        lower = np.concatenate([sc.mass * sc.gravity, np.zeros(nm), np.full(n_rows - d - nm, -_INF)])
+        upper = np.concatenate([sc.mass * sc.gravity, np.zeros(nm), np.ones(n_rows - d - nm)])
+        lp = highspy.HighsLp()
+        lp.num_col_ = n + 2
+        lp.num_row_ = n_rows
+        lp.col_cost_ = np.zeros(n + 2)
+        lp.col_lower_ = np.concatenate([np.zeros(n), [-_INF, 0.0]])
+        lp.col_upper_ = np.concatenate([np.full(n, _INF), [_INF, sc.b_cap]])
+        lp.row_lower_ = lower
+        lp.row_upper_ = upper
+        cols = dense.T  # column-wise storage
+        mask = cols != 0.0
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = np.concatenate([[0], np.cumsum(mask.sum(axis=1))]).astype(np.int32)
+        lp.a_matrix_.index_ = np.nonzero(mask)[1].astype(np.int32)
+        lp.a_matrix_.value_ = cols[mask]
+        return lp
+
+    def xi_coefficients(self, xi: float) -> list[tuple[int, int, float]]:
+        """The (row, col, value) entries that change with ``xi``."""
+        sc = self.scenario
+        x, x1, x2 = (v[0] for v in sc.path.evaluate(np.array([xi])))
+        d, nm = self.dim, self.n_moment
+        out = [(r, self.col_u, sc.mass * x1[r]) for r in range(d)]
+        out += [(r, self.col_b, sc.mass * x2[r]) for r in range(d)]
+        if self.n:
+            arm = moment(self.P - x, self.B.T)  # (n, nm)
+            out += [(d + k, j, float(arm[j, k])) for j in range(self.n) for k in range(nm)]
+        return out
+
+
+def _new_highs() -> highspy.Highs:
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    # Presolve would discard the basis between solves; the LPs are tiny anyway.
+    h.setOptionValue("presolve", "off")
+    h.setOptionValue("solver", "simplex")
+    return h
+
+
+class LPStanceOracle(StanceOracle):
+    """One LP per query; ``warm=True`` reuses the model and its basis."""
+
+    def __init__(self, scenario: Scenario, stance: Stance, warm: bool):
+        super().__init__(scenario, stance)
+        self.model = _StanceLP(scenario, stance)
+        self.warm = warm
+        self.backend = "lp-warm" if warm else "lp-cold"
+        self._highs: highspy.Highs | None = None
+        self._xi: float | None = None
+        self.lp_count = 0
+
+    # -- one LP ---------------------------------------------------------------
+    def _prepare(self, xi: float) -> highspy.Highs:
+        if not self.warm:
+            h = _new_highs()
+            h.passModel(self.model.lp(xi))
+            return h
+        if self._highs is None:
+            self._highs = _new_highs()
+            self._highs.passModel(self.model.lp(xi))
+        elif xi != self._xi:
+            for row, col, value in self.model.xi_coefficients(xi):
+                self._highs.changeCoeff(row, col, value)
+        self._xi = xi
+        return self._highs
+
+    def solve(
+        self, xi: float, cost_u: float, cost_b: float, b_fixed: float | None = None
+    ) -> np.ndarray | None:
+        """Minimise ``cost_u u + cost_b b`` at ``xi``; the optimal ``z`` or None if infeasible."""
+        h = self._prepare(float(xi))
+        m = self.model
+        h.changeColCost(m.col_u, cost_u)
+        h.changeColCost(m.col_b, cost_b)
+        if b_fixed is None:
+            h.changeColBounds(m.col_b, 0.0, self.scenario.b_cap)
+        else:
+            h.changeColBounds(m.col_b, b_fixed, b_fixed)
+        h.run()
+        self.lp_count += 1
+        status = h.getModelStatus()
+        if status == highspy.HighsModelStatus.kOptimal:
+            return np.asarray(h.getSolution().col_value)
+        if status == highspy.HighsModelStatus.kInfeasible:
+            return None
+        raise SolverError(
+            f"HiGHS returned {h.modelStatusToString(status)} for stance "
+            f"{self.stance.name!r} at xi={xi:.6g}"
+        )
+
+    # -- queries --------------------------------------------------------------
+    def u_range(self, xi, b):
+        xi_arr, b_arr = np.broadcast_arrays(np.atleast_1d(np.asarray(xi, float)),
+                                            np.atleast_1d(np.asarray(b, float)))
+        lo = np.full(xi_arr.shape, EMPTY_LO)
+        hi = np.full(xi_arr.shape, EMPTY_HI)
+        for idx in np.ndindex(xi_arr.shape):
+            bq = float(b_arr[idx])
+            if bq < 0.0 or bq > self.scenario.b_cap:
+                continue
+            top = self.solve(xi_arr[idx], -1.0, 0.0, b_fixed=bq)
+            if top is None:
+                continue
+            bottom = self.solve(xi_arr[idx], 1.0, 0.0, b_fixed=bq)
+            hi[idx] = top[self.model.col_u]
+            lo[idx] = bottom[self.model.col_u] if bottom is not None else hi[idx]
+        return lo, hi
+
+    def b_range(self, xi):
+        xi_arr = np.atleast_1d(np.asarray(xi, float))
+        lo = np.full(xi_arr.shape, EMPTY_LO)
+        hi = np.full(xi_arr.shape, EMPTY_HI)
+        for idx in np.ndindex(xi_arr.shape):
+            top = self.solve(xi_arr[idx], 0.0, -1.0)
+            if top is None:
+                continue
+            bottom = self.solve(xi_arr[idx], 0.0, 1.0)
+            hi[idx] = top[self.model.col_b]
+            lo[idx] = bottom[self.model.col_b] if bottom is not None else hi[idx]
+        return lo, hi
+
+    def polygon(self, xi):
+        """Support-function expansion: exact after finitely many LPs.
+
+        Start from the four axis directions; for every edge of the current
+        inner polygon query the LP in the edge's outward normal; a support
+        point beyond the edge becomes a new vertex. Stops when no edge moves.
+        """
+        col = [self.model.col_u, self.model.col_b]
+        # Scale directions so u (m/s^2) and b (m^2/s^2) count alike.
+        scale = np.array([self.scenario.u_bound(), max(self.scenario.b_cap, 1e-12)])
+        points = []
+        for direction in ([1, 0], [0, 1], [-1, 0], [0, -1]):
+            z = self.solve(xi, -direction[0] / scale[0], -direction[1] / scale[1])
+            if z is None:
+                return np.zeros((0, 2))
+            points.append(z[col])
+        verts = order_ccw(np.array(points))
+        queries = 4
+        done: set[tuple[float, float]] = set()
+        while len(verts) >= 2 and queries < _MAX_SUPPORT_QUERIES:
+            grew = False
+            for k in range(len(verts)):
+                a, c = verts[k] / scale, verts[(k + 1) % len(verts)] / scale
+                edge = c - a
+                normal = np.array([edge[1], -edge[0]])  # outward for CCW order
+                norm = np.linalg.norm(normal)
+                if norm == 0.0:
+                    continue
+                normal /= norm
+                key = (round(normal[0], 12), round(normal[1], 12))
+                if key in done:
+                    continue
+                done.add(key)
+                z = self.solve(xi, -normal[0] / scale[0], -normal[1] / scale[1])
+                queries += 1
+                support = z[col] / scale
+                if normal @ support > normal @ a + _SUPPORT_TOL:
+                    verts = order_ccw(np.vstack([verts, z[col]]))
+                    grew = True
+                    break
+            if not grew:
+                break
+        return verts
+
+
+def admissible_residual(
+    scenario: Scenario, stances: list[Stance], xi: float, u: float, b: float
+) -> tuple[float, np.ndarray | None]:
+    """Smallest dynamics residual of ``(u, b)`` at ``xi`` with the given stances.
+
+    With one stance: minimise ``|r|_1`` over forces in the cones with
+    ``m(x' u + x'' b) - sum B phi - m g = r_f`` and moment residual ``r_m``.
+    With several (chatter) the point may be a convex combination: weights
+    ``theta_s >= 0`` summing to 1, per-stance accelerations ``v_s`` with
+    ``sum v_s = u`` and homogenised forces ``sum phi_i <= theta_s``. Returns
+    ``(max |r|, phi_per_generator)`` where the forces are the sum over stances
+    (N = newtons for force rows, N m for moment rows).
+    """
+    x, x1, x2 = (v[0] for v in scenario.path.evaluate(np.array([xi])))
+    d = scenario.dim
+    nm = 1 if d == 2 else 3
+    m = scenario.mass
+    blocks = [_StanceLP(scenario, s) for s in stances]
+    # Columns per stance: phi (n_s), v_s, theta_s; then residual slacks (+,-).
+    sizes = [blk.n + 2 for blk in blocks]
+    n_eq = len(blocks) * (d + nm)
+    n_col = sum(sizes) + 2 * n_eq
+    rows: list[tuple[np.ndarray, float, float]] = []
+    offset = 0
+    eq_index = 0
+    for blk, size in zip(blocks, sizes):
+        n = blk.n
+        iv, it = offset + n, offset + n + 1
+        for r in range(d):  # m x' v + m x'' b theta - B phi - m g theta + s+ - s- = 0
+            row = np.zeros(n_col)
+            row[offset:offset + n] = -blk.B[r]
+            row[iv] = m * x1[r]
+            row[it] = m * x2[r] * b - m * scenario.gravity[r]
+            row[sum(sizes) + 2 * eq_index] = 1.0
+            row[sum(sizes) + 2 * eq_index + 1] = -1.0
+            rows.append((row, 0.0, 0.0))
+            eq_index += 1
+        arm = moment(blk.P - x, blk.B.T) if n else np.zeros((0, nm))
+        for k in range(nm):
+            row = np.zeros(n_col)
+            row[offset:offset + n] = arm[:, k]
+            row[sum(sizes) + 2 * eq_index] = 1.0
+            row[sum(sizes) + 2 * eq_index + 1] = -1.0
+            rows.append((row, 0.0, 0.0))
+            eq_index += 1
+        for i in range(len(blk.stance.contacts)):  # sum phi_i - theta <= 0
+            row = np.zeros(n_col)
+            row[offset:offset + n] = (blk.owner == i).astype(float)
+            row[it] = -1.0
+            rows.append((row, -_INF, 0.0))
+        offset += size
+    row = np.zeros(n_col)  # sum v_s = u
+    row[[sum(sizes[:k]) + blocks[k].n for k in range(len(blocks))]] = 1.0
+    rows.append((row, u, u))
+    row = np.zeros(n_col)  # sum theta_s = 1
+    row[[sum(sizes[:k]) + blocks[k].n + 1 for k in range(len(blocks))]] = 1.0
+    rows.append((row, 1.0, 1.0))
+
+    h = _new_highs()
+    lower = np.zeros(n_col)
+    upper = np.full(n_col, _INF)
+    for k in range(len(blocks)):
+        lower[sum(sizes[:k]) + blocks[k].n] = -_INF  # v_s free
+    cost = np.zeros(n_col)
+    cost[sum(sizes):] = 1.0
+    h.addVars(n_col, lower, upper)
+    h.changeColsCost(n_col, np.arange(n_col, dtype=np.int32), cost)
+    for row, lo, hi in rows:
+        idx = np.flatnonzero(row).astype(np.int32)
+        h.addRow(lo, hi, len(idx), idx, row[idx])
+    h.run()
+    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        raise SolverError(f"residual LP failed at xi={xi:.6g}: "
+                          f"{h.modelStatusToString(h.getModelStatus())}")
+    sol = np.asarray(h.getSolution().col_value)
+    slack = sol[sum(sizes):]
+    residual = float(np.max(np.abs(slack[0::2] - slack[1::2]))) if n_eq else 0.0
+    phis = [sol[sum(sizes[:k]):sum(sizes[:k]) + blocks[k].n] for k in range(len(blocks))]
+    return residual, np.concatenate(phis) if phis else None

@@ -1,0 +1,273 @@
+"""Scenario files (TOML, DESIGN.md §5): loading, validation and writing.
+
+Every invalid field raises :class:`~formulations.errors.ScenarioError` whose
+message starts with the field's dotted name, e.g. ``contacts[1].friction``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+
+from .errors import ScenarioError
+from .model import Contact, Path, Scenario, Stance
+
+_TOP_KEYS = {
+    "name", "description", "mass", "gravity", "max_speed", "start_speed", "end_speed",
+    "path", "contacts", "stances",
+}
+_TOP_REQUIRED = {"mass", "gravity", "max_speed", "path", "contacts", "stances"}
+_PATH_KEYS = {"points"}
+_CONTACT_KEYS = {"name", "position", "normal", "friction", "max_force", "generators"}
+_CONTACT_REQUIRED = {"name", "position", "normal", "friction", "max_force"}
+_STANCE_KEYS = {"name", "contacts", "valid"}
+_STANCE_REQUIRED = {"name", "contacts"}
+# Consecutive path points closer than this (m) make the spline degenerate.
+_MIN_POINT_SPACING = 1e-9
+
+
+def builtin_names() -> list[str]:
+    """Sorted names of the scenarios shipped with the package."""
+    folder = resources.files("formulations") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(source: str | FilePath) -> Scenario:
+    """Load a built-in scenario by name, or a TOML file by path."""
+    text_source = str(source)
+    if text_source in builtin_names():
+        resource = resources.files("formulations") / "scenarios" / f"{text_source}.toml"
+        return parse_scenario(resource.read_text(), default_name=text_source)
+    file = FilePath(text_source)
+    if not file.is_file():
+        raise ScenarioError(
+            "scenario", f"{text_source!r} is neither a built-in scenario nor a file"
+        )
+    return parse_scenario(file.read_text(), default_name=file.stem)
+
+
+def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
+    """Parse TOML text into a validated :class:`Scenario`."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError("toml", f"malformed TOML: {exc}") from exc
+    return scenario_from_dict(data, default_name)
+
+
+def _check_keys(table: Mapping, allowed: set[str], required: set[str], where: str) -> None:
+    prefix = f"{where}." if where else ""
+    for key in sorted(required - set(table)):
+        raise ScenarioError(f"{prefix}{key}", "missing required key")
+    for key in sorted(set(table) - allowed):
+        raise ScenarioError(f"{prefix}{key}", "unknown key")
+
+
+def _number(value: Any, field: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScenarioError(field, f"expected a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(field, f"must be finite, got {value}")
+    return value
+
+
+def _positive(value: Any, field: str) -> float:
+    value = _number(value, field)
+    if value <= 0.0:
+        raise ScenarioError(field, f"must be > 0, got {value}")
+    return value
+
+
+def _nonnegative(value: Any, field: str) -> float:
+    value = _number(value, field)
+    if value < 0.0:
+        raise ScenarioError(field, f"must be >= 0, got {value}")
+    return value
+
+
+def _vector(value: Any, field: str, dim: int | None = None) -> np.ndarray:
+    if not isinstance(value, list):
+        raise ScenarioError(field, f"expected a list of numbers, got {value!r}")
+    vec = np.array([_number(v, f"{field}[{i}]") for i, v in enumerate(value)])
+    if dim is None and vec.size not in (2, 3):
+        raise ScenarioError(field, f"must have 2 or 3 entries, got {vec.size}")
+    if dim is not None and vec.size != dim:
+        raise ScenarioError(field, f"must have {dim} entries (the dimension), got {vec.size}")
+    return vec
+
+
+def _name(value: Any, field: str) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise ScenarioError(field, f"expected a non-empty string, got {value!r}")
+    if "|" in value:
+        raise ScenarioError(field, "must not contain '|' (it separates chattering stances)")
+    return value
+
+
+def scenario_from_dict(data: Mapping[str, Any], default_name: str = "scenario") -> Scenario:
+    """Validate a parsed scenario table and build the model."""
+    _check_keys(data, _TOP_KEYS, _TOP_REQUIRED, "")
+    name = _name(data.get("name", default_name), "name")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ScenarioError("description", "expected a string")
+    mass = _positive(data["mass"], "mass")
+    gravity = _vector(data["gravity"], "gravity")
+    dim = gravity.size
+    max_speed = _positive(data["max_speed"], "max_speed")
+    start_speed = _nonnegative(data.get("start_speed", 0.0), "start_speed")
+    end_speed = _nonnegative(data.get("end_speed", 0.0), "end_speed")
+    for key, value in (("start_speed", start_speed), ("end_speed", end_speed)):
+        if value > max_speed:
+            raise ScenarioError(key, f"{value} exceeds max_speed {max_speed}")
+
+    path_table = data["path"]
+    if not isinstance(path_table, Mapping):
+        raise ScenarioError("path", "expected a table with 'points'")
+    _check_keys(path_table, _PATH_KEYS, _PATH_KEYS, "path")
+    raw_points = path_table["points"]
+    if not isinstance(raw_points, list) or len(raw_points) < 2:
+        raise ScenarioError("path.points", "need at least 2 points")
+    points = np.array(
+        [_vector(p, f"path.points[{i}]", dim) for i, p in enumerate(raw_points)]
+    )
+    gaps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    for i in np.flatnonzero(gaps < _MIN_POINT_SPACING):
+        raise ScenarioError(f"path.points[{i + 1}]", "repeats the previous point")
+    path = Path(points)
+
+    contacts_raw = data["contacts"]
+    if not isinstance(contacts_raw, list):
+        raise ScenarioError("contacts", "expected an array of tables [[contacts]]")
+    contacts: dict[str, Contact] = {}
+    for i, table in enumerate(contacts_raw):
+        where = f"contacts[{i}]"
+        if not isinstance(table, Mapping):
+            raise ScenarioError(where, "expected a table")
+        _check_keys(table, _CONTACT_KEYS, _CONTACT_REQUIRED, where)
+        cname = _name(table["name"], f"{where}.name")
+        if cname in contacts:
+            raise ScenarioError(f"{where}.name", f"duplicate contact name {cname!r}")
+        normal = _vector(table["normal"], f"{where}.normal", dim)
+        if np.linalg.norm(normal) == 0.0:
+            raise ScenarioError(f"{where}.normal", "must not be the zero vector")
+        count = None
+        if "generators" in table:
+            gen = table["generators"]
+            if dim == 2:
+                raise ScenarioError(f"{where}.generators", "only for 3-D scenarios (2-D uses 2)")
+            if isinstance(gen, bool) or not isinstance(gen, int) or gen < 3:
+                raise ScenarioError(f"{where}.generators", f"must be an integer >= 3, got {gen!r}")
+            count = gen
+        contacts[cname] = Contact(
+            name=cname,
+            position=_vector(table["position"], f"{where}.position", dim),
+            normal=normal,
+            friction=_nonnegative(table["friction"], f"{where}.friction"),
+            max_force=_positive(table["max_force"], f"{where}.max_force"),
+            generator_count=count,
+        )
+
+    stances_raw = data["stances"]
+    if not isinstance(stances_raw, list) or not stances_raw:
+        raise ScenarioError("stances", "expected at least one [[stances]] table")
+    stances: list[Stance] = []
+    seen: set[str] = set()
+    for i, table in enumerate(stances_raw):
+        where = f"stances[{i}]"
+        if not isinstance(table, Mapping):
+            raise ScenarioError(where, "expected a table")
+        _check_keys(table, _STANCE_KEYS, _STANCE_REQUIRED, where)
+        sname = _name(table["name"], f"{where}.name")
+        if sname in seen:
+            raise ScenarioError(f"{where}.name", f"duplicate stance name {sname!r}")
+        seen.add(sname)
+        names = table["contacts"]
+        if not isinstance(names, list):
+            raise ScenarioError(f"{where}.contacts", "expected a list of contact names")
+        members = []
+        for j, cname in enumerate(names):
+            if cname not in contacts:
+                raise ScenarioError(f"{where}.contacts[{j}]", f"unknown contact {cname!r}")
+            if contacts[cname] in members:
+                raise ScenarioError(f"{where}.contacts[{j}]", f"contact {cname!r} listed twice")
+            members.append(contacts[cname])
+        intervals = _intervals(table.get("valid", [[0.0, path.length]]), f"{where}.valid", path.length)
+        stances.append(Stance(name=sname, contacts=tuple(members), valid=intervals))
+
+    return Scenario(
+        name=name, mass=mass, gravity=gravity, max_speed=max_speed, path=path,
+        contacts=tuple(contacts.values()), stances=tuple(stances),
+        start_speed=start_speed, end_speed=end_speed, description=description,
+        source=dict(data),
+    )
+
+
+def _intervals(raw: Any, field: str, length: float) -> tuple[tuple[float, float], ...]:
+    if not isinstance(raw, list):
+        raise ScenarioError(field, "expected a list of [start, end] intervals")
+    out = []
+    for k, pair in enumerate(raw):
+        where = f"{field}[{k}]"
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise ScenarioError(where, "expected [start, end]")
+        lo, hi = _number(pair[0], f"{where}[0]"), _number(pair[1], f"{where}[1]")
+        if hi < lo:
+            raise ScenarioError(where, f"reversed interval [{lo}, {hi}]")
+        if lo < 0.0 or lo > length:
+            raise ScenarioError(where, f"start {lo} lies outside the path [0, {length:.6g}]")
+        out.append((lo, min(hi, length)))  # an end beyond the path is clipped
+    return tuple(out)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float | np.floating | np.integer):
+        return repr(float(value)) if isinstance(value, float | np.floating) else str(int(value))
+    if isinstance(value, list | tuple | np.ndarray):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as TOML")
+
+
+def scenario_to_toml(scenario: Scenario) -> str:
+    """Write a scenario back to the TOML schema (round-trips through the loader)."""
+    lines = [f"name = {_toml_value(scenario.name)}"]
+    if scenario.description:
+        lines.append(f"description = {_toml_value(scenario.description)}")
+    lines += [
+        f"mass = {_toml_value(scenario.mass)}",
+        f"gravity = {_toml_value(list(scenario.gravity))}",
+        f"max_speed = {_toml_value(scenario.max_speed)}",
+        f"start_speed = {_toml_value(scenario.start_speed)}",
+        f"end_speed = {_toml_value(scenario.end_speed)}",
+        "",
+        "[path]",
+        "points = [" + ", ".join(_toml_value(list(p)) for p in scenario.path.points) + "]",
+    ]
+    for c in scenario.contacts:
+        lines += [
+            "", "[[contacts]]", f"name = {_toml_value(c.name)}",
+            f"position = {_toml_value(list(c.position))}",
+            f"normal = {_toml_value(list(c.normal))}",
+            f"friction = {_toml_value(c.friction)}",
+            f"max_force = {_toml_value(c.max_force)}",
+        ]
+        if c.generator_count is not None:
+            lines.append(f"generators = {c.generator_count}")
+    for s in scenario.stances:
+        lines += [
+            "", "[[stances]]", f"name = {_toml_value(s.name)}",
+            f"contacts = {_toml_value([c.name for c in s.contacts])}",
+            f"valid = {_toml_value([list(v) for v in s.valid])}",
+        ]
+    return "\n".join(lines) + "\n"
