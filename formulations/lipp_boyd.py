@@ -4,7 +4,8 @@ Shared by the fixed-schedule SOCP and the mixed-integer model so that the
 grid variables, the time objective and the stance dynamics are written once.
 
 Variables on nodes ``k = 0..N``: ``b_k >= 0`` (m^2/s^2) and ``c_k <= sqrt(b_k)``
-(m/s, a hypograph that is tight at the optimum); on intervals ``a_k`` (m/s^2)
+(m/s, a hypograph that is tight at the optimum; ``c_0``, ``c_N`` are fixed to
+the boundary speeds); on intervals ``a_k`` (m/s^2)
 with ``b_{k+1} - b_k = 2 a_k dxi_k``. The traversal time (Lipp & Boyd 2014)::
 
     T = sum_k 2 dxi_k / (c_k + c_{k+1})
@@ -51,7 +52,14 @@ def lipp_boyd_core(scenario: Scenario, grid: Grid) -> LippBoydCore:
     constraints = [
         b[1:] - b[:-1] == 2.0 * cp.multiply(dxi, a),
         b <= scenario.b_cap,
-        c <= cp.sqrt(b),
+        # The boundary speeds are data: fix c there instead of c <= sqrt(b).
+        # With b_0 = 0 the cone c_0 <= sqrt(b_0) is met at its apex, where an
+        # interior-point solver loses strict complementarity (Clarabel stalled
+        # at ~1e-8 primal residual and reported AlmostSolved); equivalent at
+        # the optimum because T decreases in c.
+        c[1:-1] <= cp.sqrt(b[1:-1]),
+        c[0] == scenario.start_speed,
+        c[-1] == scenario.end_speed,
         b[0] == scenario.start_speed**2,
         b[-1] == scenario.end_speed**2,
     ]
