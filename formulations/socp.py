@@ -1,0 +1,380 @@
+"""Lipp-Boyd minimum-time SOCP on a fixed stance schedule (DESIGN.md §2(b)).
+
+Grid ``xi_0 = 0 < ... < xi_N = L`` (m). Variables: ``b_k >= 0`` (m^2/s^2) and
+``c_k`` (m/s) on nodes, ``a_k`` (m/s^2) and the scheduled stance's force
+multipliers ``phi_k`` on intervals. Constraints::
+
+    b_{k+1} - b_k = 2 a_k dxi_k                           (kinematics)
+    eqs. (4), (5) at xi_m,k with u = a_k, b = (b_k + b_{k+1}) / 2
+    phi_k >= 0, per-contact sum(phi_k) <= 1               (1), (2)
+    0 <= b_k <= s_max^2,  b_0 = s_start^2,  b_N = s_end^2
+    0 <= c_k,  c_k^2 <= b_k   (i.e. c_k <= sqrt(b_k))
+
+and the objective ``T = sum_k 2 dxi_k / (c_k + c_{k+1})`` (s), convex and
+decreasing in ``c`` so that ``c_k = sqrt(b_k)`` at the optimum. Two backends
+solve the same model:
+
+``cvxpy``   :mod:`formulations.lipp_boyd` (CVXPY) compiled once to conic form
+            and solved by Clarabel (SOCP; ``inv_pos`` and ``sqrt`` are cones);
+``casadi``  the smooth NLP above (``c_k^2 <= b_k`` as a nonlinear inequality,
+            every other constraint one sparse linear map) solved by IPOPT.
+
+Default tolerances (chosen so that both backends agree to 1e-6 relative in
+duration on every built-in scenario, see tests/test_socp.py): Clarabel
+``tol_gap_abs = tol_gap_rel = tol_feas = 1e-10``; IPOPT ``tol = 1e-10``,
+``constr_viol_tol = 1e-9`` (N), ``acceptable_*`` disabled (an acceptable point
+is reported as ``solver_error``, not success).
+
+The returned :class:`~formulations.plan.Plan` samples the grid nodes with
+``speed = sqrt(b)`` (``b`` clipped to ``[0, s_max^2]``; the clip moves ``b``
+by at most the solver's feasibility tolerance) and the duration recomputed
+from those speeds by the same formula. Solver statuses map to
+:class:`~formulations.plan.PlanStatus`; the solver's own status is kept in
+``plan.extras["solver_status"]``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .discretize import Grid, interval_dynamics, uniform_grid
+from .errors import SolverNotFound
+from .model import Scenario
+from .plan import Failure, Plan, PlanStatus
+from .schedules import Schedule, make_schedule
+
+log = logging.getLogger(__name__)
+
+BACKENDS = ("cvxpy", "casadi")
+
+CLARABEL_DEFAULTS = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10,
+                     "max_iter": 500}
+IPOPT_DEFAULTS = {"tol": 1e-10, "constr_viol_tol": 1e-9, "acceptable_iter": 0,
+                  "max_iter": 3000, "print_level": 0, "sb": "yes"}
+
+# Clarabel's raw statuses -> plan status (cf. cvxpy's clarabel_conif STATUS_MAP).
+_CLARABEL_STATUS = {
+    "Solved": PlanStatus.SUCCESS,
+    "PrimalInfeasible": PlanStatus.INFEASIBLE,
+    "AlmostPrimalInfeasible": PlanStatus.INFEASIBLE,
+    "MaxTime": PlanStatus.TIME_LIMIT,
+}
+# IPOPT return_status -> plan status; anything else (acceptable level, max
+# iterations, restoration failure, ...) is a solver error.
+_IPOPT_STATUS = {
+    "Solve_Succeeded": PlanStatus.SUCCESS,
+    "Infeasible_Problem_Detected": PlanStatus.INFEASIBLE,
+    "Maximum_CpuTime_Exceeded": PlanStatus.TIME_LIMIT,
+    "Maximum_WallTime_Exceeded": PlanStatus.TIME_LIMIT,
+}
+
+
+@dataclass
+class _Solved:
+    """What a backend hands back: node values of ``b`` and bookkeeping."""
+
+    status: PlanStatus
+    solver_status: str
+    b: np.ndarray | None
+    objective: float | None
+    build_time: float
+    solve_time: float
+    extras: dict
+
+
+def make_grid(scenario: Scenario, grid: int | Grid) -> Grid:
+    """``grid`` as a :class:`Grid` (an int is the number of uniform intervals)."""
+    return grid if isinstance(grid, Grid) else uniform_grid(scenario, int(grid))
+
+
+def empty_polygon_interval(scenario: Scenario, schedule: Schedule) -> tuple[int, str] | None:
+    """First interval whose scheduled polygon at the midpoint admits no speed, or None.
+
+    Uses the faces oracle's exact ``b_range`` (eq. (7)); an interval is dead
+    when ``P_S(xi_m)`` is empty or ``b_min,S > s_max^2``.
+    """
+    from .oracle.faces import FacesOracle
+
+    mid = schedule.grid.mid
+    first: tuple[int, str] | None = None
+    for name in schedule.names:
+        idx = schedule.intervals_of(name)
+        lo, hi = FacesOracle(scenario, scenario.stance(name)).b_range(mid[idx])
+        dead = idx[(lo > hi) | (lo > scenario.b_cap)]
+        if dead.size and (first is None or dead[0] < first[0]):
+            first = (int(dead[0]), name)
+    return first
+
+
+def solve_socp(scenario: Scenario, schedule: str | Schedule = "auto", grid: int | Grid = 200,
+               backend: str = "cvxpy", *, automaton_plan: Plan | None = None,
+               chatter: str = "bmax", presolve: bool = True, time_limit: float | None = None,
+               solver_opts: dict | None = None) -> Plan:
+    """Minimum-time speed profile on a fixed stance schedule (module docstring).
+
+    ``schedule``: any source of :func:`~formulations.schedules.make_schedule`;
+    ``grid``: number of intervals or a :class:`Grid`; ``backend``: ``cvxpy``
+    (Clarabel) or ``casadi`` (IPOPT). ``presolve`` reports ``infeasible``
+    without calling the solver when a scheduled polygon is empty at a
+    midpoint (exact check with the faces oracle). ``time_limit`` in seconds;
+    ``solver_opts`` override the defaults above.
+    """
+    if backend not in BACKENDS:
+        raise SolverNotFound(f"SOCP backend {backend!r} unknown; choose from {', '.join(BACKENDS)}")
+    g = make_grid(scenario, grid)
+    sched = make_schedule(scenario, schedule, g, plan=automaton_plan, chatter=chatter)
+    method = "socp"
+    if presolve:
+        dead = empty_polygon_interval(scenario, sched)
+        if dead is not None:
+            k, name = dead
+            return _infeasible(scenario, sched, method, backend, "presolve: empty polygon",
+                               Failure(float(g.mid[k]), f"stance {name!r} admits no speed "
+                                       f"at xi = {g.mid[k]:.6g} m (empty polygon)"), 0.0, 0.0)
+    runner = _solve_cvxpy if backend == "cvxpy" else _solve_casadi
+    out = runner(scenario, sched, time_limit, solver_opts or {})
+    if out.status is PlanStatus.INFEASIBLE:
+        return _infeasible(scenario, sched, method, backend, out.solver_status,
+                           Failure(0.0, "no speed profile satisfies the schedule's "
+                                   f"constraints ({backend}: {out.solver_status})"),
+                           out.build_time, out.solve_time)
+    extras = {"solver_status": out.solver_status, "objective": out.objective,
+              "schedule": sched.source, "schedule_notes": list(sched.notes), **out.extras}
+    if out.status is not PlanStatus.SUCCESS or out.b is None:
+        status = out.status if out.status is not PlanStatus.SUCCESS else PlanStatus.SOLVER_ERROR
+        return Plan(scenario, method, status, xi=g.xi, speed=np.zeros(0),
+                    stance=list(sched.stances), duration=None, build_time=out.build_time,
+                    solve_time=out.solve_time,
+                    grid=g.n_intervals, backend=backend, extras=extras)
+    b = np.clip(out.b, 0.0, scenario.b_cap)
+    b[0], b[-1] = scenario.start_speed**2, scenario.end_speed**2
+    return Plan(scenario, method, PlanStatus.SUCCESS, xi=g.xi, speed=np.sqrt(b),
+                stance=list(sched.stances), build_time=out.build_time, solve_time=out.solve_time,
+                grid=g.n_intervals, backend=backend, extras=extras)
+
+
+def _infeasible(scenario: Scenario, sched: Schedule, method: str, backend: str, status: str,
+                failure: Failure, build_time: float, solve_time: float) -> Plan:
+    return Plan(scenario, method, PlanStatus.INFEASIBLE, xi=sched.grid.xi, speed=np.zeros(0),
+                stance=list(sched.stances), duration=None, failure=failure,
+                build_time=build_time, solve_time=solve_time, grid=sched.grid.n_intervals,
+                backend=backend, extras={"solver_status": status, "schedule": sched.source})
+
+
+# -- CVXPY + Clarabel ---------------------------------------------------------
+def build_cvxpy_problem(scenario: Scenario, schedule: Schedule):
+    """The CVXPY problem and its ``b`` variable (one vectorised block per stance)."""
+    import cvxpy as cp
+
+    from .lipp_boyd import lipp_boyd_core, stance_dynamics_constraints
+
+    g = schedule.grid
+    core = lipp_boyd_core(scenario, g)
+    constraints = list(core.constraints)
+    b_mid = core.b_mid
+    for name in schedule.names:
+        idx = schedule.intervals_of(name)
+        dyn = interval_dynamics(scenario, scenario.stance(name), g.mid[idx])
+        phi = (cp.Variable((len(idx), dyn.n_generators), name=f"phi_{name}")
+               if dyn.n_generators else None)
+        constraints += stance_dynamics_constraints(dyn, phi, core.a[idx], b_mid[idx])
+    return cp.Problem(cp.Minimize(core.time), constraints), core.b
+
+
+def _solve_cvxpy(scenario: Scenario, schedule: Schedule, time_limit: float | None,
+                 opts: dict) -> _Solved:
+    import cvxpy as cp
+
+    t0 = time.perf_counter()
+    problem, b = build_cvxpy_problem(scenario, schedule)
+    data, chain, inverse = problem.get_problem_data(cp.CLARABEL)
+    build = time.perf_counter() - t0
+    settings = {**CLARABEL_DEFAULTS, **opts}
+    if time_limit is not None:
+        settings["time_limit"] = float(time_limit)
+    inverse[-1].solver_options = settings  # read back by the chain's invert()
+    t1 = time.perf_counter()
+    raw = chain.solver.solve_via_data(data, warm_start=False, verbose=False, solver_opts=settings)
+    solve = time.perf_counter() - t1
+    raw_status = str(raw.status)
+    status = _CLARABEL_STATUS.get(raw_status, PlanStatus.SOLVER_ERROR)
+    values = None
+    objective = None
+    if status is PlanStatus.SUCCESS:
+        problem.unpack_results(raw, chain, inverse)
+        values = np.asarray(b.value, float)
+        objective = float(problem.value)
+    return _Solved(status, raw_status, values, objective, build, solve,
+                   {"iterations": int(raw.iterations), "solver": "clarabel"})
+
+
+# -- CasADi + IPOPT -------------------------------------------------------------
+@dataclass
+class LinearLayout:
+    """The model's linear part ``lbg <= A x <= ubg`` with ``x = [b, c, a, phi...]``."""
+
+    A: object          # scipy.sparse.csr_matrix
+    lbg: np.ndarray
+    ubg: np.ndarray
+    lbx: np.ndarray
+    ubx: np.ndarray
+    n_nodes: int
+
+
+def build_linear_layout(scenario: Scenario, schedule: Schedule) -> LinearLayout:
+    """Assemble the kinematics, (1), (2), (4), (5) and bounds as one sparse system.
+
+    The same data as :func:`formulations.lipp_boyd.stance_dynamics_constraints`
+    (from :func:`~formulations.discretize.interval_dynamics`), written as
+    COO triplets so that no per-interval Python loop is needed.
+    """
+    import scipy.sparse as sp
+
+    g = schedule.grid
+    n = g.n_intervals
+    nb, nc = n + 1, n + 1
+    ib, ic, ia = 0, nb, nb + nc
+    col = ia + n
+    rows, cols, vals = [], [], []
+    lb, ub = [], []
+    row = 0
+    # b_{k+1} - b_k - 2 dxi_k a_k = 0
+    k = np.arange(n)
+    rows += [row + k, row + k, row + k]
+    cols += [ib + k + 1, ib + k, ia + k]
+    vals += [np.ones(n), -np.ones(n), -2.0 * g.dxi]
+    lb.append(np.zeros(n))
+    ub.append(np.zeros(n))
+    row += n
+    for name in schedule.names:
+        idx = schedule.intervals_of(name)
+        K = len(idx)
+        dyn = interval_dynamics(scenario, scenario.stance(name), g.mid[idx])
+        ng = dyn.n_generators
+        phi_col = col + np.arange(K)[:, None] * ng + np.arange(ng)[None, :]  # (K, ng)
+        col += K * ng
+        d = dyn.B.shape[0]
+        for r in range(d):  # (5): tangent a + normal (b_k + b_k+1)/2 - B phi = m g
+            rr = row + np.arange(K)
+            rows += [rr, rr, rr]
+            cols += [ia + idx, ib + idx, ib + idx + 1]
+            vals += [dyn.tangent[:, r], 0.5 * dyn.normal[:, r], 0.5 * dyn.normal[:, r]]
+            if ng:
+                rows.append(np.repeat(rr, ng))
+                cols.append(phi_col.ravel())
+                vals.append(np.tile(-dyn.B[r], K))
+            lb.append(np.full(K, dyn.rhs[r]))
+            ub.append(np.full(K, dyn.rhs[r]))
+            row += K
+        if not ng:
+            continue
+        for j in range(dyn.arm.shape[1]):  # (4): arm phi = 0
+            rr = row + np.arange(K)
+            rows.append(np.repeat(rr, ng))
+            cols.append(phi_col.ravel())
+            vals.append(dyn.arm[:, j, :].ravel())
+            lb.append(np.zeros(K))
+            ub.append(np.zeros(K))
+            row += K
+        for i in range(dyn.incidence.shape[0]):  # (2): per-contact sum phi <= 1
+            rr = row + np.arange(K)
+            mask = dyn.incidence[i] > 0
+            m = int(mask.sum())
+            rows.append(np.repeat(rr, m))
+            cols.append(phi_col[:, mask].ravel())
+            vals.append(np.ones(K * m))
+            lb.append(np.full(K, -np.inf))
+            ub.append(np.ones(K))
+            row += K
+    A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(row, col))
+    lbx = np.zeros(col)
+    ubx = np.full(col, np.inf)
+    ubx[ib:ib + nb] = scenario.b_cap
+    lbx[ib], ubx[ib] = scenario.start_speed**2, scenario.start_speed**2
+    lbx[ib + n], ubx[ib + n] = scenario.end_speed**2, scenario.end_speed**2
+    ubx[ic:ic + nc] = scenario.max_speed
+    lbx[ic], ubx[ic] = scenario.start_speed, scenario.start_speed
+    lbx[ic + n], ubx[ic + n] = scenario.end_speed, scenario.end_speed
+    lbx[ia:ia + n], ubx[ia:ia + n] = -np.inf, np.inf
+    return LinearLayout(A, np.concatenate(lb), np.concatenate(ub), lbx, ubx, nb)
+
+
+def _casadi_available() -> None:
+    try:
+        import casadi
+    except ImportError as exc:  # pragma: no cover - casadi is a dependency
+        raise SolverNotFound(f"backend 'casadi' needs casadi: pip install casadi ({exc})") from exc
+    if not casadi.has_nlpsol("ipopt"):  # pragma: no cover - bundled with the wheel
+        raise SolverNotFound("backend 'casadi' needs the IPOPT plugin of casadi")
+
+
+def _initial_guess(scenario: Scenario, schedule: Schedule, lay: LinearLayout) -> np.ndarray:
+    """Half of the scheduled speed limit ``min(s_max^2, b_max,S)`` at each node.
+
+    IPOPT converges from infeasible points; a guess inside the speed limits
+    keeps it away from the singular ``c_k + c_k+1 = 0`` of the objective.
+    """
+    from .oracle.faces import FacesOracle
+
+    g = schedule.grid
+    bmax = np.full(g.n_intervals, scenario.b_cap)
+    for name in schedule.names:
+        idx = schedule.intervals_of(name)
+        _, hi = FacesOracle(scenario, scenario.stance(name)).b_range(g.mid[idx])
+        bmax[idx] = np.minimum(bmax[idx], np.where(np.isfinite(hi), hi, scenario.b_cap))
+    node = np.concatenate([[bmax[0]], np.minimum(bmax[:-1], bmax[1:]), [bmax[-1]]])
+    b = np.clip(0.5 * np.maximum(node, 0.0), lay.lbx[:lay.n_nodes], lay.ubx[:lay.n_nodes])
+    x0 = np.zeros(lay.A.shape[1])
+    n = lay.n_nodes
+    x0[:n] = b
+    x0[n:2 * n] = 0.99 * np.sqrt(b)
+    x0[n], x0[2 * n - 1] = scenario.start_speed, scenario.end_speed
+    x0[2 * n:3 * n - 1] = np.diff(b) / (2.0 * g.dxi)
+    x0[3 * n - 1:] = 1e-3  # interior of phi >= 0
+    return x0
+
+
+def _solve_casadi(scenario: Scenario, schedule: Schedule, time_limit: float | None,
+                  opts: dict) -> _Solved:
+    _casadi_available()
+    import casadi as ca
+
+    t0 = time.perf_counter()
+    lay = build_linear_layout(scenario, schedule)
+    n = lay.n_nodes
+    nx = lay.A.shape[1]
+    x = ca.MX.sym("x", nx)
+    b, c = x[:n], x[n:2 * n]
+    dxi = ca.DM(schedule.grid.dxi)
+    T = ca.sum1(2.0 * dxi / (c[:-1] + c[1:]))
+    csc = lay.A.tocsc()
+    A = ca.DM(ca.Sparsity(csc.shape[0], csc.shape[1], csc.indptr.tolist(), csc.indices.tolist()),
+              csc.data)
+    # c_k^2 <= b_k on interior nodes; c_0, c_N are fixed by bounds (as in lipp_boyd_core:
+    # the constraint at b = 0 would have a zero gradient and break LICQ).
+    gexpr = ca.vertcat(ca.mtimes(A, x), c[1:-1] * c[1:-1] - b[1:-1])
+    lbg = np.concatenate([lay.lbg, np.full(n - 2, -np.inf)])
+    ubg = np.concatenate([lay.ubg, np.zeros(n - 2)])
+    ipopt = {**IPOPT_DEFAULTS, **opts}
+    if time_limit is not None:
+        ipopt["max_wall_time"] = float(time_limit)
+    solver = ca.nlpsol("socp", "ipopt", {"x": x, "f": T, "g": gexpr},
+                       {"ipopt": ipopt, "print_time": False})
+    x0 = _initial_guess(scenario, schedule, lay)
+    build = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    sol = solver(x0=x0, lbx=lay.lbx, ubx=lay.ubx, lbg=lbg, ubg=ubg)
+    solve = time.perf_counter() - t1
+    stats = solver.stats()
+    raw = str(stats.get("return_status", "unknown"))
+    status = _IPOPT_STATUS.get(raw, PlanStatus.SOLVER_ERROR)
+    xs = np.asarray(sol["x"]).ravel()
+    values = xs[:n] if status is PlanStatus.SUCCESS else None
+    objective = float(sol["f"]) if status is PlanStatus.SUCCESS else None
+    return _Solved(status, raw, values, objective, build, solve,
+                   {"iterations": int(stats.get("iter_count", -1)), "solver": "ipopt"})
