@@ -73,13 +73,17 @@ def stance_dynamics_constraints(
     a: cp.Expression,
     b_mid: cp.Expression,
     force_scale: cp.Expression | np.ndarray | float = 1.0,
+    rhs_scale: cp.Expression | np.ndarray | float = 1.0,
 ) -> list:
     """Eqs. (1), (2), (4), (5) of one stance on ``K`` intervals, vectorised.
 
     ``phi`` has shape ``(K, n_generators)``; ``a`` and ``b_mid`` have length
     ``K``. ``force_scale`` (length ``K`` or scalar) replaces the 1 of (2):
     the mixed-integer model passes its selection binaries there so that an
-    unselected stance carries no force.
+    unselected stance carries no force. ``rhs_scale`` multiplies ``m g`` in
+    (5): the disaggregated (Balas) hull of the mixed-integer model passes the
+    binaries there too, giving the homogenised ``m x' a_S + m x'' b_S - B phi_S
+    = m g z_S`` per stance.
     """
     out = []
     d = dyn.B.shape[0]
@@ -87,7 +91,7 @@ def stance_dynamics_constraints(
         rows = cp.multiply(dyn.tangent[:, r], a) + cp.multiply(dyn.normal[:, r], b_mid)
         if dyn.n_generators:
             rows = rows - phi @ dyn.B[r]
-        out.append(rows == dyn.rhs[r])
+        out.append(rows == dyn.rhs[r] * rhs_scale)
     if dyn.n_generators:
         for k in range(dyn.arm.shape[1]):
             out.append(cp.sum(cp.multiply(dyn.arm[:, k, :], phi), axis=1) == 0)
