@@ -1,0 +1,688 @@
+"""``mctopp figures``: regenerate the paper's figures (Thomas & Sentis, Figs. 3-10).
+
+Written to ``--out`` (default ``results/figures``):
+
+* ``algorithm_1_af.png`` .. ``algorithm_4_end.png`` -- the automaton's phases
+  in the phase plane on ``complex`` (Figs. 3-6), see :func:`illustration_runs`;
+* ``phase_<scenario>.png`` -- the final plan over the MVC and each stance's
+  speed limit (Figs. 9, 10);
+* ``frames_gap_hop.png`` and ``gap_hop.gif`` -- the robot crossing the gap
+  (Fig. 8; ``gap_hop.mp4`` too when ffmpeg is on the PATH);
+* ``speed_profiles.png``, ``gap_vs_grid.png``, ``work_precision.png`` --
+  every method against the automaton;
+* ``scene3d_<scenario>.png`` -- a 3-D scenario rendered in 3-D.
+
+Figures are built on ``matplotlib.figure.Figure`` with an Agg canvas (no
+pyplot state, headless); nothing happens at import time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import logging
+import math
+import shutil
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+
+from comparisons import plotting
+from formulations.model import Scenario
+from formulations.plan import Plan
+
+log = logging.getLogger(__name__)
+
+DPI = 120
+# Relative slack when testing whether the MVC is followable from one grid
+# point to the next: the MVC comes from LP/face vertices with ~1e-9 relative
+# error, and the finite-difference slope amplifies it by 1/dxi.
+_FOLLOW_TOL = 1e-6
+# Fraction of b_max at which a point "on" the MVC is queried: exactly at the
+# vertex the faces backend may report the slice as empty by rounding.
+_ON_MVC = 1.0 - 1e-9
+
+
+def _new_figure(width: float, height: float, dpi: int = DPI, **kw: Any) -> Any:
+    """A pyplot-free figure with an Agg canvas and constrained layout."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=dpi, layout="constrained", **kw)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Any, path: FilePath) -> FilePath:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=fig.dpi)
+    log.info("wrote %s", path)
+    return path
+
+
+# -- phase plane (Figs. 9, 10) -------------------------------------------------
+def speed_limits(scenario: Scenario, oracle: Any,
+                 n: int = 800) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``xi``, ``MVC(xi)`` and per-stance ``b_max,S(xi)`` on ``n`` points (eq. (7))."""
+    xi = np.linspace(0.0, scenario.length, n)
+    _, b_max = oracle.stance_b_ranges(xi)
+    return xi, oracle.mvc(xi), b_max
+
+
+def figure_phase_plane(plan: Plan, oracle: Any = None, *, dpi: int = DPI,
+                       title: str | None = None) -> Any:
+    """The plan in the phase plane over the MVC and every stance's ``sqrt(b_max,S)``."""
+    if oracle is None:
+        from formulations.oracle import Oracle
+
+        oracle = Oracle(plan.scenario)
+    fig = _new_figure(9.0, 4.2, dpi)
+    ax = fig.add_subplot()
+    colors = plotting.stance_colors(plan.scenario)
+    xi, mvc, b_max = speed_limits(plan.scenario, oracle)
+    plotting.plot_speed_limits(ax, plan.scenario, xi, mvc, b_max, colors)
+    plotting.plot_plan_phase(ax, plan, colors)
+    duration = f"T = {plan.duration:.4f} s" if plan.duration is not None else plan.status.value
+    ax.set_title(title or f"{plan.scenario.name}: {plan.method} plan, {duration}", fontsize=9)
+    return fig
+
+
+# -- algorithm illustrations (Figs. 3-6) ---------------------------------------
+@dataclass
+class Run:
+    """One phase of the automaton in the phase plane: state, samples, stance per sample."""
+
+    state: str
+    xi: np.ndarray
+    speed: np.ndarray
+    stance: list[str]
+    kept: bool = True            # False: later cut away by a DB splice
+    note: str = ""
+
+
+@dataclass
+class Illustration:
+    """The runs of :func:`illustration_runs` in the order the automaton produces them."""
+
+    scenario: Scenario
+    runs: list[Run] = field(default_factory=list)
+    final_xi: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    final_speed: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    source: str = "oracle reconstruction"
+
+
+def _stance_names(scenario: Scenario, idx: np.ndarray) -> list[str]:
+    return [scenario.stances[int(i)].name if i >= 0 else "" for i in np.atleast_1d(idx)]
+
+
+def illustration_runs(scenario: Scenario, oracle: Any, n: int = 1500) -> Illustration:
+    """Reconstruct the automaton's phases from the oracle (paper Figs. 3-7), for illustration.
+
+    A compact re-enactment of the max-speed algorithm on a dense grid of
+    ``n`` points, independent of ``automaton/``: AF integrates
+    ``db/dxi = 2 u_max(xi, b)`` forward (eq. (6), scipy ``solve_ivp`` with an
+    MVC-crossing event); FF walks along the MVC while its slope lies in
+    ``[2 u_min, 2 u_max]`` at ``b = MVC``; on forced deceleration it returns
+    to AF, on forced acceleration SA scans ahead to the critical point (the
+    first followable point again); DB integrates ``db/dxi = 2 u_min`` backward
+    from it until it meets the forward trajectory, which is then spliced. The
+    end point is the last critical point. Stances are the arg-max/arg-min of
+    eq. (6) (no chatter detection: this is a picture of the phases, the
+    automaton remains the reference).
+    """
+    from scipy.integrate import solve_ivp
+
+    L = scenario.length
+    grid = np.linspace(0.0, L, n)
+    mvc = np.minimum(oracle.mvc(grid), scenario.b_cap)
+    dx = grid[1] - grid[0]
+
+    def mvc_at(x: float) -> float:
+        return float(np.interp(x, grid, mvc))
+
+    def rate(kind: str) -> Callable[[float, np.ndarray], np.ndarray]:
+        pick = oracle.u_max if kind == "max" else oracle.u_min
+
+        def f(x: float, y: np.ndarray) -> np.ndarray:
+            b = float(np.clip(y[0], 1e-12, mvc_at(x) * _ON_MVC))
+            u, _ = pick(x, b)
+            u = float(u[0])
+            # Outside every polygon: push hard towards failure / the curve.
+            return np.array([2.0 * u if math.isfinite(u) else (-50.0 if kind == "max" else 50.0)])
+        return f
+
+    def integrate(kind: str, x0: float, b0: float, x1: float,
+                  stop: Callable[[float], float] | None) -> tuple[np.ndarray, np.ndarray]:
+        events = []
+        if stop is not None:
+            def ev(x: float, y: np.ndarray) -> float:
+                return y[0] - stop(x)
+            ev.terminal = True
+            events.append(ev)
+
+        def zero(x: float, y: np.ndarray) -> float:
+            return y[0]
+        zero.terminal = True
+        zero.direction = -1  # only a fall to zero speed, not a start at rest
+        events.append(zero)
+        if abs(x1 - x0) < 1e-12:
+            return np.array([x0]), np.array([b0])
+        sol = solve_ivp(rate(kind), (x0, x1), [b0], method="RK23", max_step=dx,
+                        events=events, rtol=1e-7, atol=1e-9)
+        xs, bs = sol.t, np.clip(sol.y[0], 0.0, None)
+        return xs, bs
+
+    def stances_along(kind: str, xs: np.ndarray, bs: np.ndarray) -> list[str]:
+        pick = oracle.u_max if kind == "max" else oracle.u_min
+        b = np.minimum(np.maximum(bs, 1e-12), np.interp(xs, grid, mvc) * _ON_MVC)
+        return _stance_names(scenario, pick(xs, b)[1])
+
+    def followable(k: int) -> str:
+        """'ok', 'dec' (forced deceleration) or 'acc' (forced acceleration) from grid k to k+1."""
+        b = mvc[k] * _ON_MVC
+        lo, _ = oracle.u_min(grid[k], b)
+        hi, _ = oracle.u_max(grid[k], b)
+        slope = (mvc[k + 1] - mvc[k]) / (2.0 * dx)
+        tol = _FOLLOW_TOL * max(1.0, abs(slope)) + _FOLLOW_TOL * mvc[k] / dx
+        if slope > float(hi[0]) + tol:
+            return "dec"
+        if slope < float(lo[0]) - tol:
+            return "acc"
+        return "ok"
+
+    ill = Illustration(scenario)
+    fwd_x, fwd_b = [np.array([0.0])], [np.array([scenario.start_speed**2])]
+
+    def forward_curve() -> tuple[np.ndarray, np.ndarray]:
+        return np.concatenate(fwd_x), np.concatenate(fwd_b)
+
+    state, x, b = "AF", 0.0, scenario.start_speed**2
+    guard = 0
+    while guard < 200:
+        guard += 1
+        if state == "AF":
+            xs, bs = integrate("max", x, b, L, lambda s: mvc_at(s) * (1.0 + 1e-7))
+            ill.runs.append(Run("AF", xs, np.sqrt(bs), stances_along("max", xs, bs)))
+            fwd_x.append(xs[1:])
+            fwd_b.append(bs[1:])
+            x, b = float(xs[-1]), float(bs[-1])
+            if b <= 0.0 and x < L - 1e-9:
+                ill.runs[-1].note = "zero speed: failure"
+                break
+            state = "END" if x >= L - 1e-9 else "FF"
+            continue
+        if state == "FF":
+            k = int(min(np.searchsorted(grid, x), n - 2))
+            ks = [k]
+            verdict = "ok"
+            while ks[-1] < n - 1:
+                verdict = followable(ks[-1])
+                if verdict != "ok":
+                    break
+                ks.append(ks[-1] + 1)
+            ks = np.array(ks)
+            xs, bs = grid[ks], mvc[ks]
+            if len(ks) > 1:
+                labels = _follow_labels(oracle, scenario, xs, bs)
+                ill.runs.append(Run("FF", xs, np.sqrt(bs), labels))
+                fwd_x.append(xs)
+                fwd_b.append(bs)
+            x, b = float(xs[-1]), float(bs[-1])
+            if ks[-1] >= n - 1:
+                state = "END"
+            elif verdict == "dec":
+                state, x = "AF", float(grid[ks[-1]])
+                # Leave the curve: one explicit step below it so AF starts under the MVC.
+                b = float(mvc[ks[-1]])
+                xs2, bs2 = integrate("max", x, b * (1 - 1e-6), min(x + dx, L), None)
+                fwd_x.append(xs2[1:])
+                fwd_b.append(bs2[1:])
+                x, b = float(xs2[-1]), float(bs2[-1])
+            else:
+                state = "SA"
+            continue
+        if state == "SA":
+            k = int(min(np.searchsorted(grid, x), n - 2))
+            k0 = k
+            while k < n - 1 and followable(k) == "acc":
+                k += 1
+            # Critical point: the first followable grid point after the forced stretch
+            # (after a downward jump of the MVC, the bottom of the jump).
+            if k >= n - 1:
+                ill.runs.append(Run("SA", grid[k0:], np.sqrt(mvc[k0:]), [""] * (n - k0),
+                                    note="end of path reached"))
+                state = "END"
+                continue
+            xc = _critical_point(oracle, grid, mvc, k)
+            bc = mvc_at(xc)
+            sa_x = np.append(grid[k0:k + 1], xc)
+            ill.runs.append(Run("SA", sa_x, np.sqrt(np.interp(sa_x, grid, mvc)),
+                                [""] * len(sa_x), note="critical point"))
+            fx, fb = forward_curve()
+            xs, bs = integrate("min", xc, bc * _ON_MVC, 0.0,
+                               lambda s, fx=fx, fb=fb: np.interp(s, fx, fb, right=np.inf))
+            # Rounding at the critical point can lift the first steps a hair over
+            # the MVC; a DB run is only admissible on or below it.
+            bs = np.minimum(bs, np.interp(xs, grid, mvc))
+            ill.runs.append(Run("DB", xs, np.sqrt(bs), stances_along("min", xs, bs)))
+            _splice(ill, fwd_x, fwd_b, xs, bs)
+            x, b, state = xc, bc, "FF"
+            continue
+        if state == "END":
+            fx, fb = forward_curve()
+            b_end = scenario.end_speed**2
+            xs, bs = integrate("min", L, b_end, 0.0,
+                               lambda s, fx=fx, fb=fb: np.interp(s, fx, fb, right=np.inf))
+            ill.runs.append(Run("DB", xs, np.sqrt(bs), stances_along("min", xs, bs),
+                                note="final DB from the end point"))
+            _splice(ill, fwd_x, fwd_b, xs, bs)
+            break
+    fx, fb = forward_curve()
+    order = np.argsort(fx, kind="stable")
+    ill.final_xi, ill.final_speed = fx[order], np.sqrt(np.maximum(fb[order], 0.0))
+    return ill
+
+
+def _critical_point(oracle: Any, grid: np.ndarray, mvc: np.ndarray, k: int) -> float:
+    """Root of ``2 u_min(xi, MVC) - dMVC/dxi`` on ``[grid[k], grid[k+1]]`` (critical point).
+
+    The MVC slope is the chord's on that cell; if ``u_min`` does not cross it
+    inside the cell (a downward jump of the MVC), the cell's right end is the
+    critical point.
+    """
+    from scipy.optimize import brentq
+
+    x0, x1 = float(grid[k]), float(grid[k + 1])
+    slope = (mvc[k + 1] - mvc[k]) / (x1 - x0)
+
+    def g(x: float) -> float:
+        b = float(np.interp(x, grid, mvc)) * _ON_MVC
+        u = float(oracle.u_min(x, b)[0][0])
+        return 2.0 * u - slope if math.isfinite(u) else -1.0
+
+    g0, g1 = g(x0), g(x1)
+    if g0 > 0.0 >= g1:
+        return float(brentq(g, x0, x1, xtol=1e-12))
+    return x1
+
+
+def _follow_labels(oracle: Any, scenario: Scenario, xs: np.ndarray, bs: np.ndarray) -> list[str]:
+    """Stance following the MVC at each sample, ``"A|D"`` when only chatter can.
+
+    A stance follows where its ``[u_min,S, u_max,S]`` at ``b = MVC`` contains
+    half the curve's slope ``dMVC/dxi / 2``; otherwise the best accelerating
+    stance ``A`` and best decelerating ``D`` chatter (paper Sec. IV, FF).
+    """
+    if len(xs) < 2:
+        return [""] * len(xs)
+    half_slope = 0.5 * np.gradient(bs, xs)
+    lo, hi = oracle.stance_u_ranges(xs, bs * _ON_MVC)
+    tol = 1e-6 * np.maximum(1.0, np.abs(half_slope))
+    names = [s.name for s in scenario.stances]
+    out = []
+    for k in range(len(xs)):
+        fits = np.nonzero((lo[:, k] <= half_slope[k] + tol[k])
+                          & (hi[:, k] >= half_slope[k] - tol[k]))[0]
+        if len(fits):
+            # Keep the previous stance when it still fits (fewer switches drawn).
+            prev = out[-1] if out and out[-1] in [names[f] for f in fits] else names[fits[0]]
+            out.append(prev)
+        elif np.isfinite(hi[:, k]).any():
+            out.append(f"{names[int(np.argmax(hi[:, k]))]}|{names[int(np.argmin(lo[:, k]))]}")
+        else:
+            out.append("")
+    return out
+
+
+def _splice(ill: Illustration, fwd_x: list, fwd_b: list, xs: np.ndarray, bs: np.ndarray) -> None:
+    """Replace the forward trajectory right of the DB intersection by the reversed DB run."""
+    x_int = float(xs[-1])
+    fx, fb = np.concatenate(fwd_x), np.concatenate(fwd_b)
+    keep = fx < x_int
+    fwd_x[:] = [fx[keep], xs[::-1]]
+    fwd_b[:] = [fb[keep], bs[::-1]]
+    for run in ill.runs[:-1]:
+        if run.state in ("AF", "FF") and run.xi[-1] > x_int:
+            run.kept = False
+
+
+def _draw_step(ax: Any, ill: Illustration, upto: int, colors: dict, grid: tuple,
+               step: str) -> Any:
+    """Runs ``0..upto`` of the illustration with the excluded regions of ``step``."""
+    xi, mvc, b_max = grid
+    sc = ill.scenario
+    top = sc.max_speed * 1.2
+    plotting.plot_speed_limits(ax, sc, xi, mvc, b_max, colors)
+    mvc_speed = np.sqrt(np.clip(mvc, 0.0, None))
+    runs = ill.runs[: upto + 1]
+    # Excluded regions (paper Figs. 3-6): above the first AF (unreachable),
+    # above the MVC (too fast), above each DB run (forced over the MVC / cannot stop).
+    first_af = next((r for r in runs if r.state == "AF"), None)
+    if first_af is not None:
+        plotting.shade_excluded(ax, first_af.xi, first_af.speed, top, "unreachable",
+                                "unreachable: faster than from the start")
+    if step != "af":
+        plotting.shade_excluded(ax, xi, np.where(np.isfinite(mvc_speed), mvc_speed, 0.0), top,
+                                "max_speed", "above max speed")
+    for r in runs:
+        if r.state == "DB":
+            order = np.argsort(r.xi)
+            reason = "end" if "end" in r.note else "forced"
+            plotting.shade_excluded(
+                ax, r.xi[order], r.speed[order], top, reason,
+                "too fast to stop at the end" if reason == "end" else
+                "too fast to avoid exceeding max speed")
+    for r in runs:
+        ls = "-" if r.kept or step in ("af", "ff") else (0, (1, 1.5))
+        lw = 1.8 if r.kept or step in ("af", "ff") else 0.9
+        if r.state == "SA":
+            ax.plot(r.xi, r.speed, color="0.1", lw=2.4, ls=(0, (4, 2)), label="SA search ahead")
+            ax.plot(r.xi[-1], r.speed[-1], ls="none", marker="*", ms=12, mfc="gold", mec="black",
+                    zorder=7, label="critical point" if "critical" in r.note else "end of path")
+            continue
+        plotting.plot_trajectory(ax, r.xi, r.speed, r.stance, colors, state=r.state, ls=ls, lw=lw,
+                                 label=f"{r.state}")
+    if step == "end" and len(ill.final_xi):
+        ax.plot(ill.final_xi, ill.final_speed, color="black", lw=0.9, label="optimal trajectory")
+    handles, labels = ax.get_legend_handles_labels()
+    uniq = dict(zip(labels, handles, strict=True))
+    for s in sc.stances:
+        from matplotlib.lines import Line2D
+
+        uniq[f"stance {s.name}"] = Line2D([], [], color=colors[s.name], lw=2.5)
+    ax.legend(uniq.values(), uniq.keys(), fontsize=6, loc="upper left",
+              bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    ax.set_ylim(0.0, top)
+    return ax
+
+
+ILLUSTRATION_STEPS = (
+    ("af", "algorithm_1_af", "Fig. 3: AF from the start until the max-speed curve"),
+    ("ff", "algorithm_2_ff", "Fig. 4: FF follows the MVC until forced off it"),
+    ("sa", "algorithm_3_sa_db", "Fig. 5: SA to a critical point, DB back to the trajectory"),
+    ("end", "algorithm_4_end", "Fig. 6: final DB from the end; lower boundary = optimum"),
+)
+
+
+def figures_algorithm(ill: Illustration, oracle: Any, *, dpi: int = DPI) -> dict[str, Any]:
+    """The four algorithm figures (paper Figs. 3-6) from an :class:`Illustration`."""
+    sc = ill.scenario
+    colors = plotting.stance_colors(sc)
+    grid = speed_limits(sc, oracle)
+    states = [r.state for r in ill.runs]
+    # Last run index shown in each step.
+    first_ff = next((i for i, s in enumerate(states) if s == "FF"), 0)
+    first_db = next((i for i, s in enumerate(states) if s == "DB"), len(states) - 1)
+    cut = {"af": next((i for i, s in enumerate(states) if s == "AF"), 0),
+           "ff": max(first_ff, 0) if first_ff < first_db else first_db,
+           "sa": first_db if first_db < len(states) - 1 else len(states) - 1,
+           "end": len(states) - 1}
+    out = {}
+    for step, name, title in ILLUSTRATION_STEPS:
+        fig = _new_figure(9.0, 4.2, dpi)
+        ax = fig.add_subplot()
+        _draw_step(ax, ill, cut[step], colors, grid, step)
+        ax.set_title(f"{sc.name} — {title}", fontsize=9)
+        out[name] = fig
+    return out
+
+
+# -- robot frames and animation (Fig. 8) ---------------------------------------
+def _frame_data(plan: Plan, times: np.ndarray) -> tuple[dict, list[str], np.ndarray]:
+    """Resampled states, stance label and CoM acceleration ``x' u + x'' b`` at ``times``."""
+    states = plan.resample(np.asarray(times, float))
+    _, _, k = plan.state_at_time(times)
+    labels = [plan.stance[int(i)] if int(i) < len(plan.stance) else "" for i in k]
+    _, d1, d2 = plan.scenario.path.evaluate(states["xi"])
+    u = plan.accelerations()[k]
+    speed = np.linalg.norm(states["x_dot"], axis=-1)
+    accel = d1 * u[:, None] + d2 * (speed**2)[:, None]
+    return states, labels, accel
+
+
+def _force_scale(plan: Plan, bounds: tuple[np.ndarray, np.ndarray]) -> float:
+    """m/N so that the largest contact force limit spans a third of the scene height."""
+    f = max(c.max_force for c in plan.scenario.contacts) if plan.scenario.contacts else 1.0
+    return float(bounds[1][1] - bounds[0][1]) / 3.0 / f
+
+
+def figure_frames(plan: Plan, times: Sequence[float], *, dpi: int = DPI, cols: int = 2) -> Any:
+    """Frames of the robot crossing the scene at ``times`` (paper Fig. 8)."""
+    times = np.asarray(times, float)
+    states, labels, accel = _frame_data(plan, times)
+    lo, hi = plotting.scene_bounds(plan.scenario)
+    hi = hi + np.array([0.0, 0.25])  # room for the scale legend
+    rows = int(math.ceil(len(times) / cols))
+    aspect = float((hi[1] - lo[1]) / (hi[0] - lo[0]))
+    fig = _new_figure(4.2 * cols, 4.2 * aspect * rows + 0.5, dpi)
+    scale = _force_scale(plan, (lo, hi))
+    colors = plotting.stance_colors(plan.scenario)
+    for i in range(len(times)):
+        ax = fig.add_subplot(rows, cols, i + 1)
+        plotting.plot_robot_frame(ax, plan.scenario, states, i, labels[i], colors,
+                                  force_scale=scale, accel=accel[i], bounds=(lo, hi),
+                                  scale_legend=(i == 0))
+    fig.suptitle(f"{plan.scenario.name}: {plan.method} plan, T = {plan.duration:.3f} s; "
+                 "terrain drawn only as patches at the contacts", fontsize=9)
+    return fig
+
+
+def write_animation(plan: Plan, times: Sequence[float], path: FilePath, *, dpi: int = 80,
+                    fps: float = 20.0) -> list[FilePath]:
+    """GIF of the motion, one frame per entry of ``times`` (PillowWriter); MP4 too with ffmpeg."""
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+
+    times = np.asarray(times, float)
+    states, labels, accel = _frame_data(plan, times)
+    lo, hi = plotting.scene_bounds(plan.scenario)
+    hi = hi + np.array([0.0, 0.25])
+    aspect = float((hi[1] - lo[1]) / (hi[0] - lo[0]))
+    fig = _new_figure(6.0, 6.0 * aspect + 0.3, dpi)
+    ax = fig.add_subplot()
+    scale = _force_scale(plan, (lo, hi))
+    colors = plotting.stance_colors(plan.scenario)
+
+    def draw(i: int) -> list:
+        ax.clear()
+        plotting.plot_robot_frame(ax, plan.scenario, states, i, labels[i], colors,
+                                  force_scale=scale, accel=accel[i], bounds=(lo, hi))
+        return []
+
+    anim = FuncAnimation(fig, draw, frames=len(times), blit=False, repeat=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    written = [path]
+    anim.save(path, writer=PillowWriter(fps=fps), dpi=dpi)
+    if shutil.which("ffmpeg"):
+        mp4 = path.with_suffix(".mp4")
+        anim.save(mp4, writer=FFMpegWriter(fps=fps), dpi=dpi)
+        written.append(mp4)
+    return written
+
+
+# -- comparison figures --------------------------------------------------------
+COMPARED = ("socp", "toppra", "mi")
+
+
+def figure_speed_profiles(plans: dict[str, tuple[Plan, list[Plan]]], *, dpi: int = DPI) -> Any:
+    """One panel per scenario: every method's profile under the automaton's."""
+    cols = min(2, len(plans)) or 1
+    rows = int(math.ceil(len(plans) / cols)) or 1
+    fig = _new_figure(5.0 * cols, 3.4 * rows, dpi)
+    for i, (_, (ref, others)) in enumerate(sorted(plans.items())):
+        ax = fig.add_subplot(rows, cols, i + 1)
+        labels = [f"{p.method} N={p.grid}" if p.grid else p.method for p in others]
+        plotting.plot_speed_profiles(ax, ref, others, labels)
+    return fig
+
+
+def figure_rows(draw: Callable[[Any, list], Any], rows: list[dict], title: str, *,
+                dpi: int = DPI) -> Any:
+    """One panel per scenario of a comparison-row plot (gap vs grid, work-precision)."""
+    names = sorted({r["scenario"] for r in rows}) or ["(no rows)"]
+    cols = min(2, len(names))
+    nrows = int(math.ceil(len(names) / cols))
+    fig = _new_figure(5.0 * cols, 3.6 * nrows, dpi)
+    for i, name in enumerate(names):
+        ax = fig.add_subplot(nrows, cols, i + 1)
+        draw(ax, [r for r in rows if r["scenario"] == name])
+        ax.set_title(f"{name}: {title}", fontsize=9)
+    return fig
+
+
+def comparison_rows(scenarios: Sequence[Scenario], grids: Sequence[int],
+                    methods: Sequence[str] = COMPARED, *, mi_time_limit: float = 20.0,
+                    mi_max_grid: int = 80) -> tuple[list[dict], dict]:
+    """Run the methods on ``grids`` via :func:`run_method`; rows with the gap to the automaton.
+
+    ``gap = T / T_automaton - 1`` (relative, the automaton is the continuous
+    optimum); the finest successful plan per method is kept for the
+    speed-profile figure. MI is run only up to ``mi_max_grid`` intervals, with
+    a time limit.
+    """
+    from comparisons.methods import run_method
+
+    rows: list[dict] = []
+    profiles: dict[str, tuple[Plan, list[Plan]]] = {}
+    for sc in scenarios:
+        ref = run_method(sc, "automaton")
+        if not ref.ok or not ref.duration:
+            log.warning("automaton failed on %s: %s", sc.name, ref.status.value)
+            continue
+        best: list[Plan] = []
+        for method in methods:
+            last = None
+            for grid in grids:
+                if method == "mi" and grid > mi_max_grid:
+                    continue
+                opts: dict[str, Any] = {"grid": grid}
+                if method == "mi":
+                    opts["time_limit"] = mi_time_limit
+                try:
+                    plan = run_method(sc, method, **opts)
+                except Exception as exc:  # a failing run is a row, never an aborted figure
+                    log.warning("%s on %s (N=%d) raised %s", method, sc.name, grid, exc)
+                    rows.append({"scenario": sc.name, "method": method, "grid": grid,
+                                 "status": "error", "gap": math.nan, "solve_time": math.nan})
+                    continue
+                gap = plan.duration / ref.duration - 1.0 if plan.ok and plan.duration else math.nan
+                rows.append({"scenario": sc.name, "method": method, "grid": grid,
+                             "status": plan.status.value, "gap": gap,
+                             "solve_time": plan.solve_time})
+                if plan.ok:
+                    last = plan
+            if last is not None:
+                best.append(last)
+        profiles[sc.name] = (ref, best)
+    return rows, profiles
+
+
+def read_comparison_csv(path: FilePath) -> list[dict]:
+    """Rows of the harness's ``comparison.csv`` as ``scenario, method, grid, gap, solve_time``."""
+    out = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            gap_key = next((k for k in ("gap", "gap_to_automaton", "rel_gap") if k in r), None)
+            time_key = next((k for k in ("solve_time", "solve_time_s") if k in r), None)
+            try:
+                grid = float(r.get("grid") or "nan")
+                gap = float(r[gap_key]) if gap_key and r[gap_key] not in ("", None) else math.nan
+                t = float(r[time_key]) if time_key and r[time_key] not in ("", None) else math.nan
+            except ValueError:
+                continue
+            out.append({"scenario": r.get("scenario", ""), "method": r.get("method", ""),
+                        "grid": grid, "gap": gap, "solve_time": t,
+                        "status": r.get("status", "")})
+    return out
+
+
+# -- 3-D -------------------------------------------------------------------------
+def figure_3d(plan: Plan, times: Sequence[float] | None = None, *, dpi: int = DPI) -> Any:
+    """A 3-D scenario with its plan: path coloured by stance, CoM at a few times."""
+    fig = _new_figure(6.0, 5.5, dpi)
+    ax = fig.add_subplot(projection="3d")
+    states, idx = None, ()
+    if plan.ok and plan.duration:
+        t = np.asarray(times if times is not None else np.linspace(0.0, plan.duration, 4), float)
+        states = plan.resample(t)
+        idx = range(len(t))
+    f = max(c.max_force for c in plan.scenario.contacts) if plan.scenario.contacts else 1.0
+    plotting.plot_scenario_3d(ax, plan.scenario, plan, states, idx, force_scale=0.3 / f)
+    if plan.duration is not None:
+        ax.set_title(f"{plan.scenario.name} (3-D): {plan.method}, T = {plan.duration:.3f} s",
+                     fontsize=9)
+    return fig
+
+
+# -- the command ------------------------------------------------------------------
+def _frame_times(plan: Plan, count: int) -> np.ndarray:
+    return np.linspace(0.0, float(plan.duration or 0.0), count)
+
+
+def main(args: argparse.Namespace) -> int:
+    """``mctopp figures [--scenario S] [--out DIR]``: write every figure (Agg, headless).
+
+    With ``--scenario`` only that scenario's phase-plane (and 3-D, if it is
+    3-D) figure is written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from comparisons.methods import run_method
+    from formulations import builtin_names, load_scenario
+    from formulations.oracle import Oracle
+
+    out = FilePath(getattr(args, "out", None) or "results/figures")
+    out.mkdir(parents=True, exist_ok=True)
+    names = [args.scenario] if getattr(args, "scenario", None) else builtin_names()
+    scenarios = [load_scenario(n) for n in names]
+    written: list[FilePath] = []
+    plans: dict[str, Plan] = {}
+    for sc in scenarios:
+        oracle = Oracle(sc)
+        plan = run_method(sc, "automaton")
+        plans[sc.name] = plan
+        if sc.dim == 2 and plan.ok:
+            written.append(_save(figure_phase_plane(plan, oracle), out / f"phase_{sc.name}.png"))
+        if sc.dim == 3:
+            written.append(_save(figure_3d(plan), out / f"scene3d_{sc.name}.png"))
+    if getattr(args, "scenario", None) is None:
+        written += _paper_figures(out, plans, scenarios)
+    for p in written:
+        print(p)
+    return 0
+
+
+def _paper_figures(out: FilePath, plans: dict[str, Plan],
+                   scenarios: list[Scenario]) -> list[FilePath]:
+    from formulations.oracle import Oracle
+
+    written: list[FilePath] = []
+    by_name = {sc.name: sc for sc in scenarios}
+    illus = "complex" if "complex" in by_name else next(
+        (n for n, sc in by_name.items() if sc.dim == 2 and len(sc.stances) > 1), None)
+    if illus is not None:
+        oracle = Oracle(by_name[illus])
+        ill = illustration_runs(by_name[illus], oracle)
+        for name, fig in figures_algorithm(ill, oracle).items():
+            written.append(_save(fig, out / f"{name}.png"))
+    hop = plans.get("gap_hop")
+    if hop is not None and hop.ok:
+        frame_t = np.array([0.2, 0.4, 0.6, 0.8]) * float(hop.duration)
+        written.append(_save(figure_frames(hop, frame_t), out / "frames_gap_hop.png"))
+        written += write_animation(hop, _frame_times(hop, 50), out / "gap_hop.gif")
+    csv_path = out.parent / "comparison.csv"
+    two_d = [sc for sc in scenarios if sc.dim == 2]
+    rows, profiles = comparison_rows(two_d, grids=(25, 50, 100, 200))
+    if csv_path.exists():
+        harness_rows = read_comparison_csv(csv_path)
+        if any(math.isfinite(r["gap"]) for r in harness_rows):
+            rows = harness_rows
+    written.append(_save(figure_speed_profiles(profiles), out / "speed_profiles.png"))
+    written.append(_save(figure_rows(plotting.plot_gap_vs_grid, rows, "gap vs grid"),
+                         out / "gap_vs_grid.png"))
+    written.append(_save(figure_rows(plotting.plot_work_precision, rows, "work-precision"),
+                         out / "work_precision.png"))
+    return written

@@ -1,0 +1,167 @@
+"""Figures render headless, with the expected pixel size and the plan's own data.
+
+Plans here are built from known answers (the double integrator's bang-bang
+profile) so the figure code is tested independently of the planners.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from comparisons import figures, plotting
+from formulations import load_scenario, parse_scenario
+from formulations.oracle import Oracle
+from formulations.plan import Event, Plan, PlanStatus
+
+DPI = 40  # low resolution keeps the tests fast; sizes are figsize * dpi
+
+
+def _bang_bang(scenario_name: str = "double_integrator", n: int = 41) -> Plan:
+    """Double integrator, u = +-a with a = 2 m/s^2: b = 2 a xi, then 2 a (L - xi)."""
+    sc = load_scenario(scenario_name)
+    a = 2.0
+    xi = np.linspace(0.0, sc.length, n)
+    speed = np.sqrt(2.0 * a * np.minimum(xi, sc.length - xi))
+    events = [Event(0.0, 0.0, "AF", "AF", "start"), Event(0.5, 1.0, "SA", "DB", "end of path")]
+    return Plan(sc, "test", PlanStatus.SUCCESS, xi, speed, ["both"] * (n - 1), events=events)
+
+
+def _png_size(fig, path) -> tuple[int, int]:
+    figures._save(fig, path)
+    assert path.stat().st_size > 0
+    with Image.open(path) as im:
+        return im.size
+
+
+def _expected(fig) -> tuple[int, int]:
+    w, h = fig.get_size_inches()
+    return int(round(w * fig.dpi)), int(round(h * fig.dpi))
+
+
+def test_phase_plane_plots_exactly_the_plan_samples(tmp_path):
+    plan = _bang_bang()
+    fig = figures.figure_phase_plane(plan, Oracle(plan.scenario), dpi=DPI)
+    ax = fig.axes[0]
+    lines = [ln for ln in ax.get_lines() if ln.get_gid() == "plan"]
+    assert len(lines) == 1
+    np.testing.assert_array_equal(lines[0].get_xdata(), plan.xi)
+    np.testing.assert_array_equal(lines[0].get_ydata(), plan.speed)
+    # The MVC of the double integrator is the speed cap s_max^2 = 9 (u is
+    # independent of b), so the plotted max speed is s_max = 3 m/s everywhere.
+    mvc = [ln for ln in ax.get_lines() if ln.get_gid() == "mvc"][0]
+    np.testing.assert_allclose(mvc.get_ydata(), 3.0, rtol=1e-9)
+    assert _png_size(fig, tmp_path / "phase.png") == _expected(fig) == (9 * DPI, int(4.2 * DPI))
+
+
+def test_chatter_interval_drawn_in_both_stance_colours():
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import to_hex
+    from matplotlib.figure import Figure
+
+    sc = load_scenario("gap_hop")
+    xi = np.linspace(0.0, sc.length, 5)
+    plan = Plan(sc, "test", PlanStatus.SUCCESS, xi, np.full(5, 1.0),
+                ["start", "bridge|end", "bridge|end", "end"])
+    fig = Figure()
+    FigureCanvasAgg(fig)
+    ax = plotting.plot_plan_phase(fig.add_subplot(), plan, legend=False)
+    colors = plotting.stance_colors(sc)
+    chatter = [ln for ln in ax.get_lines() if ln.get_gapcolor() is not None]
+    assert len(chatter) == 1
+    assert to_hex(chatter[0].get_color()) == colors["bridge"]
+    assert to_hex(chatter[0].get_gapcolor()) == colors["end"]
+    np.testing.assert_array_equal(chatter[0].get_xdata(), xi[1:4])
+
+
+def test_frames_render_with_times_in_titles(tmp_path):
+    plan = _bang_bang()
+    times = [0.25, 1.0]
+    fig = figures.figure_frames(plan, times, dpi=DPI)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles[0].startswith("t = 0.250 s") and titles[1].startswith("t = 1.000 s")
+    assert _png_size(fig, tmp_path / "frames.png") == _expected(fig)
+
+
+def test_animation_has_one_frame_per_time(tmp_path):
+    plan = _bang_bang()
+    times = np.linspace(0.0, plan.duration, 4)
+    written = figures.write_animation(plan, times, tmp_path / "motion.gif", dpi=20)
+    assert written[0].stat().st_size > 0
+    with Image.open(written[0]) as im:
+        assert im.n_frames == len(times)
+
+
+def test_illustration_reconstruction_on_gap_hop(tmp_path):
+    sc = load_scenario("gap_hop")
+    oracle = Oracle(sc)
+    ill = figures.illustration_runs(sc, oracle, n=800)
+    states = [r.state for r in ill.runs]
+    assert states[0] == "AF" and states[-1] == "DB" and "SA" in states
+    # The final profile starts and ends at rest and never exceeds the cap.
+    assert ill.final_speed[0] == pytest.approx(0.0, abs=1e-9)
+    assert ill.final_speed[-1] == pytest.approx(0.0, abs=1e-9)
+    assert np.all(ill.final_speed <= sc.max_speed * (1 + 1e-6))
+    # Known answer from the scenario file: about 1.03 s by a fine-grid
+    # forward/backward integration of the same oracle; 2 % allows for the
+    # 800-point grid's O(dxi) error at the MVC corners.
+    order = np.argsort(ill.final_xi)
+    x, s = ill.final_xi[order], ill.final_speed[order]
+    plan = Plan(sc, "illustration", PlanStatus.SUCCESS, x, s, [""] * (len(x) - 1))
+    assert plan.duration == pytest.approx(1.03, rel=0.02)
+    figs = figures.figures_algorithm(ill, oracle, dpi=DPI)
+    assert set(figs) == {name for _, name, _ in figures.ILLUSTRATION_STEPS}
+    for name, fig in figs.items():
+        assert _png_size(fig, tmp_path / f"{name}.png") == _expected(fig)
+
+
+def test_comparison_figures_render(tmp_path):
+    ref = _bang_bang(n=201)
+    coarse = _bang_bang(n=11)
+    coarse.method = "socp"
+    coarse.speed = coarse.speed * 0.95
+    fig = figures.figure_speed_profiles({"double_integrator": (ref, [coarse])}, dpi=DPI)
+    assert _png_size(fig, tmp_path / "profiles.png") == _expected(fig)
+    rows = [{"scenario": "double_integrator", "method": m, "grid": n, "gap": 1.0 / n,
+             "solve_time": 1e-3 * n} for m in ("socp", "toppra") for n in (10, 20, 40)]
+    for draw in (plotting.plot_gap_vs_grid, plotting.plot_work_precision):
+        fig = figures.figure_rows(draw, rows, "test", dpi=DPI)
+        ax = fig.axes[0]
+        assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
+        assert len(ax.get_lines()) == 2
+        assert _png_size(fig, tmp_path / f"{draw.__name__}.png") == _expected(fig)
+
+
+_SCENARIO_3D = """
+name = "box_push_3d"
+mass = 10.0
+gravity = [0.0, 0.0, -9.81]
+max_speed = 2.0
+[path]
+points = [[0.0, 0.0, 0.5], [1.0, 0.0, 0.5]]
+[[contacts]]
+name = "left"
+position = [0.5, 0.3, 0.0]
+normal = [0.0, 0.0, 1.0]
+friction = 0.8
+max_force = 400.0
+[[contacts]]
+name = "right"
+position = [0.5, -0.3, 0.0]
+normal = [0.0, 0.0, 1.0]
+friction = 0.8
+max_force = 400.0
+[[stances]]
+name = "both"
+contacts = ["left", "right"]
+"""
+
+
+def test_3d_scenario_renders_in_3d(tmp_path):
+    sc = parse_scenario(_SCENARIO_3D)
+    xi = np.linspace(0.0, sc.length, 11)
+    plan = Plan(sc, "test", PlanStatus.SUCCESS, xi, 0.1 + np.zeros(11), ["both"] * 10)
+    fig = figures.figure_3d(plan, times=[0.0, 0.5 * plan.duration], dpi=DPI)
+    assert fig.axes[0].name == "3d"
+    assert _png_size(fig, tmp_path / "scene3d.png") == _expected(fig)
