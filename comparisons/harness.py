@@ -550,7 +550,8 @@ def _row_verdicts(results: list[RunResult], checks: list[Check]) -> None:
         mine = [c.holds for c in checks if r.spec.label in (c.lhs, c.rhs)
                 and (c.grid == r.spec.grid or r.spec.grid is None)]
         if r.spec.method == "automaton":
-            mine = [c.holds for c in checks if c.name in ("automaton_backends_agree",)]
+            mine = [c.holds for c in checks
+                    if c.name in ("automaton_backends_agree", "automaton_available")]
         r.bound_holds = all(mine) if mine else None
 
 

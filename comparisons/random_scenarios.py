@@ -112,14 +112,20 @@ def random_scenario_dict(rng: np.random.Generator, name: str,
     broken = int(rng.integers(0, n_win)) if kind != "traversable" else -1
     if kind == "coverage_gap":
         broken = int(rng.integers(0, n_win - 1))  # the gap is after window `broken`
+    half_gap = float(rng.uniform(0.01, 0.03)) * length
     stances: list[dict[str, Any]] = []
     for j in range(n_win):
         lo = max(0.0, bounds[j] - (overlap if j > 0 else 0.0))
         hi = min(length, bounds[j + 1] + (overlap if j < n_win - 1 else 0.0))
-        if kind == "coverage_gap" and j == broken:
-            # end a stretch of 2-6 % of L before the next window starts
-            next_lo = bounds[j + 1] - overlap
-            hi = max(lo + 0.25 * (next_lo - lo), next_lo - float(rng.uniform(0.02, 0.06)) * length)
+        if kind == "coverage_gap":
+            # no window reaches into the 2-6 % of L around bounds[broken + 1]
+            centre = bounds[broken + 1]
+            if j <= broken:
+                hi = min(hi, centre - half_gap)
+            else:
+                lo = max(lo, centre + half_gap)
+            if hi <= lo + 1e-3 * length:
+                continue  # the gap swallowed this window
         # the CoM's x over this window (the path is close to x-monotone)
         x_mid = float(np.interp(0.5 * (lo + hi), [0.0, length], [0.0, width]))
         half = 0.5 * (hi - lo) * width / length + float(rng.uniform(0.1, 0.3))
