@@ -26,8 +26,11 @@ from .errors import ScenarioError
 # for any reasonable piece.
 _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(16)
 # Sub-samples per spline piece of the Hermite interpolant of t(xi); its error
-# is O(h^4) with h = piece length / 64, below 1e-12 for unit-scale paths.
-_INVERSE_SAMPLES_PER_PIECE = 64
+# is O(h^4) in t and O(h^3) in dt/dxi with h = piece length / 256. The
+# derivative error is what makes x(xi) drift from unit speed: with 64 samples
+# it reached 1.5e-5 on a path whose spline speed |c'| varies by 2.5x within a
+# piece; 256 samples bring it below 3e-7 there.
+_INVERSE_SAMPLES_PER_PIECE = 256
 
 
 def cross2(r: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -73,12 +76,17 @@ class Path:
             [np.linspace(knots[i], knots[i + 1], m, endpoint=False) for i in range(n - 1)]
             + [[1.0]]
         )
-        xi_samples = np.concatenate(
-            [[0.0], np.cumsum([self._arc_length(a, b) for a, b in zip(t_samples[:-1], t_samples[1:])])]
-        )
+        pieces = self._arc_lengths(t_samples[:-1], t_samples[1:])
+        xi_samples = np.concatenate([[0.0], np.cumsum(pieces)])
         speed = np.linalg.norm(self._d1(t_samples), axis=-1)
         self._t_of_xi = CubicHermiteSpline(xi_samples, t_samples, 1.0 / speed)
         self.length = float(xi_samples[-1])
+
+    def _arc_lengths(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Gauss-Legendre arc lengths of the sub-intervals ``[a_k, b_k]`` (vectorised)."""
+        half = 0.5 * (b - a)[:, None]
+        t = half * _GAUSS_NODES[None, :] + 0.5 * (a + b)[:, None]
+        return (half[:, 0] * (np.linalg.norm(self._d1(t), axis=-1) @ _GAUSS_WEIGHTS))
 
     def _arc_length(self, a: float, b: float) -> float:
         t = 0.5 * (b - a) * _GAUSS_NODES + 0.5 * (a + b)
