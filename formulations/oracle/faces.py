@@ -202,7 +202,17 @@ class FacesOracle(StanceOracle):
         lo[point], hi[point] = z0[point, 0], z0[point, 0]
         feasible[point] &= at[point] & inside0[point]
 
-        feasible &= lo <= hi + _FEAS_TOL * np.maximum(1.0, np.abs(hi))
+        # A slice at b within rounding of the polygon's top (or bottom) vertex
+        # comes out slightly inverted (lo > hi): the inversion is amplified by
+        # the edges' slopes du/db. Accept it when the midpoint satisfies every
+        # row to the same tolerance as the polygon clipping, so u_range agrees
+        # with polygon() and with the LP backends at b = b_max.
+        inverted = np.isfinite(lo) & np.isfinite(hi) & (lo > hi)
+        mid = np.where(inverted, 0.5 * (lo + hi), 0.0)
+        z_mid = np.stack([mid, b_arr], axis=-1)
+        rows_ok = np.all(np.einsum("nkj,nj->nk", G, z_mid) <= g + tol, axis=1)
+        feasible &= (lo <= hi + _FEAS_TOL * np.maximum(1.0, np.abs(hi))) | (inverted & rows_ok)
+        lo = np.where(inverted, mid, lo)
         hi = np.maximum(hi, lo)  # absorb tolerance-sized inversions
         lo = np.where(feasible, lo, EMPTY_LO)
         hi = np.where(feasible, hi, EMPTY_HI)
@@ -238,6 +248,11 @@ class FacesOracle(StanceOracle):
             hi[point] = np.where(inside, z0[point, 1], EMPTY_HI)
         lo = np.where(ok, lo, EMPTY_LO)
         hi = np.where(ok, hi, EMPTY_HI)
+        # Rounding may put a vertex a hair outside 0 <= b <= s_max^2; clip
+        # non-empty ranges so that u_range(xi, b_max) never sees b < 0.
+        nonempty = lo <= hi
+        lo = np.where(nonempty, np.clip(lo, 0.0, self.b_cap), lo)
+        hi = np.where(nonempty, np.clip(hi, 0.0, self.b_cap), hi)
         return lo.reshape(shape), hi.reshape(shape)
 
     def polygon(self, xi):

@@ -168,6 +168,7 @@ class LPStanceOracle(StanceOracle):
             bottom = self.solve(xi_arr[idx], 1.0, 0.0, b_fixed=bq)
             hi[idx] = top[self.model.col_u]
             lo[idx] = bottom[self.model.col_u] if bottom is not None else hi[idx]
+            hi[idx] = max(hi[idx], lo[idx])  # a point slice may come out inverted by rounding
         return lo, hi
 
     def b_range(self, xi):
@@ -179,8 +180,12 @@ class LPStanceOracle(StanceOracle):
             if top is None:
                 continue
             bottom = self.solve(xi_arr[idx], 0.0, 1.0)
-            hi[idx] = top[self.model.col_b]
-            lo[idx] = bottom[self.model.col_b] if bottom is not None else hi[idx]
+            # HiGHS may leave b outside its bounds [0, s_max^2] by its feasibility
+            # tolerance; clip so u_range(xi, b_max) (which rejects b outside) agrees.
+            cap = self.scenario.b_cap
+            hi[idx] = min(max(top[self.model.col_b], 0.0), cap)
+            low = bottom[self.model.col_b] if bottom is not None else hi[idx]
+            lo[idx] = min(max(low, 0.0), cap)
         return lo, hi
 
     def polygon(self, xi):
