@@ -3,19 +3,27 @@
 Variables ``z = (phi_1 .. phi_n, u, b)``; rows::
 
     m x'(xi) u + m x''(xi) b - sum_j b_j phi_j = m g          (5)   d rows
-    sum_j (p_j - x(xi)) x b_j phi_j            = 0            (4)   1 or 3 rows
+    sum_j (p_j x b_j) phi_j - m (x x x') u - m (x x x'') b
+                                               = -m x x g     (4)   1 or 3 rows
     sum_{j in contact i} phi_j                <= 1            (2)   per contact
     phi >= 0 (1),  0 <= b <= s_max^2
 
-Only the coefficients of ``u``, ``b`` in (5) and of ``phi`` in (4) depend on
-``xi``. ``lp-warm`` keeps one HiGHS model per stance alive and changes just
-those coefficients (and the objective / the bounds of ``b``) between queries,
+Row (4) is the zero moment about the CoM, ``sum_j (p_j - x) x b_j phi_j = 0``,
+written about the origin with (5) substituted (the face form's observation,
+DESIGN.md §1): the contact wrench about the origin must equal
+``(F, x x F)`` with ``F = m (x' u + x'' b - g)``. Then only the coefficients of
+``u`` and ``b`` (2 (d + 1 or 3) entries) and the right-hand side of (4) depend
+on ``xi``; the generator columns are constant. ``lp-warm`` keeps one HiGHS
+model per stance alive and changes just those entries (and the objective /
+the bounds of ``b``) between queries,
 so the simplex restarts from the previous basis -- the active set of the
 neighbouring query (paper section V: 15 s -> 0.643 s per 1000 LPs).
 ``lp-cold`` builds and solves a fresh model for every query.
 """
 
 from __future__ import annotations
+
+import time
 
 import highspy
 import numpy as np
@@ -45,6 +53,8 @@ class _StanceLP:
         self.n = self.B.shape[1]
         self.n_moment = 1 if dim == 2 else 3
         self.col_u, self.col_b = self.n, self.n + 1
+        # Moments of the generators about the origin: constant in xi.
+        self.W = moment(self.P, self.B.T) if self.n else np.zeros((0, self.n_moment))
         self.xi: float | None = None
 
     def lp(self, xi: float) -> highspy.HighsLp:
@@ -55,14 +65,16 @@ class _StanceLP:
         n_rows = d + nm + len(self.stance.contacts)
         dense = np.zeros((n_rows, n + 2))
         dense[:d, :n] = -self.B
-        dense[:d, self.col_u] = sc.mass * x1
-        dense[:d, self.col_b] = sc.mass * x2
+        for row, col, value in self.xi_coefficients(xi):
+            dense[row, col] = value
         if n:
-            dense[d:d + nm, :n] = moment(self.P - x, self.B.T).T
+            dense[d:d + nm, :n] = self.W.T
         for i in range(len(self.stance.contacts)):
             dense[d + nm + i, :n] = (self.owner == i).astype(float)
-        lower = np.concatenate([sc.mass * sc.gravity, np.zeros(nm), np.full(n_rows - d - nm, -_INF)])
-        upper = np.concatenate([sc.mass * sc.gravity, np.zeros(nm), np.ones(n_rows - d - nm)])
+        rhs = self.moment_rhs(xi)
+        free = np.full(n_rows - d - nm, -_INF)
+        lower = np.concatenate([sc.mass * sc.gravity, rhs, free])
+        upper = np.concatenate([sc.mass * sc.gravity, rhs, np.ones(n_rows - d - nm)])
         lp = highspy.HighsLp()
         lp.num_col_ = n + 2
         lp.num_row_ = n_rows
@@ -79,17 +91,27 @@ class _StanceLP:
         lp.a_matrix_.value_ = cols[mask]
         return lp
 
+    def _path(self, xi: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``x, x', x''`` at ``xi``, cached for the last ``xi`` (two calls per update)."""
+        if self.xi != xi:
+            self.xi = xi
+            self._x = tuple(v[0] for v in self.scenario.path.evaluate(np.array([xi])))
+        return self._x
+
     def xi_coefficients(self, xi: float) -> list[tuple[int, int, float]]:
-        """The (row, col, value) entries that change with ``xi``."""
-        sc = self.scenario
-        x, x1, x2 = (v[0] for v in sc.path.evaluate(np.array([xi])))
+        """The (row, col, value) entries that change with ``xi``: the u, b columns."""
+        m = self.scenario.mass
+        x, x1, x2 = self._path(xi)
         d, nm = self.dim, self.n_moment
-        out = [(r, self.col_u, sc.mass * x1[r]) for r in range(d)]
-        out += [(r, self.col_b, sc.mass * x2[r]) for r in range(d)]
-        if self.n:
-            arm = moment(self.P - x, self.B.T)  # (n, nm)
-            out += [(d + k, j, float(arm[j, k])) for j in range(self.n) for k in range(nm)]
-        return out
+        col_u = np.concatenate([m * x1, -moment(x, m * x1).ravel()])
+        col_b = np.concatenate([m * x2, -moment(x, m * x2).ravel()])
+        return ([(r, self.col_u, float(col_u[r])) for r in range(d + nm)]
+                + [(r, self.col_b, float(col_b[r])) for r in range(d + nm)])
+
+    def moment_rhs(self, xi: float) -> np.ndarray:
+        """Right-hand side ``-m x x g`` of the moment rows (4) at ``xi``."""
+        x = self._path(xi)[0]
+        return -moment(x, self.scenario.mass * self.scenario.gravity).ravel()
 
 
 def _new_highs() -> highspy.Highs:
@@ -98,6 +120,10 @@ def _new_highs() -> highspy.Highs:
     # Presolve would discard the basis between solves; the LPs are tiny anyway.
     h.setOptionValue("presolve", "off")
     h.setOptionValue("solver", "simplex")
+    # One thread: the LPs have a handful of rows, and HiGHS' task pool costs
+    # more per run() than the simplex itself (measured: a warm re-solve takes
+    # ~100 us with the default pool and ~45 us with one thread).
+    h.setOptionValue("threads", 1)
     return h
 
 
@@ -112,6 +138,7 @@ class LPStanceOracle(StanceOracle):
         self._highs: highspy.Highs | None = None
         self._xi: float | None = None
         self.lp_count = 0
+        self.run_seconds = 0.0  # time inside HiGHS run() (benchmark diagnostics)
 
     # -- one LP ---------------------------------------------------------------
     def _prepare(self, xi: float) -> highspy.Highs:
@@ -125,6 +152,9 @@ class LPStanceOracle(StanceOracle):
         elif xi != self._xi:
             for row, col, value in self.model.xi_coefficients(xi):
                 self._highs.changeCoeff(row, col, value)
+            d = self.model.dim
+            for k, value in enumerate(self.model.moment_rhs(xi)):
+                self._highs.changeRowBounds(d + k, value, value)
         self._xi = xi
         return self._highs
 
@@ -140,7 +170,9 @@ class LPStanceOracle(StanceOracle):
             h.changeColBounds(m.col_b, 0.0, self.scenario.b_cap)
         else:
             h.changeColBounds(m.col_b, b_fixed, b_fixed)
+        start = time.perf_counter()
         h.run()
+        self.run_seconds += time.perf_counter() - start
         self.lp_count += 1
         status = h.getModelStatus()
         if status == highspy.HighsModelStatus.kOptimal:
