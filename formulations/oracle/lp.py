@@ -138,7 +138,7 @@ class LPStanceOracle(StanceOracle):
         self._highs: highspy.Highs | None = None
         self._xi: float | None = None
         self.lp_count = 0
-        self.run_seconds = 0.0  # time inside HiGHS run() (benchmark diagnostics)
+        self.run_seconds = 0.0  # CPU time inside HiGHS run() (benchmark diagnostics)
 
     # -- one LP ---------------------------------------------------------------
     def _prepare(self, xi: float) -> highspy.Highs:
@@ -170,9 +170,9 @@ class LPStanceOracle(StanceOracle):
             h.changeColBounds(m.col_b, 0.0, self.scenario.b_cap)
         else:
             h.changeColBounds(m.col_b, b_fixed, b_fixed)
-        start = time.perf_counter()
+        start = time.process_time()
         h.run()
-        self.run_seconds += time.perf_counter() - start
+        self.run_seconds += time.process_time() - start
         self.lp_count += 1
         status = h.getModelStatus()
         if status == highspy.HighsModelStatus.kOptimal:
