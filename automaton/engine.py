@@ -1,0 +1,389 @@
+"""Per-``xi`` slice data of every stance polygon, for the automaton's inner loop.
+
+The automaton asks, at one arc length ``xi`` at a time, for every stance of
+the current validity window:
+
+* ``b_min,S(xi)``, ``b_max,S(xi)`` (paper eq. (7)),
+* ``u_min,S(xi, b)``, ``u_max,S(xi, b)`` (eq. (6) restricted to one stance),
+  both exactly (empty interval ``(+inf, -inf)`` outside the polygon) and as a
+  *continuous extension* beyond ``[b_min,S, b_max,S]`` (the envelope lines of
+  the polygon's half-planes, ignoring the rows that only bound ``b``) so an
+  ODE right-hand side stays finite while a Runge-Kutta stage overshoots an
+  event by rounding.
+
+:class:`FacesEngine` is the fast path for the exact ``faces`` backend: one
+wrench-map evaluation per ``xi`` for all stances at once, the stacked
+half-planes ``G (u, b) <= g`` of every stance sliced with a handful of numpy
+operations. Stances whose wrench set is lower-dimensional with a non-trivial
+equality at that ``xi`` (one point foot, e.g. the LIPM) use the line form
+``m_u u + m_b b = r`` when it has one equality row and fall back to the
+backend's own queries otherwise. :class:`OracleEngine` answers through any
+backend's :class:`~formulations.oracle.StanceOracle` (``lp-cold``,
+``lp-warm``, ...) with one query per stance.
+
+Both cache the per-``xi`` data (root finding revisits the same abscissae).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from formulations.oracle import EMPTY_HI, EMPTY_LO, Oracle
+from formulations.oracle.faces import _b_range_halfplanes, _interval_on_line
+
+# Relative feasibility tolerance (same order as the faces backend's).
+_TOL = 1e-9
+_CACHE_SIZE = 4096
+# Up to this many rows per stance the b-range enumerates vertices over row pairs.
+_PAIR_ROWS = 24
+
+
+class _Cache:
+    def __init__(self) -> None:
+        self.data: dict[float, object] = {}
+
+    def get(self, key: float):
+        return self.data.get(key)
+
+    def put(self, key: float, value) -> None:
+        if len(self.data) >= _CACHE_SIZE:
+            self.data.clear()
+        self.data[key] = value
+
+
+class Engine:
+    """Interface: slice queries for all stances at one ``xi`` (arrays over stances)."""
+
+    def __init__(self, oracle: Oracle):
+        self.oracle = oracle
+        self.scenario = oracle.scenario
+        self.n = len(oracle)
+        self.evaluations = 0
+
+    def b_ranges(self, xi: float) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def u_ranges(self, xi: float, b: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact ``(lo, hi)`` per stance; empty outside the polygon."""
+        raise NotImplementedError
+
+    def u_extended(self, xi: float, b: float) -> tuple[np.ndarray, np.ndarray]:
+        """Continuous extension of ``(u_min,S, u_max,S)`` in ``b`` (finite where the polygon exists)."""
+        raise NotImplementedError
+
+
+class OracleEngine(Engine):
+    """Any backend, one query per stance (the LP baselines)."""
+
+    def __init__(self, oracle: Oracle):
+        super().__init__(oracle)
+        self._b = _Cache()
+
+    def b_ranges(self, xi):
+        hit = self._b.get(xi)
+        if hit is None:
+            self.evaluations += 1
+            lo = np.full(self.n, EMPTY_LO)
+            hi = np.full(self.n, EMPTY_HI)
+            for k, so in enumerate(self.oracle.stances):
+                a, c = so.b_range(np.array([xi]))
+                lo[k], hi[k] = a[0], c[0]
+            hit = (lo, hi)
+            self._b.put(xi, hit)
+        return hit
+
+    def u_ranges(self, xi, b):
+        self.evaluations += 1
+        lo = np.full(self.n, EMPTY_LO)
+        hi = np.full(self.n, EMPTY_HI)
+        for k, so in enumerate(self.oracle.stances):
+            a, c = so.u_range(np.array([xi]), np.array([b]))
+            lo[k], hi[k] = a[0], c[0]
+        return lo, hi
+
+    def u_extended(self, xi, b):
+        # Clamp b into each stance's own range: continuous, and exact inside.
+        blo, bhi = self.b_ranges(xi)
+        lo = np.full(self.n, EMPTY_LO)
+        hi = np.full(self.n, EMPTY_HI)
+        self.evaluations += 1
+        for k, so in enumerate(self.oracle.stances):
+            if blo[k] <= bhi[k]:
+                bb = min(max(b, blo[k]), bhi[k])
+                a, c = so.u_range(np.array([xi]), np.array([bb]))
+                lo[k], hi[k] = a[0], c[0]
+        return lo, hi
+
+
+class FacesEngine(Engine):
+    """Fast exact path for the ``faces`` backend (stacked half-planes of all stances)."""
+
+    def __init__(self, oracle: Oracle):
+        super().__init__(oracle)
+        faces = [so.faces for so in oracle.stances]
+        sc = self.scenario
+        u_box = sc.u_bound()
+        # Box rows appended to every stance, as the faces backend does.
+        box_H = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+        box_g = np.array([u_box, u_box, sc.b_cap, 0.0])
+        self.kmax = max(f.H.shape[0] for f in faces) + 4 if faces else 4
+        w = faces[0].H.shape[1] if faces and faces[0].H.size else (3 if sc.dim == 2 else 6)
+        n, K = self.n, self.kmax
+        # Padded per-stance face data: padding rows 0 . z <= 1 (always true).
+        self.H = np.zeros((n, K - 4, w))
+        self.h = np.ones((n, K - 4))
+        self.pad = np.ones((n, K - 4), bool)
+        self.E: list[np.ndarray] = []
+        self.e: list[np.ndarray] = []
+        self.scale = np.array([f.scale for f in faces])
+        for k, f in enumerate(faces):
+            m = f.H.shape[0]
+            if m:
+                self.H[k, :m] = f.H
+                self.h[k, :m] = f.h
+                self.pad[k, :m] = False
+            self.E.append(f.E)
+            self.e.append(f.e)
+        self.box_H = box_H
+        self.box_g = box_g
+        self.has_eq = np.array([f.E.shape[0] > 0 for f in faces], bool)
+        self._data = _Cache()
+        self._bdata = _Cache()
+        self.wmap = _WrenchMap(self.scenario)
+        self.G_buf = np.zeros((n, K, 2))
+        self.g_buf = np.ones((n, K))
+        self.G_buf[:, -4:] = box_H
+        self.g_buf[:, -4:] = box_g
+        self.any_pad = bool(self.pad.any())
+        self.eq_idx = [k for k in range(n) if self.has_eq[k]]
+        self.kind0 = np.zeros(n, int)
+        self.pair_i, self.pair_j = np.triu_indices(K, 1)
+
+    # ------------------------------------------------------------------
+    def _xi_data(self, xi: float):
+        hit = self._data.get(xi)
+        if hit is not None:
+            return hit
+        self.evaluations += 1
+        A, c = self.wmap(xi)  # (w, 2), (w,)
+        G = self.G_buf.copy()
+        g = self.g_buf.copy()
+        HA = self.H @ A
+        G[:, :-4] = HA
+        g[:, :-4] = self.h - self.H @ c
+        if self.any_pad:
+            G[:, :-4][self.pad] = 0.0
+            g[:, :-4][self.pad] = 1.0
+        # Equalities M z = r per stance: kind 0 = none/trivial, 1 = line, 2 = other,
+        # 3 = infeasible.
+        kind = self.kind0.copy()
+        line = {}
+        for k in self.eq_idx:
+            M = self.E[k] @ A
+            r = self.e[k] - self.E[k] @ c
+            tol = _TOL * self.scale[k]
+            if np.all(np.abs(M) <= tol):
+                kind[k] = 0 if np.all(np.abs(r) <= tol) else 3
+            elif M.shape[0] == 1 and abs(M[0, 0]) > tol:
+                kind[k] = 1
+                line[k] = (float(M[0, 0]), float(M[0, 1]), float(r[0]))
+            else:
+                kind[k] = 2
+        a = G[:, :, 0]
+        rowmax = np.abs(G).max(axis=2)
+        pos = a > 1e-12 * rowmax
+        neg = a < -1e-12 * rowmax
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv_a = np.where(pos | neg, 1.0 / a, 0.0)
+        special = [k for k in range(self.n) if kind[k] != 0]
+        hit = (G, g, pos, neg, inv_a, kind, line, special)
+        self._data.put(xi, hit)
+        return hit
+
+    def _b_data(self, xi: float):
+        """Exact ``(b_min,S, b_max,S)`` of every stance (computed on demand, cached).
+
+        Full-dimensional case: the extreme ``b`` of a bounded polygon is attained
+        at a vertex, and every vertex is the intersection of two rows that
+        satisfies all rows; all pairs are enumerated at once (rows <= ~20).
+        """
+        hit = self._bdata.get(xi)
+        if hit is not None:
+            return hit
+        G, g, pos, neg, inv_a, kind, line, special = self._xi_data(xi)
+        if self.kmax <= _PAIR_ROWS:
+            blo, bhi = self._b_pairs(G, g)
+        else:
+            blo, bhi = self._b_newton(G, g, pos, neg, inv_a)
+        for k in special:
+            if kind[k] == 1:
+                mu, mb, r = line[k]
+                # z = (r/mu, 0) + t (-mb/mu, 1): t is b itself.
+                z0 = np.array([[r / mu, 0.0]])
+                d = np.array([[-mb / mu, 1.0]])
+                t_lo, t_hi = _interval_on_line(G[k][None], g[k][None], z0, d)
+                blo[k], bhi[k] = (t_lo[0], t_hi[0]) if t_lo[0] <= t_hi[0] else (EMPTY_LO, EMPTY_HI)
+            elif kind[k] == 2:
+                a2, c2 = self.oracle.stances[k].b_range(np.array([xi]))
+                blo[k], bhi[k] = a2[0], c2[0]
+            else:
+                blo[k], bhi[k] = EMPTY_LO, EMPTY_HI
+        blo = np.maximum(blo, 0.0)
+        empty = blo > bhi
+        blo[empty], bhi[empty] = EMPTY_LO, EMPTY_HI
+        hit = (blo, bhi)
+        self._bdata.put(xi, hit)
+        return hit
+
+    def b_ranges(self, xi):
+        return self._b_data(xi)
+
+    def _b_pairs(self, G, g):
+        """Vertex enumeration over all row pairs (few rows)."""
+        i, j = self.pair_i, self.pair_j
+        Gi, Gj = G[:, i], G[:, j]  # (n, P, 2)
+        gi, gj = g[:, i], g[:, j]
+        det = Gi[..., 0] * Gj[..., 1] - Gi[..., 1] * Gj[..., 0]
+        scale = np.abs(Gi).max(axis=2) * np.abs(Gj).max(axis=2)
+        ok = np.abs(det) > 1e-12 * scale
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        zu = (gi * Gj[..., 1] - gj * Gi[..., 1]) * inv
+        zb = (Gi[..., 0] * gj - Gj[..., 0] * gi) * inv
+        resid = G[:, None, :, 0] * zu[:, :, None] + G[:, None, :, 1] * zb[:, :, None] - g[:, None, :]
+        tol = _TOL * np.maximum(1.0, np.abs(g))[:, None, :]
+        feas = ok & np.all(resid <= tol, axis=2)
+        return np.where(feas, zb, np.inf).min(axis=1), np.where(feas, zb, -np.inf).max(axis=1)
+
+    def _b_newton(self, G, g, pos, neg, inv_a):
+        """Largest / smallest root of the concave width ``w(b) = u_max(b) - u_min(b)``.
+
+        ``w`` is concave and piecewise linear in ``b``, so Newton's method
+        started outside the root (at the b-bounds of the rows with zero
+        ``u`` coefficient) lands on a new linear piece at every step and
+        stops after finitely many steps; vectorised over stances, O(rows)
+        per step (used when the pair enumeration would be large, e.g. 3-D).
+        """
+        gb = G[:, :, 1]
+        zero = ~(pos | neg)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            direct = g / gb
+        top = np.where(zero & (gb > 0), direct, np.inf).min(axis=1)
+        bottom = np.maximum(np.where(zero & (gb < 0), direct, -np.inf).max(axis=1), 0.0)
+        slope_rows = -gb * inv_a  # d bound / d b per row
+        out = []
+        for start, sign in ((top, -1.0), (bottom, 1.0)):
+            b = start.copy()
+            done = np.zeros(len(b), bool)
+            empty = ~np.isfinite(b)
+            for _ in range(4 * self.kmax):
+                bound = (g - gb * b[:, None]) * inv_a
+                bh = np.where(pos, bound, np.inf)
+                bl = np.where(neg, bound, -np.inf)
+                ih, il = bh.argmin(axis=1), bl.argmax(axis=1)
+                r = np.arange(len(b))
+                w = bh[r, ih] - bl[r, il]
+                dw = slope_rows[r, ih] - slope_rows[r, il]
+                tol = _TOL * np.maximum(1.0, np.abs(bh[r, ih]))
+                done |= w >= -tol
+                # Moving inward must increase w; otherwise the polygon is empty.
+                bad = ~done & (sign * dw <= 0)
+                empty |= bad
+                done |= bad
+                if done.all():
+                    break
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    b = np.where(done, b, b - w / dw)
+            out.append(np.where(empty, np.nan, b))
+        bhi, blo = out
+        bad = np.isnan(bhi) | np.isnan(blo) | (blo > bhi)
+        return np.where(bad, EMPTY_LO, blo), np.where(bad, EMPTY_HI, bhi)
+
+    def _slices(self, xi, b):
+        G, g, pos, neg, inv_a, kind, line, special = self._xi_data(xi)
+        with np.errstate(invalid="ignore"):
+            bound = (g - G[:, :, 1] * b) * inv_a
+        hi = np.where(pos, bound, np.inf).min(axis=1)
+        lo = np.where(neg, bound, -np.inf).max(axis=1)
+        for k in special:
+            if kind[k] == 1:
+                mu, mb, r = line[k]
+                lo[k] = hi[k] = (r - mb * b) / mu
+            elif kind[k] == 2:
+                blo, bhi = self._b_data(xi)
+                bb = min(max(b, blo[k]), bhi[k]) if blo[k] <= bhi[k] else b
+                a2, c2 = self.oracle.stances[k].u_range(np.array([xi]), np.array([bb]))
+                lo[k], hi[k] = a2[0], c2[0]
+            else:
+                lo[k], hi[k] = EMPTY_LO, EMPTY_HI
+        return lo, hi
+
+    def u_ranges(self, xi, b):
+        lo, hi = self._slices(xi, b)
+        blo, bhi = self._b_data(xi)
+        tol = _TOL * np.maximum(1.0, np.abs(b))
+        inside = (b >= blo - tol) & (b <= bhi + tol)
+        lo = np.where(inside, lo, EMPTY_LO)
+        hi = np.where(inside, np.maximum(hi, lo), EMPTY_HI)
+        return lo, hi
+
+    def u_extended(self, xi, b):
+        # The envelope lines of the polygon's half-planes, continued beyond its
+        # b-range; callers only use a stance near where its polygon exists.
+        return self._slices(xi, b)
+
+
+class _WrenchMap:
+    """Scalar fast path of :meth:`Scenario.wrench_map` (same maths, no array overhead).
+
+    Evaluates the arc-length spline's piecewise polynomials directly (Horner
+    on the coefficient arrays): ``t(xi)``, ``c(t)``, ``c'(t)``, ``c''(t)``, then
+    ``x' = c'/|c'|``, ``x'' = (c'' - (c''.x') x') / |c'|^2`` as in
+    :class:`formulations.model.Path`.
+    """
+
+    def __init__(self, scenario):
+        path = scenario.path
+        self.L = path.length
+        tx = path._t_of_xi
+        self.tx_x, self.tx_c = tx.x, tx.c  # (4, m)
+        cu = path._curve
+        self.c_x, self.c_c = cu.x, cu.c  # (4, n-1, dim)
+        self.m = scenario.mass
+        self.g = np.asarray(scenario.gravity, float)
+        self.dim = scenario.dim
+
+    def __call__(self, xi: float):
+        xi = min(max(xi, 0.0), self.L)
+        xs = self.tx_x
+        i = min(max(int(np.searchsorted(xs, xi, side="right")) - 1, 0), len(xs) - 2)
+        d = xi - xs[i]
+        c0, c1, c2, c3 = self.tx_c[:, i]
+        t = ((c0 * d + c1) * d + c2) * d + c3
+        ks = self.c_x
+        p = min(max(int(np.searchsorted(ks, t, side="right")) - 1, 0), len(ks) - 2)
+        s = t - ks[p]
+        a0, a1, a2, a3 = self.c_c[:, p]  # each (dim,)
+        x = ((a0 * s + a1) * s + a2) * s + a3
+        d1 = (3.0 * a0 * s + 2.0 * a1) * s + a2
+        d2 = 6.0 * a0 * s + 2.0 * a1
+        sp2 = float(d1 @ d1)
+        tangent = d1 / np.sqrt(sp2)
+        curv = (d2 - (d2 @ tangent) * tangent) / sp2
+        m, g = self.m, self.g
+        if self.dim == 2:
+            def mom(r, f):
+                return np.array([r[0] * f[1] - r[1] * f[0]])
+        else:
+            mom = np.cross
+        col_u = np.concatenate([m * tangent, mom(x, m * tangent)])
+        col_b = np.concatenate([m * curv, mom(x, m * curv)])
+        const = np.concatenate([-m * g, mom(x, -m * g)])
+        return np.stack([col_u, col_b], axis=-1), const
+
+
+def make_engine(oracle: Oracle) -> Engine:
+    """The fast path for ``faces``, the generic one for every other backend."""
+    if oracle.backend == "faces":
+        return FacesEngine(oracle)
+    return OracleEngine(oracle)

@@ -1,0 +1,856 @@
+"""The hybrid bang-bang automaton of the paper (section IV, Fig. 7).
+
+States: AF (accelerate forward with ``u_max``), FF (follow the maximum
+velocity curve), SA (search ahead along the MVC for the critical point that
+ends a forced-acceleration stretch), DB (decelerate backward with ``u_min``
+until the curve meets the forward trajectory, then splice), S, F.
+
+Semantics (DESIGN.md §2(a)): the answer is the pointwise-maximal solution of
+the differential inclusion ``db/dxi = 2u``, ``u in conv U(xi, b)`` with
+``U(xi, b) = union over valid S with b in [b_min,S, b_max,S] of
+[u_min,S(xi, b), u_max,S(xi, b)]`` and ``0 < b <= MVC(xi)``.
+
+How events are found
+--------------------
+* **Validity-interval ends** are known numbers: the path is split at every
+  stance validity end, each window ``[xi_j, xi_{j+1}]`` has a fixed stance set
+  (validity at its midpoint), and every integration stops exactly at the
+  window end (``t_bound``), where the MVC may jump.
+* **AF and DB** are one routine, the *extremal* ``db/deta = 2 p(xi, b)`` in
+  the direction of travel ``eta`` (``p = u_max`` forward, ``p = -u_min``
+  backward), integrated per *mode* (one stance ``k``) with
+  ``scipy.integrate.solve_ivp`` (DOP853, dense output) and terminal event
+  functions located by scipy's Brent root finder on the dense output:
+  ``b - b_max,k`` (own top: MVC contact or stance speed limit),
+  ``b_min,k - b`` (own floor), ``b - s_max^2``, ``max_{j != k} p_j - p_k``
+  over the stances admissible at ``b`` (best-stance change: discontinuous
+  where ``j`` becomes admissible, which Brent locates as well),
+  ``b - b_floor`` (zero speed) and, in DB, ``b - b_forward(xi)``
+  (intersection with the forward trajectory, a cubic Hermite interpolant of
+  its samples). The right-hand side uses the continuous extension of
+  ``u_max,k`` beyond the stance's own speed range so Runge-Kutta stages that
+  overshoot an event by rounding stay finite. solve_ivp was chosen over an
+  exact piecewise solution because ``xi`` enters through the spline path
+  nonlinearly; an adaptive 8th-order method with event location is both
+  accurate (1e-10 relative) and needs few right-hand sides.
+* **Sliding / chatter** (FF on the MVC, and AF/DB on one stance's own
+  ``b_max,S`` or ``b_min,S`` curve, a Filippov sliding mode on the
+  discontinuity of ``p`` in ``b``): the profile is the curve ``beta(xi)``
+  itself, nothing is integrated. The automaton scans along ``xi`` (step
+  ``scan_step``) the margins that keep the sliding mode alive (inner side
+  pushes into the curve, outer side pushes back, e.g. for FF
+  ``2 max U^- >= beta' >= 2 min U^-`` with ``U^-`` the union of slices just
+  below the curve) and locates the first sign change by ``brentq``.
+  ``beta'`` is a central finite difference of the exact curve (``1e-6`` m).
+  A margin that dips below zero and recovers within one scan step is
+  missed: that is the one place where an event can be stepped over (state
+  the step with ``scan_step``).
+* **Critical points** (SA): the first zero of ``2 min U^-(xi, MVC) - MVC'``
+  after a forced-acceleration stretch (Brent on the scan), or the bottom of
+  an MVC jump at a window end.
+
+Chatter labels are ``"A|B"``: in FF the stance with the largest ``u_max``
+(accelerates relative to the MVC) and the one with the smallest ``u_min``
+(decelerates) when no single stance holds the curve; in a sliding mode the
+stance below the curve and the one above it.
+
+Durations come from dense samples with ``dt = 2 dxi / (s_k + s_{k+1})``
+(:meth:`Plan.times`, exact for piecewise-constant ``u``; with samples every
+``sample_step`` the relative error is O(step^2), about 1e-7 on the
+built-ins).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicHermiteSpline
+from scipy.optimize import brentq
+
+from formulations.model import Scenario
+from formulations.oracle import Oracle
+from formulations.plan import CHATTER_SEPARATOR, Event, Failure, Plan, PlanStatus, Segment
+
+from .engine import Engine, make_engine
+
+# Relative tolerance on the squared speed for "on the curve" decisions.
+_B_TOL = 1e-9
+# One-sided probe offset (relative, in b) just above / below a curve: above the
+# engine's 1e-9 inclusion tolerance so the probe really is on one side.
+_SIDE = 1e-8
+# Step of the central finite difference of a curve beta(xi) (m).
+_FD_STEP = 1e-6
+# Margin tolerance (m/s^2, scaled by 1 + |value|) for followability tests.
+_M_TOL = 1e-7
+# Hard cap on automaton transitions (guards against a non-terminating loop).
+_MAX_TRANSITIONS = 5000
+
+
+class _Abort(Exception):
+    """Internal: the automaton cannot continue (converted to a Plan status)."""
+
+    def __init__(self, xi: float, reason: str, status: PlanStatus = PlanStatus.INFEASIBLE):
+        super().__init__(reason)
+        self.xi = xi
+        self.reason = reason
+        self.status = status
+
+
+@dataclass
+class _Piece:
+    """Samples of one profile piece (xi increasing), with state and stance labels."""
+
+    state: str
+    xi: list[float] = field(default_factory=list)
+    b: list[float] = field(default_factory=list)
+    db: list[float] = field(default_factory=list)
+    labels: list[str] = field(default_factory=list)  # one per interval
+
+    def add(self, xi: float, b: float, db: float, label: str) -> None:
+        if self.xi and abs(xi - self.xi[-1]) <= 1e-15 * max(1.0, abs(xi)):
+            self.b[-1], self.db[-1] = b, db
+            return
+        if self.xi:
+            self.labels.append(label)
+        self.xi.append(xi)
+        self.b.append(b)
+        self.db.append(db)
+
+    def reversed(self) -> _Piece:
+        return _Piece(self.state, self.xi[::-1], self.b[::-1], self.db[::-1], self.labels[::-1])
+
+
+class _Automaton:
+    def __init__(self, scenario: Scenario, engine: Engine, scan_step: float, sample_step: float,
+                 rtol: float):
+        self.sc = scenario
+        self.eng = engine
+        self.L = scenario.length
+        self.cap = scenario.b_cap
+        self.names = [s.name for s in scenario.stances]
+        self.rtol = rtol
+        self.scan_step = scan_step
+        self.sample_step = sample_step
+        ends = {0.0, self.L}
+        for s in scenario.stances:
+            for lo, hi in s.valid:
+                for v in (lo, hi):
+                    if 0.0 < v < self.L:
+                        ends.add(float(v))
+        self.bps = np.array(sorted(ends))
+        self.sets = []
+        for a, c in zip(self.bps[:-1], self.bps[1:]):
+            mid = 0.5 * (a + c)
+            self.sets.append(np.flatnonzero([bool(s.is_valid(mid)) for s in scenario.stances]))
+        self.events: list[Event] = []
+        self.b_floor = 1e-14 * max(1.0, self.cap)
+        self.transitions = 0
+
+    # -- windows ------------------------------------------------------------
+    def window(self, xi: float, sigma: int) -> int:
+        """Index of the validity window entered from ``xi`` travelling in ``sigma``."""
+        if sigma > 0:
+            j = int(np.searchsorted(self.bps, xi, side="right")) - 1
+        else:
+            j = int(np.searchsorted(self.bps, xi, side="left")) - 1
+        return min(max(j, 0), len(self.sets) - 1)
+
+    def window_end(self, j: int, sigma: int) -> float:
+        return float(self.bps[j + 1] if sigma > 0 else self.bps[j])
+
+    def empty_stretch(self, j: int) -> tuple[float, float]:
+        lo = hi = j
+        while lo > 0 and len(self.sets[lo - 1]) == 0:
+            lo -= 1
+        while hi < len(self.sets) - 1 and len(self.sets[hi + 1]) == 0:
+            hi += 1
+        return float(self.bps[lo]), float(self.bps[hi + 1])
+
+    def fail_no_stance(self, j: int) -> _Abort:
+        a, c = self.empty_stretch(j)
+        return _Abort(0.5 * (a + c), f"no valid stance on [{a:.6g}, {c:.6g}] m")
+
+    # -- curve queries ------------------------------------------------------
+    def mvc(self, xi: float, j: int) -> float:
+        st = self.sets[j]
+        if len(st) == 0:
+            return -math.inf
+        _, bhi = self.eng.b_ranges(xi)
+        return min(self.cap, float(bhi[st].max()))
+
+    def min_speed(self, xi: float, j: int) -> float:
+        st = self.sets[j]
+        if len(st) == 0:
+            return math.inf
+        blo, bhi = self.eng.b_ranges(xi)
+        ok = blo[st] <= bhi[st]
+        return float(blo[st][ok].min()) if ok.any() else math.inf
+
+    def curve(self, kind: str, k: int, xi: float, j: int) -> float:
+        if kind == "mvc":
+            return self.mvc(xi, j)
+        blo, bhi = self.eng.b_ranges(xi)
+        return float(bhi[k] if kind == "max" else blo[k])
+
+    def slope(self, kind: str, k: int, xi: float, j: int) -> float:
+        """``d beta / d xi`` by central differences inside window ``j``."""
+        if kind == "mvc" and self.mvc(xi, j) >= self.cap * (1 - _B_TOL):
+            # On the s_max^2 cap (the min with the cap makes the slope 0 there unless
+            # a stance's own curve dips below the cap right next to xi).
+            lo_ok = self.mvc(max(xi - _FD_STEP, self.bps[j]), j) >= self.cap * (1 - _B_TOL)
+            hi_ok = self.mvc(min(xi + _FD_STEP, self.bps[j + 1]), j) >= self.cap * (1 - _B_TOL)
+            if lo_ok and hi_ok:
+                return 0.0
+        a = max(xi - _FD_STEP, self.bps[j])
+        c = min(xi + _FD_STEP, self.bps[j + 1])
+        return (self.curve(kind, k, c, j) - self.curve(kind, k, a, j)) / (c - a)
+
+    def slices(self, xi: float, b: float, j: int):
+        """Per-stance exact slices restricted to window ``j``'s stances."""
+        lo, hi = self.eng.u_ranges(xi, b)
+        st = self.sets[j]
+        mask = np.zeros(len(lo), bool)
+        mask[st] = True
+        lo = np.where(mask, lo, np.inf)
+        hi = np.where(mask, hi, -np.inf)
+        return lo, hi
+
+    def below(self, b: float) -> float:
+        return b - _SIDE * max(1.0, b)
+
+    def above(self, b: float) -> float:
+        return b + _SIDE * max(1.0, b)
+
+    # -- logging ------------------------------------------------------------
+    def event(self, xi: float, b: float, source: str, target: str, reason: str) -> None:
+        self.transitions += 1
+        if self.transitions > _MAX_TRANSITIONS:
+            raise _Abort(xi, "too many automaton transitions", PlanStatus.SOLVER_ERROR)
+        self.events.append(Event(float(xi), float(math.sqrt(max(b, 0.0))), source, target, reason))
+
+    # -- extremal (AF / DB) ---------------------------------------------------
+    def push(self, lo: np.ndarray, hi: np.ndarray, sigma: int) -> np.ndarray:
+        return hi if sigma > 0 else -lo
+
+    def pick_mode(self, xi: float, b: float, j: int, sigma: int) -> int:
+        """Best admissible stance at ``(xi, b)`` (ties broken a little ahead)."""
+        lo, hi = self.slices(xi, b, j)
+        p = self.push(lo, hi, sigma)
+        if not np.isfinite(p).any():
+            return -1
+        best = float(p.max())
+        ties = np.flatnonzero(p >= best - _M_TOL * (1 + abs(best)))
+        if len(ties) == 1:
+            return int(ties[0])
+        d = 1e-6 * max(self.L, 1.0)
+        x2 = xi + sigma * d
+        if not (self.bps[j] <= x2 <= self.bps[j + 1]):
+            return int(ties[0])
+        lo2, hi2 = self.eng.u_extended(x2, b + 2 * best * d)
+        p2 = self.push(lo2, hi2, sigma)
+        return int(ties[np.argmax(p2[ties])])
+
+    def extremal(self, x0: float, b0: float, sigma: int, state: str, ref=None):
+        """Integrate AF (sigma = +1) or DB (sigma = -1) from ``(x0, b0)``.
+
+        Returns ``(pieces, outcome, xi, b)`` with outcome one of ``end``,
+        ``mvc``, ``jump`` (the next window's MVC is below the speed),
+        ``intersection``; failures raise :class:`_Abort`. Pieces are in the
+        direction of travel.
+        """
+        pieces: list[_Piece] = []
+        xi, b = x0, b0
+        j = self.window(xi, sigma)
+        mode: tuple = ("stance", self.pick_mode(xi, b, j, sigma), -1)
+        stuck = 0
+        while True:
+            if len(self.sets[j]) == 0:
+                raise self.fail_no_stance(j)
+            if mode[0] == "stance" and mode[1] < 0:
+                if b >= self.mvc(xi, j) * (1 - 1e-7):
+                    return pieces, "mvc", xi, b
+                raise _Abort(xi, "zero or min speed: no valid stance admits the speed "
+                             f"{math.sqrt(max(b, 0)):.6g} m/s")
+            x_prev = xi
+            if mode[0] == "stance":
+                piece, xi, b, what, info = self._integrate(xi, b, j, sigma, mode[1], state, ref)
+            else:
+                piece, xi, b, what, info = self._slide(xi, j, sigma, mode, state, ref)
+            if piece is not None and len(piece.xi) > 1:
+                pieces.append(piece)
+            stuck = stuck + 1 if abs(xi - x_prev) <= 1e-13 * max(1.0, self.L) else 0
+            if stuck > 20:
+                raise _Abort(xi, "automaton stalled (no progress at one point)", PlanStatus.SOLVER_ERROR)
+            if what == "mvc" and ref is not None and ref[1] <= xi <= ref[2] \
+                    and b >= float(ref[0](xi)) - 1e-7 * max(1.0, b):
+                what = "intersection"  # met the forward trajectory where it lies on the MVC
+            if what in ("intersection", "mvc"):
+                return pieces, what, xi, b
+            if what == "fail":
+                raise _Abort(xi, info)
+            if what == "window":
+                if (sigma > 0 and xi >= self.L) or (sigma < 0 and xi <= 0.0):
+                    return pieces, "end", xi, b
+                j = self.window(xi, sigma)
+                if len(self.sets[j]) == 0:
+                    raise self.fail_no_stance(j)
+                if b > self.mvc(xi, j) * (1 + 1e-7) + 1e-12:
+                    return pieces, "jump", xi, b
+                mode = ("stance", self.pick_mode(xi, b, j, sigma), -1)
+                continue
+            mode = info  # a new mode chosen by the event handler
+
+    def _integrate(self, x0, b0, j, sigma, k, state, ref):
+        """One solve_ivp run in mode ``k`` until a terminal event or the window end."""
+        eng = self.eng
+        x_end = self.window_end(j, sigma)
+        span = abs(x_end - x0)
+        others = [i for i in self.sets[j] if i != k]
+        cap = self.cap
+
+        def xi_of(eta):
+            return x0 + sigma * eta
+
+        def rhs(eta, y):
+            lo, hi = eng.u_extended(xi_of(eta), y[0])
+            v = hi[k] if sigma > 0 else -lo[k]
+            if not np.isfinite(v):
+                v = 0.0
+            return [2.0 * v]
+
+        def e_top(eta, y):
+            _, bhi = eng.b_ranges(xi_of(eta))
+            return y[0] - bhi[k] if np.isfinite(bhi[k]) else 1.0
+
+        def e_bot(eta, y):
+            blo, _ = eng.b_ranges(xi_of(eta))
+            return blo[k] - y[0] if np.isfinite(blo[k]) else 1.0
+
+        def e_cap(eta, y):
+            return y[0] - cap
+
+        def e_better(eta, y):
+            if not others:
+                return -1.0
+            x = xi_of(eta)
+            lo, hi = eng.u_ranges(x, y[0])
+            lo_e, hi_e = eng.u_extended(x, y[0])
+            p = self.push(lo, hi, sigma)
+            pk = hi_e[k] if sigma > 0 else -lo_e[k]
+            best = max(p[i] for i in others)
+            if not np.isfinite(best):
+                return -1.0
+            return best - pk - _M_TOL * (1 + abs(pk))
+
+        def e_zero(eta, y):
+            return self.b_floor - y[0]
+
+        events = [e_top, e_bot, e_cap, e_better, e_zero]
+        if ref is not None:
+            f_ref, r_lo, r_hi = ref
+
+            def e_int(eta, y):
+                x = xi_of(eta)
+                if x < r_lo or x > r_hi:
+                    return -1.0
+                return y[0] - float(f_ref(x))
+
+            events.append(e_int)
+        for ev in events:
+            ev.terminal = True
+            ev.direction = 1
+        if span <= 0:
+            return None, x0, b0, "window", None
+        sol = solve_ivp(rhs, (0.0, span), [b0], method="DOP853", rtol=self.rtol,
+                        atol=self.rtol * max(1.0, cap) * 1e-2, events=events, dense_output=True)
+        if sol.status < 0:
+            raise _Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
+        eta_f = float(sol.t[-1])
+        b_f = float(sol.y[0, -1])
+        fired = [i for i, te in enumerate(sol.t_events) if len(te) and abs(te[0] - eta_f) <= 1e-12 * max(1, span)]
+        # Samples: solver steps plus a fill so the spacing stays below sample_step.
+        steps = sol.t
+        fill = []
+        for a, c in zip(steps[:-1], steps[1:]):
+            n = int(math.ceil((c - a) / self.sample_step))
+            if n > 1:
+                fill.append(np.linspace(a, c, n + 1)[1:-1])
+        etas = np.sort(np.concatenate([steps] + fill)) if fill else steps
+        bs = sol.sol(etas)[0]
+        bs[-1] = b_f
+        h = 1e-7 * max(1.0, span)
+        d_eta = (sol.sol(np.clip(etas + h, 0, span))[0] - sol.sol(np.clip(etas - h, 0, span))[0]) / (
+            np.clip(etas + h, 0, span) - np.clip(etas - h, 0, span))
+        piece = _Piece(state)
+        label = self.names[k]
+        for e_, b_, d_ in zip(etas, bs, d_eta):
+            piece.add(xi_of(e_), max(float(b_), 0.0), sigma * float(d_), label)
+        xi_f = xi_of(eta_f)
+        if not fired:
+            return piece, (x_end if sol.status == 0 else xi_f), b_f, "window", None
+        names = [ev.__name__ for ev in events]
+        fired_names = {names[i] for i in fired}
+        if "e_int" in fired_names:
+            return piece, xi_f, b_f, "intersection", None
+        if "e_zero" in fired_names:
+            return piece, xi_f, b_f, "fail", "zero or min speed: the speed reaches zero"
+        if "e_cap" in fired_names:
+            return piece, xi_f, b_f, "mvc", None
+        if "e_top" in fired_names:
+            return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "max")
+        if "e_bot" in fired_names:
+            return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "min")
+        # Best-stance change (internal transition).
+        return piece, xi_f, b_f, "mode", ("stance", self.pick_mode(xi_f, b_f, j, sigma), -1)
+
+    def _leave(self, xi, b, j, sigma, k, kind):
+        """Stance ``k``'s own curve reached: cross it, slide along it, or stop."""
+        outer_b = self.above(b) if kind == "max" else self.below(b)
+        lo, hi = self.slices(xi, outer_b, j)
+        p_out = self.push(lo, hi, sigma)
+        p_out[k] = -np.inf  # leaving k's own range
+        if not np.isfinite(p_out).any():
+            if kind == "max":
+                return "mvc", None
+            return "fail", "zero or min speed: below the minimum speed of every valid stance"
+        jo = int(np.argmax(p_out))
+        d_beta = sigma * self.slope(kind, k, xi, j)  # slope in the travel direction
+        f_out = 2.0 * float(p_out[jo])
+        tol = _M_TOL * (1 + abs(d_beta))
+        if kind == "max":
+            if f_out >= d_beta - tol:
+                return "mode", ("stance", jo, -1)
+            return "mode", ("slide", kind, k)
+        if f_out <= d_beta + tol:
+            return "mode", ("stance", jo, -1)
+        return "mode", ("slide", kind, k)
+
+    def _slide_margins(self, xi, j, sigma, kind, k):
+        """Margins (> 0 keeps sliding) and the chatter label on stance ``k``'s curve."""
+        beta = self.curve(kind, k, xi, j)
+        if not np.isfinite(beta):
+            return np.array([-1.0, -1.0]), beta, 0.0, "", -1, -1
+        d_beta = sigma * self.slope(kind, k, xi, j)
+        b_in = self.below(beta) if kind == "max" else self.above(beta)
+        b_out = self.above(beta) if kind == "max" else self.below(beta)
+        lo_i, hi_i = self.slices(xi, b_in, j)
+        lo_o, hi_o = self.slices(xi, b_out, j)
+        p_in = self.push(lo_i, hi_i, sigma)
+        p_out = self.push(lo_o, hi_o, sigma)
+        if not np.isfinite(p_in).any():
+            return np.array([-1.0, -1.0]), beta, d_beta, "", -1, -1
+        ji = int(np.argmax(p_in))
+        jo = int(np.argmax(p_out)) if np.isfinite(p_out).any() else -1
+        f_in = 2 * float(p_in[ji])
+        f_out = 2 * float(p_out[jo]) if jo >= 0 else (-math.inf if kind == "max" else math.inf)
+        if kind == "max":
+            margins = np.array([f_in - d_beta, d_beta - f_out])
+        else:
+            margins = np.array([d_beta - f_in, f_out - d_beta])
+        margins = np.where(np.isfinite(margins), margins, 1e9)
+        if jo < 0:
+            margins[1] = -1.0 if kind == "min" else margins[1]
+        label = CHATTER_SEPARATOR.join(sorted({self.names[ji], self.names[jo]})) if jo >= 0 else self.names[ji]
+        return margins, beta, d_beta, label, ji, jo
+
+    def _slide(self, x0, j, sigma, mode, state, ref):
+        """Sliding mode along stance ``k``'s ``b_max`` / ``b_min`` curve (chatter in AF / DB)."""
+        _, kind, k = mode
+        x_end = self.window_end(j, sigma)
+
+        def margin_fn(x):
+            m = self._slide_margins(x, j, sigma, kind, k)[0]
+            extra = []
+            beta = self.curve(kind, k, x, j)
+            extra.append(self.cap - beta)
+            if ref is not None:
+                f_ref, r_lo, r_hi = ref
+                if r_lo <= x <= r_hi:
+                    extra.append(float(f_ref(x)) - beta)
+            return np.concatenate([m, extra])
+
+        piece = _Piece(state)
+        x_stop, idx = self._scan(x0, x_end, sigma, margin_fn, piece,
+                                 lambda x: self._slide_margins(x, j, sigma, kind, k))
+        b_stop = self.curve(kind, k, x_stop, j)
+        if idx is None:
+            return piece, x_stop, b_stop, "window", None
+        if idx >= 3:
+            return piece, x_stop, b_stop, "intersection", None
+        if idx == 2:
+            return piece, x_stop, b_stop, "mvc", None
+        m, beta, d_beta, label, ji, jo = self._slide_margins(x_stop, j, sigma, kind, k)
+        if idx == 0:  # the inner side no longer pushes into the curve: leave inward
+            return piece, x_stop, b_stop, "mode", ("stance", ji, -1)
+        if jo < 0:
+            if kind == "max":
+                return piece, x_stop, b_stop, "mvc", None
+            return piece, x_stop, b_stop, "fail", "zero or min speed"
+        return piece, x_stop, b_stop, "mode", ("stance", jo, -1)
+
+    def _scan(self, x0, x_end, sigma, margin_fn, piece, sample_fn, skip_start=False):
+        """Walk from ``x0`` towards ``x_end`` until a margin of ``margin_fn`` drops to <= 0.
+
+        Samples ``piece`` with ``sample_fn(x) -> (margins, beta, d_beta, label, ...)``.
+        Returns ``(x_stop, index of the margin that failed or None at x_end)``.
+        """
+        span = abs(x_end - x0)
+        n = max(1, int(math.ceil(span / self.scan_step)))
+        xs = x0 + sigma * np.linspace(0.0, span, n + 1)
+        m_prev = margin_fn(xs[0])
+        samples = []
+
+        def record(x):
+            _, beta, d_beta, label = sample_fn(x)[:4]
+            samples.append((x, beta, d_beta, label))
+
+        if skip_start and span > 0:
+            # The start is a root of a margin (a tangency): decide just past it.
+            x_probe = x0 + sigma * min(1e-9 * max(1.0, self.L), 0.5 * span)
+            m_prev = margin_fn(x_probe)
+            record(xs[0])
+            if m_prev.min() <= 0:
+                self._fill(piece, samples, sigma)
+                return float(xs[0]), int(np.argmin(m_prev))
+            samples[-1] = (x0,) + samples[-1][1:]
+            record(x_probe)
+        elif m_prev.min() <= 0:
+            record(xs[0])
+            self._fill(piece, samples, sigma)
+            return float(xs[0]), int(np.argmin(m_prev))
+        else:
+            record(xs[0])
+        for x in xs[1:]:
+            m = margin_fn(x)
+            if m.min() <= 0:
+                x_prev = samples[-1][0]
+                root = brentq(lambda z: float(margin_fn(z).min()), x_prev, x, xtol=1e-13, rtol=1e-15) \
+                    if margin_fn(x_prev).min() > 0 else x_prev
+                record(root)
+                self._fill(piece, samples, sigma)
+                return float(root), int(np.argmin(margin_fn(x)))
+            record(x)
+        self._fill(piece, samples, sigma)
+        return float(xs[-1]), None
+
+    def _fill(self, piece, samples, sigma):
+        for i, (x, beta, d_beta, label) in enumerate(samples):
+            nxt = samples[i + 1][3] if i + 1 < len(samples) else label
+            # d_beta is in the travel direction; store d/dxi.
+            piece.add(x, max(beta, 0.0), sigma * d_beta, nxt if label == "" else label)
+
+    # -- FF and SA ------------------------------------------------------------
+    def ff_margins(self, x, j):
+        """FF margins on the MVC: (not forced decel, not forced accel) and the label."""
+        beta = self.mvc(x, j)
+        if not np.isfinite(beta) or beta <= 0:
+            return np.array([-1.0, -1.0]), beta, 0.0, ""
+        d_beta = self.slope("mvc", -1, x, j)
+        lo, hi = self.slices(x, self.below(beta), j)
+        ok = np.isfinite(hi)
+        if not ok.any():
+            lo, hi = self.slices(x, beta, j)
+            ok = np.isfinite(hi)
+            if not ok.any():
+                return np.array([-1.0, -1.0]), beta, d_beta, ""
+        need = 0.5 * d_beta
+        tol = _M_TOL * (1 + abs(need))
+        margins = np.array([hi[ok].max() - need + tol, need - lo[ok].min() + tol])
+        holds = np.flatnonzero(ok & (lo <= need + tol) & (hi >= need - tol))
+        if len(holds):
+            label = self.names[int(holds[np.argmax(hi[holds])])]
+        else:
+            label = CHATTER_SEPARATOR.join(sorted({self.names[int(np.argmax(hi))],
+                                                   self.names[int(np.argmin(lo))]}))
+        return margins, beta, d_beta, label
+
+    def follow(self, x0: float):
+        """FF from ``(x0, MVC(x0))``; returns ``(piece, outcome, xi, b)``."""
+        piece = _Piece("FF")
+        x = x0
+        while True:
+            j = self.window(x, 1)
+            if len(self.sets[j]) == 0:
+                raise self.fail_no_stance(j)
+            x_end = self.window_end(j, 1)
+            sub = _Piece("FF")
+            x_stop, idx = self._scan(x, x_end, 1, lambda z: self.ff_margins(z, j)[0], sub,
+                                     lambda z: self.ff_margins(z, j), skip_start=True)
+            for i in range(len(sub.xi)):
+                piece.add(sub.xi[i], sub.b[i], sub.db[i], sub.labels[i - 1] if i else
+                          (sub.labels[0] if sub.labels else ""))
+            b_stop = self.mvc(x_stop, j)
+            if idx == 0:
+                return piece, "decel", x_stop, b_stop
+            if idx == 1:
+                return piece, "accel", x_stop, b_stop
+            if x_stop >= self.L:
+                return piece, "end", x_stop, b_stop
+            j2 = self.window(x_stop, 1)
+            if len(self.sets[j2]) == 0:
+                raise self.fail_no_stance(j2)
+            right = self.mvc(x_stop, j2)
+            tol = 1e-7 * max(1.0, b_stop)
+            if right < b_stop - tol:
+                return piece, "accel", x_stop, b_stop
+            if right > b_stop + tol:
+                return piece, "decel", x_stop, b_stop
+            x = x_stop
+
+    def search(self, x0: float, skip_first: bool = False):
+        """SA from ``x0`` along the MVC: the next critical point ``(xi, b, window)`` or the end."""
+        x = x0
+        first = True
+        while True:
+            j = self.window(x, 1)
+            if len(self.sets[j]) == 0:
+                raise self.fail_no_stance(j)
+            x_end = self.window_end(j, 1)
+
+            def margin(z, j=j):
+                beta = self.mvc(z, j)
+                if not np.isfinite(beta) or beta <= self.min_speed(z, j) * (1 - 1e-9) - 1e-12 \
+                        or beta <= 0:
+                    return np.array([1.0, -1.0])
+                m, *_ = self.ff_margins(z, j)
+                return np.array([-m[1], 1.0])  # forced acceleration while m[1] < 0
+
+            sub = _Piece("SA")
+            x_stop, idx = self._scan(x, x_end, 1, margin, sub,
+                                     lambda z: (None, self.mvc(z, j), 0.0, ""), skip_start=first)
+            first = False
+            if idx == 1:
+                raise _Abort(x_stop, "zero or min speed: no valid stance admits any speed "
+                             "(minimum speed curve above the maximum)")
+            if idx == 0:
+                return x_stop, self.mvc(x_stop, j), j
+            if x_stop >= self.L:
+                return None
+            j2 = self.window(x_stop, 1)
+            if len(self.sets[j2]) == 0:
+                raise self.fail_no_stance(j2)
+            left, right = self.mvc(x_stop, j), self.mvc(x_stop, j2)
+            if right > left + 1e-7 * max(1.0, left):
+                return x_stop, left, j  # the MVC jumps up: the forced stretch ends here
+            if right < left - 1e-7 * max(1.0, left):
+                m = margin(x_stop, j2)
+                if m[0] <= 0 and m[1] > 0:
+                    return x_stop, right, j2  # bottom of a downward jump
+            x = x_stop
+
+    # -- main loop --------------------------------------------------------------
+    def run(self):
+        sc = self.sc
+        b_start, b_end = sc.start_speed**2, sc.end_speed**2
+        j0, jL = self.window(0.0, 1), self.window(self.L, -1)
+        if len(self.sets[j0]) == 0:
+            raise self.fail_no_stance(j0)
+        if len(self.sets[jL]) == 0:
+            raise self.fail_no_stance(jL)
+        for x, bb, j, what in ((0.0, b_start, j0, "start"), (self.L, b_end, jL, "end")):
+            if bb > self.mvc(x, j) * (1 + 1e-9) + 1e-12:
+                raise _Abort(x, f"{what} speed above the maximum velocity curve")
+            if bb < self.min_speed(x, j) * (1 - 1e-9) - 1e-12:
+                raise _Abort(x, f"{what} speed below the minimum speed of every valid stance")
+        forward: list[_Piece] = []
+        state, x, b = "AF", 0.0, b_start
+        if b_start >= self.mvc(0.0, j0) * (1 - 1e-9):
+            m, *_ = self.ff_margins(0.0, j0)
+            state = "SA" if m[1] < 0 else "FF"
+        sa_skip = False
+        while True:
+            if state == "AF":
+                pieces, outcome, x, b = self.extremal(x, b, 1, "AF")
+                forward.extend(pieces)
+                if outcome == "end":
+                    self.event(x, b, "AF", "DB", "end of path reached")
+                    state = "DB_END"
+                elif outcome == "jump":
+                    self.event(x, b, "AF", "SA", "non-followable max speed")
+                    state = "SA"
+                else:  # on the MVC
+                    j = self.window(x, 1)
+                    m, *_ = self.ff_margins(x, j)
+                    if m[1] < 0:
+                        self.event(x, b, "AF", "SA", "non-followable max speed")
+                        state = "SA"
+                    else:
+                        self.event(x, b, "AF", "FF", "followable max speed")
+                        state = "FF"
+                        b = self.mvc(x, j)
+            elif state == "FF":
+                piece, outcome, x, b = self.follow(x)
+                if len(piece.xi) > 1:
+                    forward.append(piece)
+                if outcome == "end":
+                    self.event(x, b, "FF", "DB", "end of path reached")
+                    state = "DB_END"
+                elif outcome == "decel":
+                    self.event(x, b, "FF", "AF", "forced deceleration")
+                    state = "AF"
+                else:
+                    self.event(x, b, "FF", "SA", "forced acceleration")
+                    state = "SA"
+            elif state == "SA":
+                found = self.search(x, skip_first=sa_skip)
+                sa_skip = False
+                if found is None:
+                    self.event(self.L, b_end, "SA", "DB", "end of path reached")
+                    state = "DB_END"
+                    continue
+                xc, bc, jc = found
+                self.event(xc, bc, "SA", "DB", "critical point located")
+                b0 = bc * (1 - 1e-9) - 1e-12 if bc > 0 else bc
+                ref = self.reference(forward)
+                try:
+                    pieces, outcome, xi_i, b_i = self.extremal(xc, max(b0, 0.0), -1, "DB", ref)
+                except _Abort as exc:
+                    self.event(exc.xi, 0.0, "DB", "F", "zero or min speed")
+                    raise
+                if outcome == "intersection":
+                    forward = self.splice(forward, pieces, xi_i)
+                    self.event(xi_i, b_i, "DB", "FF", "intersection found")
+                    jr = self.window(xc, 1)
+                    x = xc
+                    if bc < self.mvc(xc, jr) * (1 - 1e-7):
+                        self.event(xc, bc, "FF", "AF", "forced deceleration")
+                        state, b = "AF", bc
+                    else:
+                        state, b = "FF", self.mvc(xc, jr)
+                elif outcome == "end":
+                    self.event(0.0, b_i, "DB", "F", "no intersection")
+                    raise _Abort(0.0, "no intersection: the start speed is too high to "
+                                 f"slow down for the critical point at xi = {xc:.6g} m")
+                else:
+                    self.event(xi_i, b_i, "DB", "SA", "no intersection")
+                    state, x, sa_skip = "SA", xc, True
+            elif state == "DB_END":
+                return self.finish(forward, b_end)
+
+    def reference(self, forward: list[_Piece]):
+        xs, bs, ds = [], [], []
+        for p in forward:
+            for x, b, d in zip(p.xi, p.b, p.db):
+                if xs and x <= xs[-1] + 1e-15:
+                    bs[-1], ds[-1] = b, d
+                    continue
+                xs.append(x)
+                bs.append(b)
+                ds.append(d)
+        if len(xs) < 2:
+            return None
+        return CubicHermiteSpline(np.array(xs), np.array(bs), np.array(ds)), xs[0], xs[-1]
+
+    def splice(self, forward, db_pieces, xi_cut):
+        kept = []
+        for p in forward:
+            if p.xi[-1] <= xi_cut:
+                kept.append(p)
+                continue
+            if p.xi[0] >= xi_cut:
+                break
+            n = int(np.searchsorted(p.xi, xi_cut, side="left"))
+            q = _Piece(p.state, p.xi[:n], p.b[:n], p.db[:n], p.labels[:max(n - 1, 0)])
+            if len(q.xi) >= 1:
+                kept.append(q)
+            break
+        for p in reversed(db_pieces):
+            kept.append(p.reversed())
+        return kept
+
+    def finish(self, forward, b_end):
+        ref = self.reference(forward)
+        b_f = float(ref[0](self.L)) if ref is not None and ref[2] >= self.L * (1 - 1e-12) else math.nan
+        tol = 1e-9 * max(1.0, self.cap)
+        if not math.isfinite(b_f):
+            raise _Abort(self.L, "forward trajectory did not reach the end", PlanStatus.SOLVER_ERROR)
+        if b_end > b_f + tol:
+            self.event(self.L, b_end, "DB", "F", "no intersection")
+            raise _Abort(self.L, f"end speed {math.sqrt(b_end):.6g} m/s is not reachable "
+                         f"(at most {math.sqrt(max(b_f, 0)):.6g} m/s)")
+        if b_end >= b_f - tol:
+            self.event(self.L, b_end, "DB", "S", "final intersection")
+            return forward
+        try:
+            pieces, outcome, xi_i, b_i = self.extremal(self.L, b_end, -1, "DB", ref)
+        except _Abort as exc:
+            self.event(exc.xi, 0.0, "DB", "F", "zero or min speed")
+            raise
+        if outcome != "intersection":
+            self.event(xi_i, b_i, "DB", "F", "no intersection")
+            raise _Abort(xi_i, "no intersection: the final deceleration does not meet the "
+                         "forward trajectory")
+        self.event(xi_i, b_i, "DB", "S", "final intersection")
+        return self.splice(forward, pieces, xi_i)
+
+
+def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: float | None = None,
+                   sample_step: float | None = None, rtol: float = 1e-10,
+                   oracle: Oracle | None = None) -> Plan:
+    """Minimum-time speed profile by the hybrid bang-bang automaton (paper §IV, Fig. 7).
+
+    Parameters
+    ----------
+    scenario : the problem.
+    backend : oracle backend name (``formulations.oracle.available_backends()``).
+    scan_step : step (m) of the scans along sliding curves (FF, SA, chatter in
+        AF/DB); default ``L / 256``. Events are located by Brent's method
+        inside a step; features narrower than a step can be missed.
+    sample_step : largest spacing (m) of the output samples; default ``L / 512``.
+    rtol : relative tolerance of the DOP853 integration of AF and DB.
+    oracle : reuse an already-built :class:`Oracle` (its build time is then not counted).
+
+    Returns
+    -------
+    Plan with method ``"automaton"``: dense samples ``xi``, ``speed``, one stance
+    label per interval (``"A|B"`` for chatter), segments with the automaton
+    state, the transition log, ``failure`` when infeasible, ``solve_time``
+    (s, including building the oracle unless one was passed in) and ``backend``.
+    """
+    t0 = time.perf_counter()
+    L = scenario.length
+    if oracle is None:
+        oracle = Oracle(scenario, backend)
+    t_build = time.perf_counter() - t0
+    engine = make_engine(oracle)
+    auto = _Automaton(scenario, engine, scan_step or L / 256, sample_step or L / 512, rtol)
+    try:
+        pieces = auto.run()
+    except _Abort as exc:
+        if not auto.events or auto.events[-1].target != "F":
+            auto.events.append(Event(float(exc.xi), 0.0, auto.events[-1].target if auto.events else "AF",
+                                     "F", "zero or min speed"))
+        return Plan(scenario=scenario, method="automaton", status=exc.status,
+                    failure=Failure(float(exc.xi), exc.reason), events=auto.events,
+                    solve_time=time.perf_counter() - t0, build_time=t_build,
+                    backend=oracle.backend,
+                    extras={"oracle_evaluations": engine.evaluations})
+    xi, b, labels, states = [], [], [], []
+    for p in pieces:
+        for i in range(len(p.xi)):
+            if xi and p.xi[i] <= xi[-1] + 1e-13 * max(1.0, L):
+                b[-1] = min(b[-1], p.b[i]) if i == 0 else p.b[i]
+                continue
+            if xi:
+                labels.append(p.labels[i - 1] if i > 0 else (p.labels[0] if p.labels else labels[-1] if labels else ""))
+                states.append(p.state)
+            xi.append(p.xi[i])
+            b.append(p.b[i])
+    xi_a = np.array(xi)
+    speed = np.sqrt(np.maximum(np.array(b), 0.0))
+    segments = []
+    for k, (lab, st) in enumerate(zip(labels, states)):
+        if segments and segments[-1][0] == st and segments[-1][3] == lab:
+            segments[-1][2] = xi_a[k + 1]
+        else:
+            segments.append([st, xi_a[k], xi_a[k + 1], lab])
+    plan = Plan(scenario=scenario, method="automaton", status=PlanStatus.SUCCESS, xi=xi_a,
+                speed=speed, stance=labels, events=auto.events,
+                segments=[Segment(s, float(a), float(c), lab) for s, a, c, lab in segments],
+                solve_time=time.perf_counter() - t0, build_time=t_build, backend=oracle.backend,
+                extras={"oracle_evaluations": engine.evaluations})
+    return plan
