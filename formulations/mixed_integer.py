@@ -415,31 +415,40 @@ def _solve_scip(model: MIModel, *, time_limit: float | None, gap: float,
         cons.append(model.objective <= hi * (1.0 + 1e-7))
     prob = cp.Problem(cp.Minimize(model.objective), cons)
     t0 = _time.perf_counter()
+    # Through the solving chain by hand so that SCIP's own status survives a
+    # time limit without incumbent (CVXPY would raise a bare SolverError).
     try:
-        prob.solve(solver=cp.SCIP, scip_params=params)
+        data, chain, inverse = prob.get_problem_data(cp.SCIP)
+        result = chain.solver.solve_via_data(data, False, False, {"scip_params": params})
     except cp.error.SolverError as exc:
         return _Raw(PlanStatus.SOLVER_ERROR, solver_status=str(exc),
                     solve_time=_time.perf_counter() - t0)
     elapsed = _time.perf_counter() - t0
-    stats = prob.solver_stats.extra_stats or {}
-    scip = stats.get("model") if isinstance(stats, dict) else None
-    scip_status = str(scip.getStatus()) if scip is not None else str(prob.status)
+    scip = result.get("model")
+    scip_status = str(result.get("scip_status", "unknown"))
     nodes = int(scip.getNNodes()) if scip is not None else None
     bound = float(scip.getDualbound()) if scip is not None else None
-    b, z = _values(model)
+    if bound is not None and not math.isfinite(bound):
+        bound = None
+    b = z = None
+    value = None
+    if "primal" in result:
+        try:
+            prob.unpack_results(result, chain, inverse)
+            b, z = _values(model)
+            value = prob.value
+        except cp.error.SolverError:
+            b = z = None
     if scip_status == "timelimit":
         status = PlanStatus.TIME_LIMIT
     elif scip_status in ("optimal", "gaplimit"):
-        status = PlanStatus.SUCCESS
+        status = PlanStatus.SUCCESS if b is not None else PlanStatus.SOLVER_ERROR
+    elif scip_status in ("infeasible", "inforunbd"):
+        status = PlanStatus.INFEASIBLE
     else:
-        status = _CVXPY_STATUS.get(prob.status, PlanStatus.SOLVER_ERROR)
-    if b is None:
-        if status is PlanStatus.SUCCESS:
-            status = PlanStatus.SOLVER_ERROR
-    if bound is not None and not math.isfinite(bound):
-        bound = None
-    return _Raw(status, b, z, objective=prob.value if b is not None else None, bound=bound,
-                nodes=nodes, solver_status=scip_status, solve_time=elapsed)
+        status = PlanStatus.SOLVER_ERROR
+    return _Raw(status, b, z, objective=value, bound=bound, nodes=nodes,
+                solver_status=scip_status, solve_time=elapsed)
 
 
 def _solve_highs(model: MIModel, *, time_limit: float | None, gap: float, **_: Any) -> _Raw:
@@ -588,12 +597,54 @@ def _relaxation_start(model: MIModel, form: LinearForm) -> np.ndarray:
     return x0
 
 
+def argmax_rounding(model: MIModel, z_relaxed: np.ndarray) -> np.ndarray:
+    """Binary ``z``: per interval the stance of largest relaxed ``z``."""
+    rounded = np.zeros(len(z_relaxed))
+    best: dict[int, int] = {}
+    for i, (zk, k) in enumerate(zip(z_relaxed, model.pair_k, strict=True)):
+        if k not in best or zk > z_relaxed[best[k]]:
+            best[int(k)] = i
+    rounded[list(best.values())] = 1.0
+    return rounded
+
+
+def sum_up_rounding(model: MIModel, z_relaxed: np.ndarray) -> np.ndarray:
+    """Sum-up rounding (Sager, Bock & Diehl 2012) weighted by ``dxi``.
+
+    Interval ``k`` takes the valid stance with the largest accumulated deficit
+    ``sum_{j<=k} dxi_j z_{j,S} - sum_{j<k} dxi_j w_{j,S}``. The rounded ``w``
+    tracks the integral of the relaxed ``z`` to within ``max dxi`` per stance,
+    so fractional intervals become alternating stances -- the grid's
+    approximation of chatter -- and the rounding error vanishes as the grid
+    is refined.
+    """
+    n_st = len(model.scenario.stances)
+    dxi = model.grid.dxi
+    dense = np.zeros((model.grid.n_intervals, n_st))
+    dense[model.pair_k, model.pair_s] = z_relaxed
+    valid = np.zeros_like(dense, dtype=bool)
+    valid[model.pair_k, model.pair_s] = True
+    deficit = np.zeros(n_st)
+    chosen = np.zeros(model.grid.n_intervals, dtype=int)
+    for k in range(model.grid.n_intervals):
+        deficit += dxi[k] * dense[k]
+        score = np.where(valid[k], deficit, -np.inf)
+        chosen[k] = int(np.argmax(score))
+        deficit[chosen[k]] -= dxi[k]
+    rounded = np.zeros(len(z_relaxed))
+    lookup = {(int(k), int(s)): i for i, (k, s) in enumerate(zip(model.pair_k, model.pair_s,
+                                                                 strict=True))}
+    for k, s in enumerate(chosen):
+        rounded[lookup[(k, int(s))]] = 1.0
+    return rounded
+
+
 def _solve_relax_round(model: MIModel, *, time_limit: float | None, gap: float, **_: Any) -> _Raw:
     """Certified bound by relaxation + rounding; SCIP with both bounds as cuts if not enough.
 
-    Lower bound: the hull relaxation (Clarabel). Incumbent: the stance of
-    largest relaxed ``z`` per interval (dwell-repaired by SCIP when dwell is
-    on), solved as a fixed schedule. When ``(U - L) / U <= gap`` the
+    Lower bound: the hull relaxation (Clarabel). Incumbent: the better of two
+    roundings of its ``z`` (:func:`sum_up_rounding`, :func:`argmax_rounding`),
+    each solved as a fixed schedule. When ``(U - L) / U <= gap`` the
     incumbent is returned as certified; otherwise SCIP runs with ``T >= L``
     and ``T <= U`` as an objective cut-off for the remaining time (the
     lower bound is kept for the reported gap: ``T >= L`` is not convex).
@@ -616,26 +667,30 @@ def _solve_relax_round(model: MIModel, *, time_limit: float | None, gap: float, 
                     solve_time=_time.perf_counter() - t0)
     lower = float(rprob.value)
     zr = np.asarray(relaxed.z.value)
-    # Fix z to the rounding in the MI model itself and solve the SOCP that remains.
-    rounded = np.zeros(len(zr))
-    best: dict[int, int] = {}
-    for i, (zk, k) in enumerate(zip(zr, model.pair_k, strict=True)):
-        if k not in best or zk > zr[best[k]]:
-            best[int(k)] = i
-    rounded[list(best.values())] = 1.0
-    # The relaxed model with z fixed is the fixed-schedule SOCP (with the dwell rows).
-    fixed = cp.Problem(cp.Minimize(relaxed.objective), relaxed.constraints + [relaxed.z == rounded])
+    # Two roundings, each solved as the fixed-schedule SOCP that remains (the
+    # relaxed model with z fixed, so the dwell rows still apply); keep the best.
+    zfix = cp.Parameter(len(zr), name="z_fixed")
+    fixed = cp.Problem(cp.Minimize(relaxed.objective), relaxed.constraints + [relaxed.z == zfix])
     upper = None
     b = z = None
-    try:
-        fixed.solve(solver=cp.CLARABEL)
-        if fixed.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and relaxed.core.b.value is not None:
-            b, z = np.asarray(relaxed.core.b.value), rounded.copy()
-            upper = _time_of(grid, b) + model.switch_cost * _n_switches(model.labels(rounded))
-    except cp.error.SolverError:
-        pass
+    tried = {}
+    for rule, rounded in (("sum-up", sum_up_rounding(model, zr)),
+                          ("argmax", argmax_rounding(model, zr))):
+        zfix.value = rounded
+        try:
+            fixed.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError:
+            continue
+        if fixed.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or relaxed.core.b.value is None:
+            tried[rule] = None
+            continue
+        b_r = np.asarray(relaxed.core.b.value)
+        value = _time_of(grid, b_r) + model.switch_cost * _n_switches(model.labels(rounded))
+        tried[rule] = value
+        if upper is None or value < upper:
+            upper, b, z = value, b_r, rounded.copy()
     elapsed = _time.perf_counter() - t0
-    extras = {"relaxation_bound": lower, "rounding_value": upper}
+    extras = {"relaxation_bound": lower, "rounding_value": upper, "roundings": tried}
     g = _gap(upper, lower)
     if g is not None and g <= gap:
         return _Raw(PlanStatus.SUCCESS, b, z, objective=upper, bound=lower, nodes=0,
@@ -824,4 +879,11 @@ def solve_relaxation(
         plan.extras["gap"] = None
         plan.extras["fractional_intervals"] = sum(CHATTER_SEPARATOR in lab for lab in labels)
         plan.extras["switch_points"] = _switch_points(g, labels)
+        report = plan.check()
+        # Clarabel's feasibility tolerance (1e-8 relative) on force rows scaled by
+        # the total force limit; a looser residual means the hull point lies
+        # outside the fixed-b chatter set that Plan.check can certify.
+        tol = 1e-6 * sum(c.max_force for c in scenario.contacts)
+        plan.extras["check_residual"] = report.dynamics_residual
+        plan.extras["check_ok"] = report.ok(force_tol=max(tol, 1e-9), speed_tol=1e-9)
     return plan
