@@ -363,3 +363,44 @@ def test_complex_exhibits_forced_acceleration_and_chatter():
     assert np.all(lo[rear] > 0.0) and np.all(np.isfinite(hi[rear]))
     assert np.all(hi[front] < 0.0) and np.all(np.isfinite(lo[front]))
     assert not np.any((lo <= 0.0) & (hi >= 0.0))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_newton_b_range_matches_pairwise(seed):
+    """faces.b_range's Newton search against the exact O(K^2) pairwise method,
+    on random polygons (half-planes around a centre, some sets empty) plus the
+    box rows the oracle always appends. Both are exact up to rounding: 1e-9."""
+    from formulations.oracle.faces import _b_range_halfplanes, _b_range_newton
+
+    rng = np.random.default_rng(seed)
+    n, k = 3000, 25
+    ang = rng.uniform(0.0, 2 * np.pi, (n, k))
+    G = np.stack([np.cos(ang), np.sin(ang)], -1) * rng.uniform(0.5, 2.0, (n, k, 1))
+    centre = rng.normal(size=(n, 1, 2)) + np.array([0.0, 1.5])
+    g = np.einsum("nkj,nkj->nk", G, np.broadcast_to(centre, G.shape))
+    g = g + rng.uniform(-0.05, 1.0, (n, k))  # negative offsets can empty the set
+    box = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    G = np.concatenate([G, np.broadcast_to(box, (n, 4, 2))], axis=1)
+    g = np.concatenate([g, np.broadcast_to([10.0, 10.0, 3.0, 0.0], (n, 4))], axis=1)
+    lo_p, hi_p = _b_range_halfplanes(G, g)
+    lo_n, hi_n = _b_range_newton(G, g)
+    nonempty = lo_p <= hi_p
+    assert 0.2 < nonempty.mean() < 0.9  # both kinds are exercised
+    np.testing.assert_array_equal(lo_n <= hi_n, nonempty)
+    np.testing.assert_allclose(lo_n[nonempty], lo_p[nonempty], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(hi_n[nonempty], hi_p[nonempty], rtol=0, atol=1e-9)
+    assert np.all(lo_n[~nonempty] == np.inf) and np.all(hi_n[~nonempty] == -np.inf)
+
+
+def test_b_range_outside_validity_is_consistent():
+    """Far outside a stance's window its polygon is often empty: b_range must say
+    so (regression: the pairwise method once returned b = 9.6e14 there)."""
+    sc = load_scenario("tripod_3d")
+    st = sc.stance("s1")
+    xi = np.linspace(0.0, sc.length, 41)
+    faces = make_stance_oracle(sc, st, "faces")
+    lp = make_stance_oracle(sc, st, "lp-warm")
+    for x in xi:
+        assert_same_interval(faces.b_range(x), lp.b_range(x), f"xi={x}")
+        lo, hi = faces.b_range(x)
+        assert (lo[0] == np.inf and hi[0] == -np.inf) or 0.0 <= lo[0] <= hi[0] <= sc.b_cap

@@ -230,7 +230,7 @@ class FacesOracle(StanceOracle):
 
         free = np.flatnonzero(rank == 0)
         if free.size:
-            lo_f, hi_f = _b_range_halfplanes(G[free], g[free])
+            lo_f, hi_f = _b_range_newton(G[free], g[free])
             lo[free], hi[free] = lo_f, hi_f
         line = np.flatnonzero(rank == 1)
         if line.size:
@@ -334,9 +334,107 @@ def _b_range_halfplanes(G: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.nd
         hi[sl] = np.where(bad_flat, -np.inf, hi[sl])
     lo = np.maximum(lo, lo_zero)
     hi = np.minimum(hi, hi_zero)
-    empty = infeasible_zero | (lo > hi + _FEAS_TOL * np.maximum(1.0, np.abs(hi)))
+    # hi = -inf (an infeasible flat pair) must read as empty: keep inf out of
+    # the tolerance, or -inf + inf = nan would let the set through.
+    finite_hi = np.where(np.isfinite(hi), np.abs(hi), 0.0)
+    empty = infeasible_zero | (lo > hi + _FEAS_TOL * np.maximum(1.0, finite_hi))
     hi = np.maximum(hi, lo)
     return np.where(empty, EMPTY_LO, lo), np.where(empty, EMPTY_HI, hi)
+
+
+def _b_range_newton(
+    G: np.ndarray, g: np.ndarray, max_iter: int = 60
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(b_min, b_max)`` of ``{G z <= g}`` per stacked 2-D set, in O(K) per step.
+
+    The slice at ``b`` is ``[L(b), U(b)]`` with ``U(b) = min_{a_j > 0} (g_j -
+    gb_j b) / a_j`` and ``L(b) = max_{a_k < 0} (...)``; rows with ``a = 0``
+    (among them the box rows ``0 <= b <= s_max^2``) bound ``b`` directly. The
+    width ``f(b) = U(b) - L(b)`` is concave and piecewise linear, and the
+    admissible ``b`` are ``{f >= 0}`` within the direct bounds. Newton's method
+    on such an ``f``, started at the direct upper bound and using the left
+    derivative, lands on the root of an active piece's tangent, which lies
+    above ``f``: it moves monotonically and stops after finitely many steps
+    (one per polygon edge crossed, a handful in practice) exactly on the
+    largest root. Likewise from the lower bound for ``b_min``. Same answer as
+    :func:`_b_range_halfplanes` without its O(K^2) pairs (K ~ 120 rows for a
+    3-D tripod); sets that have not converged after ``max_iter`` steps fall
+    back to it.
+    """
+    a, gb = G[:, :, 0], G[:, :, 1]
+    rowmax = np.abs(G).max(axis=2)
+    pos, neg = a > 1e-12 * rowmax, a < -1e-12 * rowmax
+    zero = ~(pos | neg)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        direct = g / gb
+        c = np.where(pos | neg, g / a, 0.0)      # u bound of row at b = 0
+        s = np.where(pos | neg, -gb / a, 0.0)    # its slope du/db
+    hi0 = np.where(zero & (gb > 0), direct, np.inf).min(axis=1)
+    lo0 = np.where(zero & (gb < 0), direct, -np.inf).max(axis=1)
+    bad_zero = np.any(zero & (gb == 0) & (g < -_FEAS_TOL * np.maximum(1.0, np.abs(g))), axis=1)
+    empty = bad_zero | ~np.isfinite(hi0) | ~np.isfinite(lo0) | (lo0 > hi0)
+
+    def width(idx, b):
+        """``f(b)``, its left and right derivatives and a tolerance, per set."""
+        ci, si, pi, ni = c[idx], s[idx], pos[idx], neg[idx]
+        val = ci + si * b[:, None]
+        up = np.where(pi, val, np.inf)
+        lw = np.where(ni, val, -np.inf)
+        ju, kl = up.argmin(axis=1), lw.argmax(axis=1)
+        rows = np.arange(len(idx))
+        umin, lmax = up[rows, ju], lw[rows, kl]
+        # Row tolerances in u units (|g_j / a_j| = |c_j|) plus the rounding of
+        # c + s b: a polygon that has shrunk to a point (parallel opposite
+        # edges) has max f = O(1e-8) < 0 and must still count, as in the LP.
+        mag = (np.abs(ci[rows, ju]) + np.abs(si[rows, ju] * b) + np.abs(ci[rows, kl])
+               + np.abs(si[rows, kl] * b) + 2.0)
+        tol = _FEAS_TOL * mag
+        act_u = pi & (up <= umin[:, None] + tol[:, None])
+        act_l = ni & (lw >= lmax[:, None] - tol[:, None])
+        su_left = np.where(act_u, si, -np.inf).max(axis=1)   # min of lines: left slope
+        su_right = np.where(act_u, si, np.inf).min(axis=1)
+        sl_left = np.where(act_l, si, np.inf).min(axis=1)    # max of lines: left slope
+        sl_right = np.where(act_l, si, -np.inf).max(axis=1)
+        return umin - lmax, su_left - sl_left, su_right - sl_right, tol
+
+    def solve(start, side):
+        # Any line used below lies above f (concave), so a step never passes
+        # the root; steps continue while f < 0 so the answer lands on the
+        # root itself, and tol only rescues polygons shrunk to a point.
+        b = start.copy()
+        out = np.where(empty, np.nan, start)
+        todo = ~empty
+        for _ in range(max_iter):
+            if not todo.any():
+                break
+            idx = np.flatnonzero(todo)
+            bi = b[idx]
+            f, d_left, d_right, tol = width(idx, bi)
+            slope = d_left if side > 0 else d_right
+            can_step = (slope < 0) if side > 0 else (slope > 0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                b_new = np.where(can_step, bi - f / np.where(can_step, slope, 1.0), bi)
+            bound = (lo0 if side > 0 else hi0)[idx]
+            beyond = (b_new < bound) if side > 0 else (b_new > bound)
+            tiny = np.abs(b_new - bi) <= 4 * np.finfo(float).eps * np.maximum(1.0, np.abs(bi))
+            exact = f >= 0.0
+            stuck = ~exact & (~can_step | beyond | tiny)
+            accept_now = exact | (stuck & (f >= -tol))
+            out[idx[accept_now]] = bi[accept_now]
+            out[idx[stuck & ~accept_now]] = np.nan
+            keep = ~exact & ~stuck
+            b[idx[keep]] = b_new[keep]
+            todo[idx[~keep]] = False
+        return out, todo
+
+    hi, left_hi = solve(hi0, +1)
+    lo, left_lo = solve(lo0, -1)
+    unfinished = left_hi | left_lo
+    if unfinished.any():  # pragma: no cover - safety net, not seen in practice
+        lo[unfinished], hi[unfinished] = _b_range_halfplanes(G[unfinished], g[unfinished])
+    bad = np.isnan(hi) | np.isnan(lo) | (lo > hi + _FEAS_TOL * np.maximum(1.0, np.abs(hi)))
+    hi = np.maximum(hi, lo)
+    return np.where(bad, EMPTY_LO, lo), np.where(bad, EMPTY_HI, hi)
 
 
 def _clip_box(G: np.ndarray, g: np.ndarray, u_box: float, b_cap: float) -> np.ndarray:
