@@ -99,7 +99,7 @@ class Run:
     xi: np.ndarray
     speed: np.ndarray
     stance: list[str]
-    kept: bool = True            # False: later cut away by a DB splice
+    cut_at: float = math.inf     # a later DB splice discarded the part beyond this xi
     note: str = ""
 
 
@@ -170,28 +170,37 @@ def illustration_runs(scenario: Scenario, oracle: Any, n: int = 1500) -> Illustr
         events.append(zero)
         if abs(x1 - x0) < 1e-12:
             return np.array([x0]), np.array([b0])
-        sol = solve_ivp(rate(kind), (x0, x1), [b0], method="RK23", max_step=dx,
-                        events=events, rtol=1e-7, atol=1e-9)
+        # Loose tolerances: u is only piecewise smooth (stance switches), so
+        # tight ones cost thousands of rejected steps for no visible change.
+        sol = solve_ivp(rate(kind), (x0, x1), [b0], method="RK23", max_step=4 * dx,
+                        events=events, rtol=1e-5, atol=1e-7)
         xs, bs = sol.t, np.clip(sol.y[0], 0.0, None)
         return xs, bs
 
     def stances_along(kind: str, xs: np.ndarray, bs: np.ndarray) -> list[str]:
         pick = oracle.u_max if kind == "max" else oracle.u_min
         b = np.minimum(np.maximum(bs, 1e-12), np.interp(xs, grid, mvc) * _ON_MVC)
-        return _stance_names(scenario, pick(xs, b)[1])
+        names = _stance_names(scenario, pick(xs, b)[1])
+        # A sample exactly on a polygon's vertex may read as empty by rounding;
+        # it takes its neighbour's stance.
+        for k in range(1, len(names)):
+            names[k] = names[k] or names[k - 1]
+        for k in range(len(names) - 2, -1, -1):
+            names[k] = names[k] or names[k + 1]
+        return names
+
+    # Followability of the MVC from each grid point to the next, all at once:
+    # 'ok', 'dec' (forced deceleration: u_max below the slope) or 'acc'
+    # (forced acceleration: u_min above it). Slopes are chords, so a
+    # discontinuity of the MVC (a validity end) reads as a steep chord.
+    u_lo, _ = oracle.u_min(grid[:-1], mvc[:-1] * _ON_MVC)
+    _, u_hi = oracle.u_max(grid[:-1], mvc[:-1] * _ON_MVC)
+    chord = np.diff(mvc) / (2.0 * dx)
+    tol = _FOLLOW_TOL * np.maximum(1.0, np.abs(chord)) + _FOLLOW_TOL * mvc[:-1] / dx
+    verdicts = np.where(chord > u_hi + tol, "dec", np.where(chord < u_lo - tol, "acc", "ok"))
 
     def followable(k: int) -> str:
-        """'ok', 'dec' (forced deceleration) or 'acc' (forced acceleration) from grid k to k+1."""
-        b = mvc[k] * _ON_MVC
-        lo, _ = oracle.u_min(grid[k], b)
-        hi, _ = oracle.u_max(grid[k], b)
-        slope = (mvc[k + 1] - mvc[k]) / (2.0 * dx)
-        tol = _FOLLOW_TOL * max(1.0, abs(slope)) + _FOLLOW_TOL * mvc[k] / dx
-        if slope > float(hi[0]) + tol:
-            return "dec"
-        if slope < float(lo[0]) - tol:
-            return "acc"
-        return "ok"
+        return str(verdicts[k])
 
     ill = Illustration(scenario)
     fwd_x, fwd_b = [np.array([0.0])], [np.array([scenario.start_speed**2])]
@@ -331,7 +340,9 @@ def _follow_labels(oracle: Any, scenario: Scenario, xs: np.ndarray, bs: np.ndarr
             prev = out[-1] if out and out[-1] in [names[f] for f in fits] else names[fits[0]]
             out.append(prev)
         elif np.isfinite(hi[:, k]).any():
-            out.append(f"{names[int(np.argmax(hi[:, k]))]}|{names[int(np.argmin(lo[:, k]))]}")
+            acc, dec = names[int(np.argmax(hi[:, k]))], names[int(np.argmin(lo[:, k]))]
+            # One stance spanning the slope up to the tolerance is no chatter.
+            out.append(acc if acc == dec else f"{acc}|{dec}")
         else:
             out.append("")
     return out
@@ -346,7 +357,7 @@ def _splice(ill: Illustration, fwd_x: list, fwd_b: list, xs: np.ndarray, bs: np.
     fwd_b[:] = [fb[keep], bs[::-1]]
     for run in ill.runs[:-1]:
         if run.state in ("AF", "FF") and run.xi[-1] > x_int:
-            run.kept = False
+            run.cut_at = min(run.cut_at, x_int)
 
 
 def _draw_step(ax: Any, ill: Illustration, upto: int, colors: dict, grid: tuple,
@@ -376,15 +387,27 @@ def _draw_step(ax: Any, ill: Illustration, upto: int, colors: dict, grid: tuple,
                 "too fast to stop at the end" if reason == "end" else
                 "too fast to avoid exceeding max speed")
     for r in runs:
-        ls = "-" if r.kept or step in ("af", "ff") else (0, (1, 1.5))
-        lw = 1.8 if r.kept or step in ("af", "ff") else 0.9
         if r.state == "SA":
             ax.plot(r.xi, r.speed, color="0.1", lw=2.4, ls=(0, (4, 2)), label="SA search ahead")
             ax.plot(r.xi[-1], r.speed[-1], ls="none", marker="*", ms=12, mfc="gold", mec="black",
                     zorder=7, label="critical point" if "critical" in r.note else "end of path")
             continue
-        plotting.plot_trajectory(ax, r.xi, r.speed, r.stance, colors, state=r.state, ls=ls, lw=lw,
-                                 label=f"{r.state}")
+        # Parts discarded by a later DB splice (shown only from the step
+        # that splices) are drawn thin and dotted, as in the paper's Fig. 6.
+        cut = r.cut_at if step in ("sa", "end") else math.inf
+        if step == "sa" and r is not runs[-1] and not any(
+                q.state == "DB" and q.xi[-1] <= r.cut_at for q in runs):
+            cut = math.inf
+        keep = r.xi <= cut
+        if keep.sum() >= 2:
+            plotting.plot_trajectory(ax, r.xi[keep], r.speed[keep],
+                                     [lab for lab, k in zip(r.stance, keep, strict=True) if k],
+                                     colors, state=r.state, label=r.state, lw=2.6)
+        if (~keep).sum() >= 1:
+            tail = np.nonzero(~keep)[0]
+            tail = np.concatenate([[max(tail[0] - 1, 0)], tail])
+            ax.plot(r.xi[tail], r.speed[tail], color="0.35", lw=0.8, ls=(0, (1, 1.5)),
+                    label="discarded by a DB splice")
     if step == "end" and len(ill.final_xi):
         ax.plot(ill.final_xi, ill.final_speed, color="black", lw=0.9, label="optimal trajectory")
     handles, labels = ax.get_legend_handles_labels()
@@ -568,8 +591,8 @@ def comparison_rows(scenarios: Sequence[Scenario], grids: Sequence[int],
                                  "status": "error", "gap": math.nan, "solve_time": math.nan})
                     continue
                 gap = plan.duration / ref.duration - 1.0 if plan.ok and plan.duration else math.nan
-                rows.append({"scenario": sc.name, "method": method, "grid": grid,
-                             "status": plan.status.value, "gap": gap,
+                rows.append({"scenario": sc.name, "method": method, "series": method,
+                             "grid": grid, "status": plan.status.value, "gap": gap,
                              "solve_time": plan.solve_time})
                 if plan.ok:
                     last = plan
@@ -580,21 +603,31 @@ def comparison_rows(scenarios: Sequence[Scenario], grids: Sequence[int],
 
 
 def read_comparison_csv(path: FilePath) -> list[dict]:
-    """Rows of the harness's ``comparison.csv`` as ``scenario, method, grid, gap, solve_time``."""
+    """Rows of the harness's ``comparison.csv``: scenario, method, series, grid, gap, solve_time.
+
+    ``gap`` is the harness's relative gap ``gap_rel = (T - T_automaton) /
+    T_automaton``; ``series`` names the method with its backend and schedule
+    (one line per series in the plots). Automaton rows are left out (their
+    gap is zero by definition).
+    """
     out = []
     with open(path, newline="") as fh:
         for r in csv.DictReader(fh):
-            gap_key = next((k for k in ("gap", "gap_to_automaton", "rel_gap") if k in r), None)
-            time_key = next((k for k in ("solve_time", "solve_time_s") if k in r), None)
-            try:
-                grid = float(r.get("grid") or "nan")
-                gap = float(r[gap_key]) if gap_key and r[gap_key] not in ("", None) else math.nan
-                t = float(r[time_key]) if time_key and r[time_key] not in ("", None) else math.nan
-            except ValueError:
+            if r.get("method") in ("automaton", "", None):
                 continue
-            out.append({"scenario": r.get("scenario", ""), "method": r.get("method", ""),
-                        "grid": grid, "gap": gap, "solve_time": t,
-                        "status": r.get("status", "")})
+
+            def num(key: str, r: dict = r) -> float:
+                try:
+                    return float(r.get(key) or "nan")
+                except ValueError:
+                    return math.nan
+            series = "/".join(v for v in (r.get("method"), r.get("backend"), r.get("schedule"))
+                              if v)
+            if num("switch_cost") > 0:
+                series += f"/λ={num('switch_cost'):g}"
+            out.append({"scenario": r.get("scenario", ""), "method": r["method"],
+                        "series": series, "grid": num("grid"), "gap": num("gap_rel"),
+                        "solve_time": num("solve_time"), "status": r.get("status", "")})
     return out
 
 

@@ -63,16 +63,29 @@ def plot_speed_limits(ax: Any, scenario: Scenario, xi: np.ndarray, mvc: np.ndarr
     ``xi``; ``stance_b_max`` has shape ``(n_stances, len(xi))`` with ``-inf``
     where a stance is invalid or admits no speed (not drawn there).
     """
+    from matplotlib.transforms import blended_transform_factory
+
     colors = colors or stance_colors(scenario)
     if stance_b_max is not None:
+        # Each stance's own limit (capped at s_max by (2), so it often lies on
+        # the MVC): a wide translucent band under the MVC line, in its colour.
         for k, stance in enumerate(scenario.stances):
             b = np.asarray(stance_b_max[k], float)
             shown = np.where(np.isfinite(b) & (b >= 0.0), np.sqrt(np.clip(b, 0.0, None)), np.nan)
-            shown = np.minimum(shown, scenario.max_speed * 1.15)
-            ax.plot(xi, shown, color=colors[stance.name], lw=0.9, ls=":", alpha=0.9,
-                    label=f"max speed of {stance.name}")
+            ax.plot(xi, shown, color=colors[stance.name], lw=4.0, alpha=0.35, zorder=1,
+                    solid_capstyle="butt", label=f"max speed of {stance.name}")
+    # Validity intervals of the stances as bars along the top of the axes.
+    top = blended_transform_factory(ax.transData, ax.transAxes)
+    for k, stance in enumerate(scenario.stances):
+        y = 0.975 - 0.03 * k
+        for lo, hi in stance.valid:
+            hi = min(hi, scenario.length)
+            ax.plot([lo, hi], [y, y], transform=top, color=colors[stance.name], lw=3.0,
+                    solid_capstyle="butt", zorder=2)
+        ax.text(0.005, y, stance.name, transform=ax.transAxes, fontsize=5, va="center",
+                color=colors[stance.name], zorder=3)
     shown = np.where(np.isfinite(mvc) & (mvc >= 0.0), np.sqrt(np.clip(mvc, 0.0, None)), np.nan)
-    ax.plot(xi, shown, color="0.25", lw=1.6, label="max speed (MVC)", gid="mvc")
+    ax.plot(xi, shown, color="0.25", lw=1.0, label="max speed (MVC)", gid="mvc")
     ax.axhline(scenario.max_speed, color="0.6", lw=0.6, ls="--")
     ax.set_xlabel(r"$\xi$ (m)")
     ax.set_ylabel(r"$\dot\xi$ (m/s)")
@@ -343,54 +356,70 @@ def _fmt_duration(plan: Plan) -> str:
     return f"T = {plan.duration:.4f} s" if plan.duration is not None else plan.status.value
 
 
-def plot_gap_vs_grid(ax: Any, rows: Sequence[Mapping[str, Any]]) -> Any:
-    """Relative gap ``T_method / T_automaton - 1`` against the number of grid intervals, log-log.
-
-    ``rows``: mappings with ``method``, ``grid``, ``gap`` (relative, may be
-    negative for a relaxation: its absolute value is drawn, hollow markers).
-    """
-    by_method: dict[str, list[tuple[float, float]]] = {}
+def _series(rows: Sequence[Mapping[str, Any]], x_key: str,
+            y_key: str) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
+    """Finite ``(x, y)`` points per series (``series`` or ``method``), sorted by x."""
+    out: dict[str, tuple[str, list]] = {}
     for r in rows:
-        g, gap = r.get("grid"), r.get("gap")
-        if g is None or gap is None or not np.isfinite(gap) or not np.isfinite(g):
+        x, y = r.get(x_key), r.get(y_key)
+        if x is None or y is None or not (np.isfinite(x) and np.isfinite(y)):
             continue
-        by_method.setdefault(str(r["method"]), []).append((float(g), float(gap)))
-    for method, pts in sorted(by_method.items()):
-        pts.sort()
-        g, gap = np.array(pts).T
-        mag = np.maximum(np.abs(gap), 1e-12)  # a zero gap is drawn at the floor of the axis
-        ax.plot(g, mag, marker=METHOD_MARKERS.get(method, "o"), color=METHOD_COLORS.get(method),
-                mfc="white" if np.all(gap < 0) else METHOD_COLORS.get(method), label=method)
+        name = str(r.get("series") or r["method"])
+        out.setdefault(name, (str(r["method"]), []))[1].append((float(x), float(y)))
+    return {k: (m, *np.array(sorted(p)).T) for k, (m, p) in out.items()}
+
+
+_SERIES_STYLES = ("-", "--", "-.", ":")
+
+
+def _draw_series(ax: Any, series: dict, transform_y: Any, swap: bool = False) -> None:
+    per_method: dict[str, int] = {}
+    for name, (method, x, y) in sorted(series.items()):
+        k = per_method.get(method, 0)
+        per_method[method] = k + 1
+        yy = transform_y(y)
+        xs, ys = (yy, x) if swap else (x, yy)
+        # Hollow markers where the signed gap is negative (a relaxation lies
+        # below the automaton by construction); |gap| is what is drawn.
+        ax.plot(xs, ys, marker=METHOD_MARKERS.get(method, "o"), ms=4,
+                color=METHOD_COLORS.get(method), ls=_SERIES_STYLES[k % 4], lw=1.0,
+                mfc="white" if np.all(y < 0) else METHOD_COLORS.get(method), label=name)
+
+
+def plot_gap_vs_grid(ax: Any, rows: Sequence[Mapping[str, Any]]) -> Any:
+    """Relative gap ``|T_method / T_automaton - 1|`` against grid intervals ``N``, log-log.
+
+    ``rows``: mappings with ``method`` (colour), optional ``series`` (one line
+    each), ``grid`` and ``gap`` (relative, signed). A zero gap is drawn at
+    1e-12, the floor of the axis.
+    """
+    series = _series(rows, "grid", "gap")
+    _draw_series(ax, series, lambda y: np.maximum(np.abs(y), 1e-12))
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("grid intervals N")
     ax.set_ylabel(r"$|T / T_{automaton} - 1|$")
     ax.grid(True, which="both", color="0.9", lw=0.5)
-    if by_method:
-        ax.legend(fontsize=7)
+    if series:
+        ax.legend(fontsize=5, ncol=2)
     return ax
 
 
 def plot_work_precision(ax: Any, rows: Sequence[Mapping[str, Any]]) -> Any:
-    """Work-precision: solve time (s) against accuracy ``|T / T_automaton - 1|``, log-log."""
-    by_method: dict[str, list[tuple[float, float]]] = {}
-    for r in rows:
-        t, gap = r.get("solve_time"), r.get("gap")
-        if t is None or gap is None or not (np.isfinite(t) and np.isfinite(gap)) or t <= 0:
-            continue
-        by_method.setdefault(str(r["method"]), []).append((max(abs(float(gap)), 1e-12), float(t)))
-    for method, pts in sorted(by_method.items()):
-        pts.sort()
-        acc, t = np.array(pts).T
-        ax.plot(acc, t, marker=METHOD_MARKERS.get(method, "o"), color=METHOD_COLORS.get(method),
-                label=method)
+    """Work-precision: solve time (s) against the error ``|T / T_automaton - 1|``, log-log."""
+    pts = [dict(r, gap_abs=max(abs(r["gap"]), 1e-12)) for r in rows
+           if r.get("gap") is not None and np.isfinite(r["gap"])
+           and r.get("solve_time") is not None and np.isfinite(r["solve_time"])
+           and r["solve_time"] > 0]
+    series = _series(pts, "gap_abs", "solve_time")
+    _draw_series(ax, series, lambda y: y)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(r"error $|T / T_{automaton} - 1|$")
     ax.set_ylabel("solve time (s)")
     ax.grid(True, which="both", color="0.9", lw=0.5)
-    if by_method:
-        ax.legend(fontsize=7)
+    if series:
+        ax.legend(fontsize=5, ncol=2)
     return ax
 
 
