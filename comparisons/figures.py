@@ -576,7 +576,7 @@ def comparison_rows(scenarios: Sequence[Scenario], grids: Sequence[int],
             continue
         best: list[Plan] = []
         for method in methods:
-            last = None
+            last = failed = None
             for grid in grids:
                 if method == "mi" and grid > mi_max_grid:
                     continue
@@ -596,8 +596,11 @@ def comparison_rows(scenarios: Sequence[Scenario], grids: Sequence[int],
                              "solve_time": plan.solve_time})
                 if plan.ok:
                     last = plan
-            if last is not None:
-                best.append(last)
+                else:
+                    failed = plan
+            # A method with no successful grid still shows in the legend, with its status.
+            if last is not None or failed is not None:
+                best.append(last if last is not None else failed)
         profiles[sc.name] = (ref, best)
     return rows, profiles
 

@@ -119,8 +119,8 @@ def plot_plan_phase(ax: Any, plan: Plan, colors: Mapping[str, str] | None = None
 
     One thin black line (``gid="plan"``) carries exactly the plan's samples
     ``(xi_k, xi_dot_k)``; over it, each maximal run of one stance label is
-    drawn in that stance's colour (chatter dashed in both colours). Automaton
-    transitions (``plan.events``) are marked with the target state's marker.
+    drawn in that stance's colour (chatter dashed in both colours). The start
+    of each ``plan.segments`` entry is marked with its automaton state's marker.
     """
     colors = colors or stance_colors(plan.scenario)
     labels = list(plan.stance)
@@ -135,12 +135,15 @@ def plot_plan_phase(ax: Any, plan: Plan, colors: Mapping[str, str] | None = None
         _draw_stance_line(ax, plan.xi[k0:k1 + 1], plan.speed[k0:k1 + 1], label, colors, lw,
                           alpha=0.85, label=legend_label)
     ax.plot(plan.xi, plan.speed, color="black", lw=0.8, gid="plan", label="plan")
-    if events:
-        for state in sorted({e.target for e in plan.events}):
-            pts = [(e.xi, e.speed) for e in plan.events if e.target == state]
-            xs, ys = zip(*pts, strict=True)
+    if events and plan.segments:
+        # The automaton state of each segment (AF, FF, DB ...), marked where it
+        # starts on the final profile (the transition log also holds points of
+        # discarded runs, which belong to the algorithm figures, not here).
+        for state in sorted({seg.state for seg in plan.segments}):
+            xs = np.array([seg.xi_start for seg in plan.segments if seg.state == state])
+            ys = np.interp(xs, plan.xi, plan.speed)
             ax.plot(xs, ys, ls="none", marker=STATE_MARKERS.get(state, "."), mfc="white",
-                    mec="black", ms=6, label=f"→ {state}", zorder=5)
+                    mec="black", ms=6, label=f"{state} segment starts", zorder=5)
     if legend:
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     return ax
@@ -356,34 +359,67 @@ def _fmt_duration(plan: Plan) -> str:
     return f"T = {plan.duration:.4f} s" if plan.duration is not None else plan.status.value
 
 
-def _series(rows: Sequence[Mapping[str, Any]], x_key: str,
-            y_key: str) -> dict[str, tuple[str, np.ndarray, np.ndarray]]:
-    """Finite ``(x, y)`` points per series (``series`` or ``method``), sorted by x."""
+def _series(rows: Sequence[Mapping[str, Any]], x_key: str, y_key: str,
+            order_key: str | None = None) -> dict[str, tuple]:
+    """Finite ``(x, y)`` points per series (``series`` or ``method``) with their grid sizes.
+
+    Points are sorted by ``order_key`` (default ``x_key``); returns
+    ``{series: (method, x, y, grid)}``.
+    """
     out: dict[str, tuple[str, list]] = {}
     for r in rows:
         x, y = r.get(x_key), r.get(y_key)
         if x is None or y is None or not (np.isfinite(x) and np.isfinite(y)):
             continue
         name = str(r.get("series") or r["method"])
-        out.setdefault(name, (str(r["method"]), []))[1].append((float(x), float(y)))
-    return {k: (m, *np.array(sorted(p)).T) for k, (m, p) in out.items()}
+        order = float(r.get(order_key or x_key) or 0.0)
+        grid = float(r.get("grid") or np.nan)
+        out.setdefault(name, (str(r["method"]), []))[1].append((order, float(x), float(y), grid))
+    result = {}
+    for k, (m, pts) in out.items():
+        _, x, y, g = np.array(sorted(pts)).T
+        result[k] = (m, x, y, g)
+    return result
 
 
 _SERIES_STYLES = ("-", "--", "-.", ":")
 
 
-def _draw_series(ax: Any, series: dict, transform_y: Any, swap: bool = False) -> None:
+def _draw_series(ax: Any, series: dict, signed: str, annotate_grid: bool = False) -> None:
+    """One line per series; the ``signed`` axis ('x' or 'y') holds a signed gap, drawn as |gap|.
+
+    Hollow markers where the gap is negative (below the automaton: a
+    relaxation by construction, or an O(dxi) discretisation error); a zero
+    gap is drawn at 1e-12, the floor of the log axis.
+    """
     per_method: dict[str, int] = {}
-    for name, (method, x, y) in sorted(series.items()):
+    for name, (method, x, y, grid) in sorted(series.items()):
         k = per_method.get(method, 0)
         per_method[method] = k + 1
-        yy = transform_y(y)
-        xs, ys = (yy, x) if swap else (x, yy)
-        # Hollow markers where the signed gap is negative (a relaxation lies
-        # below the automaton by construction); |gap| is what is drawn.
-        ax.plot(xs, ys, marker=METHOD_MARKERS.get(method, "o"), ms=4,
-                color=METHOD_COLORS.get(method), ls=_SERIES_STYLES[k % 4], lw=1.0,
-                mfc="white" if np.all(y < 0) else METHOD_COLORS.get(method), label=name)
+        gap = x if signed == "x" else y
+        mag = np.maximum(np.abs(gap), 1e-12)
+        xs, ys = (mag, y) if signed == "x" else (x, mag)
+        color = METHOD_COLORS.get(method)
+        ax.plot(xs, ys, marker=METHOD_MARKERS.get(method, "o"), ms=4, color=color,
+                ls=_SERIES_STYLES[k % 4], lw=1.0, mfc="white" if np.all(gap < 0) else color,
+                label=name)
+        if annotate_grid:
+            for xv, yv, g in zip(xs, ys, grid, strict=True):
+                if np.isfinite(g):
+                    ax.annotate(f"{g:.0f}", (xv, yv), fontsize=5, xytext=(3, 2),
+                                textcoords="offset points", color=color)
+
+
+def _grid_ticks(ax: Any, rows: Sequence[Mapping[str, Any]]) -> None:
+    """Major ticks at the grid sizes actually run, plain numbers, no minor labels."""
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+
+    grids = sorted({float(r["grid"]) for r in rows
+                    if r.get("grid") is not None and np.isfinite(r["grid"])})
+    if grids:
+        ax.set_xticks(grids)
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def plot_gap_vs_grid(ax: Any, rows: Sequence[Mapping[str, Any]]) -> Any:
@@ -394,10 +430,12 @@ def plot_gap_vs_grid(ax: Any, rows: Sequence[Mapping[str, Any]]) -> Any:
     1e-12, the floor of the axis.
     """
     series = _series(rows, "grid", "gap")
-    _draw_series(ax, series, lambda y: np.maximum(np.abs(y), 1e-12))
+    # Drawn as (N, |gap|): the sign goes into the marker fill.
+    _draw_series(ax, series, signed="y")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("grid intervals N")
+    _grid_ticks(ax, rows)
+    ax.set_xlabel("grid intervals N  (hollow: T below the automaton's)")
     ax.set_ylabel(r"$|T / T_{automaton} - 1|$")
     ax.grid(True, which="both", color="0.9", lw=0.5)
     if series:
@@ -411,11 +449,12 @@ def plot_work_precision(ax: Any, rows: Sequence[Mapping[str, Any]]) -> Any:
            if r.get("gap") is not None and np.isfinite(r["gap"])
            and r.get("solve_time") is not None and np.isfinite(r["solve_time"])
            and r["solve_time"] > 0]
-    series = _series(pts, "gap_abs", "solve_time")
-    _draw_series(ax, series, lambda y: y)
+    # x carries the signed gap (for the marker fill); points joined in grid order.
+    series = _series(pts, "gap", "solve_time", order_key="grid")
+    _draw_series(ax, series, signed="x", annotate_grid=True)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel(r"error $|T / T_{automaton} - 1|$")
+    ax.set_xlabel(r"error $|T / T_{automaton} - 1|$  (labels: N; hollow: below)")
     ax.set_ylabel("solve time (s)")
     ax.grid(True, which="both", color="0.9", lw=0.5)
     if series:

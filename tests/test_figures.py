@@ -13,7 +13,7 @@ from PIL import Image
 from comparisons import figures, plotting
 from formulations import load_scenario, parse_scenario
 from formulations.oracle import Oracle
-from formulations.plan import Event, Plan, PlanStatus
+from formulations.plan import Plan, PlanStatus, Segment
 
 DPI = 40  # low resolution keeps the tests fast; sizes are figsize * dpi
 
@@ -24,8 +24,8 @@ def _bang_bang(scenario_name: str = "double_integrator", n: int = 41) -> Plan:
     a = 2.0
     xi = np.linspace(0.0, sc.length, n)
     speed = np.sqrt(2.0 * a * np.minimum(xi, sc.length - xi))
-    events = [Event(0.0, 0.0, "AF", "AF", "start"), Event(0.5, 1.0, "SA", "DB", "end of path")]
-    return Plan(sc, "test", PlanStatus.SUCCESS, xi, speed, ["both"] * (n - 1), events=events)
+    segments = [Segment("AF", 0.0, 0.5, "both"), Segment("DB", 0.5, 1.0, "both")]
+    return Plan(sc, "test", PlanStatus.SUCCESS, xi, speed, ["both"] * (n - 1), segments=segments)
 
 
 def _png_size(fig, path) -> tuple[int, int]:
