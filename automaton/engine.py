@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from formulations.oracle import EMPTY_HI, EMPTY_LO, Oracle
-from formulations.oracle.faces import _b_range_halfplanes, _interval_on_line
+from formulations.oracle.faces import _interval_on_line
 
 # Relative feasibility tolerance (same order as the faces backend's).
 _TOL = 1e-9
@@ -68,7 +68,7 @@ class Engine:
         raise NotImplementedError
 
     def u_extended(self, xi: float, b: float) -> tuple[np.ndarray, np.ndarray]:
-        """Continuous extension of ``(u_min,S, u_max,S)`` in ``b`` (finite where the polygon exists)."""
+        """Continuous extension of ``(u_min,S, u_max,S)`` in ``b`` (finite near the polygon)."""
         raise NotImplementedError
 
 
@@ -250,7 +250,8 @@ class FacesEngine(Engine):
             inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
         zu = (gi * Gj[..., 1] - gj * Gi[..., 1]) * inv
         zb = (Gi[..., 0] * gj - Gj[..., 0] * gi) * inv
-        resid = G[:, None, :, 0] * zu[:, :, None] + G[:, None, :, 1] * zb[:, :, None] - g[:, None, :]
+        resid = (G[:, None, :, 0] * zu[:, :, None] + G[:, None, :, 1] * zb[:, :, None]
+                 - g[:, None, :])
         tol = _TOL * np.maximum(1.0, np.abs(g))[:, None, :]
         feas = ok & np.all(resid <= tol, axis=2)
         return np.where(feas, zb, np.inf).min(axis=1), np.where(feas, zb, -np.inf).max(axis=1)

@@ -109,6 +109,7 @@ class _Piece:
     b: list[float] = field(default_factory=list)
     db: list[float] = field(default_factory=list)
     labels: list[str] = field(default_factory=list)  # one per interval
+    fn: object = None  # vectorised exact b(xi) on this piece (ODE pieces), for the duration
 
     def add(self, xi: float, b: float, db: float, label: str) -> None:
         if self.xi and abs(xi - self.xi[-1]) <= 1e-15 * max(1.0, abs(xi)):
@@ -121,7 +122,8 @@ class _Piece:
         self.db.append(db)
 
     def reversed(self) -> _Piece:
-        return _Piece(self.state, self.xi[::-1], self.b[::-1], self.db[::-1], self.labels[::-1])
+        return _Piece(self.state, self.xi[::-1], self.b[::-1], self.db[::-1], self.labels[::-1],
+                      self.fn)
 
 
 class _Automaton:
@@ -143,7 +145,7 @@ class _Automaton:
                         ends.add(float(v))
         self.bps = np.array(sorted(ends))
         self.sets = []
-        for a, c in zip(self.bps[:-1], self.bps[1:]):
+        for a, c in zip(self.bps[:-1], self.bps[1:], strict=False):
             mid = 0.5 * (a + c)
             self.sets.append(np.flatnonzero([bool(s.is_valid(mid)) for s in scenario.stances]))
         self.events: list[Event] = []
@@ -284,7 +286,8 @@ class _Automaton:
                 pieces.append(piece)
             stuck = stuck + 1 if abs(xi - x_prev) <= 1e-13 * max(1.0, self.L) else 0
             if stuck > 20:
-                raise _Abort(xi, "automaton stalled (no progress at one point)", PlanStatus.SOLVER_ERROR)
+                raise _Abort(xi, "automaton stalled (no progress at one point)",
+                             PlanStatus.SOLVER_ERROR)
             if what == "mvc" and ref is not None and ref[1] <= xi <= ref[2] \
                     and b >= float(ref[0](xi)) - 1e-7 * max(1.0, b):
                 what = "intersection"  # met the forward trajectory where it lies on the MVC
@@ -371,23 +374,46 @@ class _Automaton:
             raise _Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
         eta_f = float(sol.t[-1])
         b_f = float(sol.y[0, -1])
-        fired = [i for i, te in enumerate(sol.t_events) if len(te) and abs(te[0] - eta_f) <= 1e-12 * max(1, span)]
+        fired = [i for i, te in enumerate(sol.t_events)
+                 if len(te) and abs(te[0] - eta_f) <= 1e-12 * max(1, span)]
         # Samples: solver steps plus a fill so the spacing stays below sample_step.
         steps = sol.t
         fill = []
-        for a, c in zip(steps[:-1], steps[1:]):
+        for a, c in zip(steps[:-1], steps[1:], strict=False):
             n = int(math.ceil((c - a) / self.sample_step))
             if n > 1:
                 fill.append(np.linspace(a, c, n + 1)[1:-1])
         etas = np.sort(np.concatenate([steps] + fill)) if fill else steps
         bs = sol.sol(etas)[0]
+        # Grade the samples where b changes by a large factor within an interval
+        # (near rest at a path end: b ~ distance): the piecewise-constant-u time law
+        # of Plan.times() is accurate when b varies by <= 5% per interval, so
+        # insert points with geometrically spaced b (b is near-linear in eta there),
+        # down to 2^-40 of the interval next to a zero of b.
+        ratio = 1.05
+        lo_b = np.minimum(bs[:-1], bs[1:])
+        hi_b = np.maximum(bs[:-1], bs[1:])
+        coarse = np.flatnonzero(hi_b > ratio * lo_b)
+        if coarse.size:
+            extra = []
+            for i in coarse:
+                b_a, b_c = bs[i], bs[i + 1]
+                lo_v = max(lo_b[i], hi_b[i] * 2.0 ** -40)
+                count = int(np.log(hi_b[i] / lo_v) / np.log(ratio))
+                levels = lo_v * ratio ** np.arange(1, count + 1)
+                levels = levels[levels < hi_b[i]]
+                extra.append(etas[i] + (levels - b_a) / (b_c - b_a) * (etas[i + 1] - etas[i]))
+            etas = np.unique(np.clip(np.concatenate([etas] + extra), 0.0, span))
+            bs = sol.sol(etas)[0]
         bs[-1] = b_f
         h = 1e-7 * max(1.0, span)
-        d_eta = (sol.sol(np.clip(etas + h, 0, span))[0] - sol.sol(np.clip(etas - h, 0, span))[0]) / (
-            np.clip(etas + h, 0, span) - np.clip(etas - h, 0, span))
+        e_hi, e_lo = np.clip(etas + h, 0, span), np.clip(etas - h, 0, span)
+        d_eta = (sol.sol(e_hi)[0] - sol.sol(e_lo)[0]) / (e_hi - e_lo)
         piece = _Piece(state)
+        dense = sol.sol
+        piece.fn = lambda x: dense(np.clip(sigma * (np.asarray(x) - x0), 0.0, span))[0]
         label = self.names[k]
-        for e_, b_, d_ in zip(etas, bs, d_eta):
+        for e_, b_, d_ in zip(etas, bs, d_eta, strict=False):
             piece.add(xi_of(e_), max(float(b_), 0.0), sigma * float(d_), label)
         xi_f = xi_of(eta_f)
         if not fired:
@@ -454,7 +480,8 @@ class _Automaton:
         margins = np.where(np.isfinite(margins), margins, 1e9)
         if jo < 0:
             margins[1] = -1.0 if kind == "min" else margins[1]
-        label = CHATTER_SEPARATOR.join(sorted({self.names[ji], self.names[jo]})) if jo >= 0 else self.names[ji]
+        label = (CHATTER_SEPARATOR.join(sorted({self.names[ji], self.names[jo]}))
+                 if jo >= 0 else self.names[ji])
         return margins, beta, d_beta, label, ji, jo
 
     def _slide(self, x0, j, sigma, mode, state, ref):
@@ -528,8 +555,10 @@ class _Automaton:
             m = margin_fn(x)
             if m.min() <= 0:
                 x_prev = samples[-1][0]
-                root = brentq(lambda z: float(margin_fn(z).min()), x_prev, x, xtol=1e-13, rtol=1e-15) \
-                    if margin_fn(x_prev).min() > 0 else x_prev
+                root = x_prev
+                if margin_fn(x_prev).min() > 0:
+                    root = brentq(lambda z: float(margin_fn(z).min()), x_prev, x,
+                                  xtol=1e-13, rtol=1e-15)
                 record(root)
                 self._fill(piece, samples, sigma)
                 return float(root), int(np.argmin(margin_fn(x)))
@@ -578,8 +607,8 @@ class _Automaton:
                 raise self.fail_no_stance(j)
             x_end = self.window_end(j, 1)
             sub = _Piece("FF")
-            x_stop, idx = self._scan(x, x_end, 1, lambda z: self.ff_margins(z, j)[0], sub,
-                                     lambda z: self.ff_margins(z, j), skip_start=True)
+            x_stop, idx = self._scan(x, x_end, 1, lambda z, j=j: self.ff_margins(z, j)[0], sub,
+                                     lambda z, j=j: self.ff_margins(z, j), skip_start=True)
             for i in range(len(sub.xi)):
                 piece.add(sub.xi[i], sub.b[i], sub.db[i], sub.labels[i - 1] if i else
                           (sub.labels[0] if sub.labels else ""))
@@ -621,7 +650,8 @@ class _Automaton:
 
             sub = _Piece("SA")
             x_stop, idx = self._scan(x, x_end, 1, margin, sub,
-                                     lambda z: (None, self.mvc(z, j), 0.0, ""), skip_start=first)
+                                     lambda z, j=j: (None, self.mvc(z, j), 0.0, ""),
+                                     skip_start=first)
             first = False
             if idx == 1:
                 raise _Abort(x_stop, "zero or min speed: no valid stance admits any speed "
@@ -734,7 +764,7 @@ class _Automaton:
     def reference(self, forward: list[_Piece]):
         xs, bs, ds = [], [], []
         for p in forward:
-            for x, b, d in zip(p.xi, p.b, p.db):
+            for x, b, d in zip(p.xi, p.b, p.db, strict=False):
                 if xs and x <= xs[-1] + 1e-15:
                     bs[-1], ds[-1] = b, d
                     continue
@@ -754,7 +784,7 @@ class _Automaton:
             if p.xi[0] >= xi_cut:
                 break
             n = int(np.searchsorted(p.xi, xi_cut, side="left"))
-            q = _Piece(p.state, p.xi[:n], p.b[:n], p.db[:n], p.labels[:max(n - 1, 0)])
+            q = _Piece(p.state, p.xi[:n], p.b[:n], p.db[:n], p.labels[:max(n - 1, 0)], p.fn)
             if len(q.xi) >= 1:
                 kept.append(q)
             break
@@ -764,10 +794,12 @@ class _Automaton:
 
     def finish(self, forward, b_end):
         ref = self.reference(forward)
-        b_f = float(ref[0](self.L)) if ref is not None and ref[2] >= self.L * (1 - 1e-12) else math.nan
+        reached = ref is not None and ref[2] >= self.L * (1 - 1e-12)
+        b_f = float(ref[0](self.L)) if reached else math.nan
         tol = 1e-9 * max(1.0, self.cap)
         if not math.isfinite(b_f):
-            raise _Abort(self.L, "forward trajectory did not reach the end", PlanStatus.SOLVER_ERROR)
+            raise _Abort(self.L, "forward trajectory did not reach the end",
+                         PlanStatus.SOLVER_ERROR)
         if b_end > b_f + tol:
             self.event(self.L, b_end, "DB", "F", "no intersection")
             raise _Abort(self.L, f"end speed {math.sqrt(b_end):.6g} m/s is not reachable "
@@ -822,35 +854,82 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
         pieces = auto.run()
     except _Abort as exc:
         if not auto.events or auto.events[-1].target != "F":
-            auto.events.append(Event(float(exc.xi), 0.0, auto.events[-1].target if auto.events else "AF",
-                                     "F", "zero or min speed"))
+            source = auto.events[-1].target if auto.events else "AF"
+            auto.events.append(Event(float(exc.xi), 0.0, source, "F", "zero or min speed"))
         return Plan(scenario=scenario, method="automaton", status=exc.status,
                     failure=Failure(float(exc.xi), exc.reason), events=auto.events,
                     solve_time=time.perf_counter() - t0, build_time=t_build,
                     backend=oracle.backend,
                     extras={"oracle_evaluations": engine.evaluations})
-    xi, b, labels, states = [], [], [], []
+    xi, b, db, labels, states, fns = [], [], [], [], [], []
     for p in pieces:
         for i in range(len(p.xi)):
             if xi and p.xi[i] <= xi[-1] + 1e-13 * max(1.0, L):
                 b[-1] = min(b[-1], p.b[i]) if i == 0 else p.b[i]
                 continue
             if xi:
-                labels.append(p.labels[i - 1] if i > 0 else (p.labels[0] if p.labels else labels[-1] if labels else ""))
+                fns.append(p.fn if i > 0 else None)
+                if i > 0:
+                    labels.append(p.labels[i - 1])
+                else:
+                    labels.append(p.labels[0] if p.labels else (labels[-1] if labels else ""))
                 states.append(p.state)
             xi.append(p.xi[i])
             b.append(p.b[i])
+            db.append(p.db[i])
     xi_a = np.array(xi)
+    duration = _duration(xi_a, np.maximum(np.array(b), 0.0), np.array(db), fns)
     speed = np.sqrt(np.maximum(np.array(b), 0.0))
     segments = []
-    for k, (lab, st) in enumerate(zip(labels, states)):
+    for k, (lab, st) in enumerate(zip(labels, states, strict=False)):
         if segments and segments[-1][0] == st and segments[-1][3] == lab:
             segments[-1][2] = xi_a[k + 1]
         else:
             segments.append([st, xi_a[k], xi_a[k + 1], lab])
     plan = Plan(scenario=scenario, method="automaton", status=PlanStatus.SUCCESS, xi=xi_a,
-                speed=speed, stance=labels, events=auto.events,
+                speed=speed, stance=labels, events=auto.events, duration=duration,
                 segments=[Segment(s, float(a), float(c), lab) for s, a, c, lab in segments],
                 solve_time=time.perf_counter() - t0, build_time=t_build, backend=oracle.backend,
                 extras={"oracle_evaluations": engine.evaluations})
     return plan
+
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
+
+
+def _duration(xi: np.ndarray, b: np.ndarray, db: np.ndarray, fns: list) -> float:
+    """``T = int dxi / sqrt(b)`` over the samples, more accurately than the chord rule.
+
+    Per interval: 5-point Gauss-Legendre on the exact ``b(xi)`` of an integrated
+    (AF/DB) piece, or on the cubic Hermite interpolant of ``(b, db/dxi)`` of a
+    curve piece (FF, sliding); an interval touching ``b = 0`` (rest), or where
+    ``b`` varies by more than 5%, keeps the constant-``u`` rule
+    ``2 dxi / (s_k + s_{k+1})`` (exact for linear ``b``, the behaviour at rest;
+    the samples are graded there).
+    """
+    h = np.diff(xi)
+    s = np.sqrt(b)
+    with np.errstate(divide="ignore"):
+        chord = 2.0 * h / (s[:-1] + s[1:])
+    lo_b, hi_b = np.minimum(b[:-1], b[1:]), np.maximum(b[:-1], b[1:])
+    smooth = (lo_b > 0) & (hi_b <= 1.05 * lo_b) & (h > 0)
+    nodes = 0.5 * (_GL_X + 1.0)  # on [0, 1]
+    T = np.where(smooth, 0.0, chord)
+    idx = np.flatnonzero(smooth)
+    if idx.size:
+        x_nodes = xi[idx, None] + h[idx, None] * nodes[None, :]
+        # Hermite basis on [0, 1].
+        t = nodes[None, :]
+        h00, h10 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t
+        h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
+        bb = (h00 * b[idx, None] + h10 * (h[idx] * db[idx])[:, None]
+              + h01 * b[idx + 1, None] + h11 * (h[idx] * db[idx + 1])[:, None])
+        groups: dict[int, list[int]] = {}
+        for r, k in enumerate(idx):
+            if fns[k] is not None:
+                groups.setdefault(id(fns[k]), []).append(r)
+        for rows in groups.values():
+            fn = fns[idx[rows[0]]]
+            bb[rows] = np.asarray(fn(x_nodes[rows].ravel())).reshape(len(rows), -1)
+        T[idx] = 0.5 * h[idx] * np.sum(_GL_W[None, :] / np.sqrt(np.maximum(bb, 1e-300)), axis=1)
+    return float(np.sum(T))
