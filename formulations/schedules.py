@@ -29,11 +29,15 @@ Sources (:func:`make_schedule`):
     nominal stance is kept and the fact is recorded in ``Schedule.notes``.
 
 Chatter: an automaton interval labelled ``"A|B"`` has no single-stance
-equivalent. It is resolved per grid interval by ``chatter="bmax"`` (default):
-the stance with the larger ``b_max,S`` (eq. (7)) at the midpoint, i.e. the one
-that admits the higher speed there (ties: the first listed); or by
-``chatter="alternate"``: the chattering stances in turn, one interval each
-(which approximates the chatter's convex combination as the grid is refined).
+equivalent. It is resolved per grid interval by ``chatter="alternate"``
+(default): the chattering stances valid at the midpoint in turn, one interval
+each, which approximates the chatter's convex combination as the grid is
+refined (on gap_hop at N = 400 the SOCP is then within 0.2 % of the
+automaton); or by ``chatter="bmax"``: the stance with the larger ``b_max,S``
+(eq. (7)) at the midpoint, ties to the first listed. ``bmax`` cannot hold a
+speed that only the chatter can hold: on gap_hop (both stances admit the cap
+``s_max^2`` over the gap, so the tie picks 'bridge') the SOCP is 40 % slower
+than the automaton.
 
 A scenario with one stance needs no automaton: every ``auto*`` source is
 that stance.
@@ -211,7 +215,7 @@ def _resolve_chatter(scenario: Scenario, labels: list[str], mid: np.ndarray,
 
 
 def schedule_from_plan(scenario: Scenario, grid: Grid, plan: Plan, variant: str = "auto",
-                       chatter: str = "bmax") -> Schedule:
+                       chatter: str = "alternate") -> Schedule:
     """Derive a schedule from an automaton plan (see the module docstring).
 
     Grid interval ``k`` takes the plan's label on the plan interval that
@@ -247,7 +251,7 @@ def schedule_from_plan(scenario: Scenario, grid: Grid, plan: Plan, variant: str 
 
 
 def make_schedule(scenario: Scenario, spec: str | Schedule | Sequence[str], grid: Grid,
-                  plan: Plan | None = None, chatter: str = "bmax") -> Schedule:
+                  plan: Plan | None = None, chatter: str = "alternate") -> Schedule:
     """A validated :class:`Schedule` from any source (module docstring).
 
     ``spec`` is ``"single:NAME"``, ``"auto"``, ``"auto-after"``,

@@ -17,13 +17,16 @@ solve the same model:
 ``cvxpy``   :mod:`formulations.lipp_boyd` (CVXPY) compiled once to conic form
             and solved by Clarabel (SOCP; ``inv_pos`` and ``sqrt`` are cones);
 ``casadi``  the smooth NLP above (``c_k^2 <= b_k`` as a nonlinear inequality,
-            every other constraint one sparse linear map) solved by IPOPT.
+            every other constraint one sparse linear map) solved by IPOPT
+            (the MX graph is expanded to SX: with MX the Hessian made IPOPT
+            ~100x slower at N = 2000).
 
 Default tolerances (chosen so that both backends agree to 1e-6 relative in
 duration on every built-in scenario, see tests/test_socp.py): Clarabel
-``tol_gap_abs = tol_gap_rel = tol_feas = 1e-10``; IPOPT ``tol = 1e-10``,
-``constr_viol_tol = 1e-9`` (N), ``acceptable_*`` disabled (an acceptable point
-is reported as ``solver_error``, not success).
+``tol_gap_abs = tol_gap_rel = tol_feas = 1e-9``; IPOPT ``tol = 1e-10``,
+``constr_viol_tol = 1e-9`` (N), ``bound_relax_factor = 1e-11``,
+``acceptable_*`` disabled (an acceptable point is reported as
+``solver_error``, not success).
 
 The returned :class:`~formulations.plan.Plan` samples the grid nodes with
 ``speed = sqrt(b)`` (``b`` clipped to ``[0, s_max^2]``; the clip moves ``b``
@@ -51,10 +54,16 @@ log = logging.getLogger(__name__)
 
 BACKENDS = ("cvxpy", "casadi")
 
-CLARABEL_DEFAULTS = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10,
+# 1e-9: the tightest that Clarabel reaches on every grid we tried (at 1e-10
+# the primal residual stalls near 1e-10 and Clarabel stops with AlmostSolved,
+# e.g. double_integrator at N = 400, 800, 2000).
+CLARABEL_DEFAULTS = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9,
                      "max_iter": 500}
+# bound_relax_factor: IPOPT relaxes phi >= 0 and sum(phi) <= 1 by 1e-8 by
+# default, which with 600 N generators shows up as 2e-6 N in Plan.check().
 IPOPT_DEFAULTS = {"tol": 1e-10, "constr_viol_tol": 1e-9, "acceptable_iter": 0,
-                  "max_iter": 3000, "print_level": 0, "sb": "yes"}
+                  "bound_relax_factor": 1e-11, "max_iter": 3000, "print_level": 0,
+                  "sb": "yes"}
 
 # Clarabel's raw statuses -> plan status (cf. cvxpy's clarabel_conif STATUS_MAP).
 _CLARABEL_STATUS = {
@@ -112,7 +121,7 @@ def empty_polygon_interval(scenario: Scenario, schedule: Schedule) -> tuple[int,
 
 def solve_socp(scenario: Scenario, schedule: str | Schedule = "auto", grid: int | Grid = 200,
                backend: str = "cvxpy", *, automaton_plan: Plan | None = None,
-               chatter: str = "bmax", presolve: bool = True, time_limit: float | None = None,
+               chatter: str = "alternate", presolve: bool = True, time_limit: float | None = None,
                solver_opts: dict | None = None) -> Plan:
     """Minimum-time speed profile on a fixed stance schedule (module docstring).
 
@@ -364,7 +373,7 @@ def _solve_casadi(scenario: Scenario, schedule: Schedule, time_limit: float | No
     if time_limit is not None:
         ipopt["max_wall_time"] = float(time_limit)
     solver = ca.nlpsol("socp", "ipopt", {"x": x, "f": T, "g": gexpr},
-                       {"ipopt": ipopt, "print_time": False})
+                       {"ipopt": ipopt, "print_time": False, "expand": True})
     x0 = _initial_guess(scenario, schedule, lay)
     build = time.perf_counter() - t0
     t1 = time.perf_counter()

@@ -1,0 +1,192 @@
+"""TOPP-RA (the ``toppra`` package) on a fixed stance schedule (DESIGN.md §2(d)).
+
+toppra solves ``max sum`` reachability over a grid ``s_0 .. s_N`` with one
+canonical linear constraint per gridpoint (``toppra.constraint.LinearConstraint``)::
+
+    a_i u + b_i x + c_i = v,   F_i v <= g_i
+
+where ``x_i = s_dot^2`` at gridpoint ``i`` and ``u_i`` is the path
+acceleration held constant on ``[s_i, s_i+1]`` (``x_i+1 = x_i + 2 dxi u_i``).
+Here the path is the scalar identity ``xi -> xi`` on ``[0, L]`` (arc length
+already is the path parameter), ``a = (1, 0)``, ``b = (0, 1)``, ``c = 0`` so
+that ``v = (u, b)``, and ``F_i v <= g_i`` is the scheduled stance's polygon
+``P_S(xi_i)`` in half-plane form from the faces oracle
+(:meth:`~formulations.oracle.faces.FacesOracle.halfplanes`, which includes the
+box ``|u| <= u_box``, ``0 <= b <= s_max^2``).
+
+Choices:
+
+* **Stance at a gridpoint.** Gridpoint ``i < N`` takes the stance of interval
+  ``i`` (the one whose acceleration ``u_i`` it constrains); the last gridpoint
+  takes the stance of interval ``N - 1``. At a switch node ``k`` the incoming
+  stance is used; its polygon is evaluated there even when ``xi_k`` lies up to
+  half an interval outside its validity (validity is a planning rule, checked
+  at midpoints by the schedule; the polygon itself is defined everywhere).
+* **Equalities** ``M (u, b) = r`` of a lower-dimensional polygon (faces oracle)
+  become two inequalities ``|M z - r| <= EQ_TOL`` after normalising each row
+  to unit norm in ``(u, b)`` (so ``EQ_TOL`` is a distance in the
+  ``(u, b)`` plane, m/s^2 or m^2/s^2). Rows of norm below ``ROW_EPS`` (times the
+  largest row) carry no ``(u, b)`` information: kept only as a consistency
+  check of their right-hand side.
+* **Rows** are normalised to unit ``(u, b)`` norm (the seidel LP is scale
+  sensitive) and padded with ``0 <= 1`` to the same count at every gridpoint.
+
+The duration is the Lipp-Boyd formula ``sum 2 dxi / (s_k + s_k+1)`` on
+toppra's gridpoint speeds ``sd``, so it is directly comparable with
+:func:`formulations.socp.solve_socp`. Note toppra's collocation imposes the
+polygon at gridpoints with ``(u_i, x_i)`` where the SOCP imposes it at
+midpoints with ``(a_k, (b_k + b_k+1) / 2)``: the two agree to ``O(dxi)``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .discretize import Grid
+from .errors import SolverNotFound
+from .model import Scenario
+from .plan import Failure, Plan, PlanStatus
+from .schedules import Schedule, make_schedule
+
+# Half-width of the band that replaces an equality row (unit-normalised, so a
+# distance in the (u, b) plane). Above the faces oracle's relative 1e-9, far
+# below any discretisation effect.
+EQ_TOL = 1e-8
+# A polygon row with (u, b) norm below this fraction of the largest row is
+# treated as a constant (no information on u, b).
+ROW_EPS = 1e-12
+
+
+def _toppra():
+    try:
+        import toppra
+        import toppra.algorithm
+        import toppra.constraint
+    except ImportError as exc:  # pragma: no cover - toppra is a dependency
+        raise SolverNotFound(f"method 'toppra' needs the toppra package: pip install toppra "
+                             f"({exc})") from exc
+    return toppra
+
+
+def gridpoint_stances(schedule: Schedule) -> list[str]:
+    """Stance name per gridpoint (module docstring: interval ``i``, last: ``N - 1``)."""
+    return list(schedule.stances) + [schedule.stances[-1]]
+
+
+def polygon_rows(scenario: Scenario, schedule: Schedule) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``F (N+1, K, 2)``, ``g (N+1, K)`` of every gridpoint's polygon, and a consistency flag.
+
+    The flag is False when a constant row (no ``(u, b)`` dependence) is
+    violated, i.e. some gridpoint's polygon is empty for every ``(u, b)``.
+    """
+    from .oracle.faces import FacesOracle
+
+    xi = schedule.grid.xi
+    names = np.asarray(gridpoint_stances(schedule))
+    blocks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    consistent = True
+    for name in dict.fromkeys(names.tolist()):
+        idx = np.flatnonzero(names == name)
+        G, g, M, r = FacesOracle(scenario, scenario.stance(name)).halfplanes(xi[idx])
+        rows = [G, M, -M] if M.shape[1] else [G]
+        rhs = [g, r + 0.0, -r] if M.shape[1] else [g]
+        F = np.concatenate(rows, axis=1)
+        h = np.concatenate(rhs, axis=1)
+        norm = np.linalg.norm(F, axis=2)
+        eq = np.zeros(F.shape[1], bool)
+        if M.shape[1]:
+            eq[G.shape[1]:] = True
+        flat = norm <= ROW_EPS * np.max(norm, axis=1, keepdims=True)
+        scale = np.where(flat, 1.0, norm)
+        F = F / scale[:, :, None]
+        h = h / scale
+        h = np.where(eq[None, :] & ~flat, h + EQ_TOL, h)
+        # Constant rows: 0 <= h must hold (up to the oracle's tolerance) or the set is empty.
+        bad_const = flat & (h < -EQ_TOL * np.maximum(1.0, np.abs(h)))
+        if bad_const.any():
+            consistent = False
+        F = np.where(flat[:, :, None], 0.0, F)
+        h = np.where(flat, np.where(bad_const, -1.0, 1.0), h)
+        blocks[name] = (idx, F, h)
+    K = max(F.shape[1] for _, F, _ in blocks.values())
+    F_all = np.zeros((len(xi), K, 2))
+    g_all = np.ones((len(xi), K))  # padding rows 0 <= 1
+    for idx, F, h in blocks.values():
+        F_all[idx, :F.shape[1]] = F
+        g_all[idx, :h.shape[1]] = h
+    return F_all, g_all, consistent
+
+
+def _make_constraint(F: np.ndarray, g: np.ndarray):
+    """A ``toppra.constraint.LinearConstraint`` with ``v = (u, x)`` and ``F_i v <= g_i``."""
+    toppra = _toppra()
+
+    class PolygonConstraint(toppra.constraint.LinearConstraint):
+        """Per-gridpoint polygon of the scheduled stance (``a = [1,0], b = [0,1], c = 0``)."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.identical = False
+
+        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            n = len(gridpoints)
+            a = np.tile([1.0, 0.0], (n, 1))
+            b = np.tile([0.0, 1.0], (n, 1))
+            c = np.zeros((n, 2))
+            return a, b, c, F, g, None, None
+
+    return PolygonConstraint()
+
+
+def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: int | Grid = 200,
+                 *, automaton_plan: Plan | None = None, chatter: str = "alternate") -> Plan:
+    """TOPP-RA (seidel solver) on a fixed stance schedule (module docstring).
+
+    ``schedule`` and ``grid`` as in :func:`formulations.socp.solve_socp`. The
+    toppra return code is kept in ``plan.extras["solver_status"]``:
+    ``Ok`` -> success, ``FailUncontrollable`` -> infeasible (with the
+    gridpoint where the backward controllable sets became empty),
+    anything else (e.g. ``ErrUnknown``) -> solver_error.
+    """
+    from .socp import make_grid
+
+    toppra = _toppra()
+    g = make_grid(scenario, grid)
+    sched = make_schedule(scenario, schedule, g, plan=automaton_plan, chatter=chatter)
+    t0 = time.perf_counter()
+    F, h, consistent = polygon_rows(scenario, sched)
+    constraint = _make_constraint(F, h)
+    path = toppra.SplineInterpolator([0.0, scenario.length], [[0.0], [scenario.length]])
+    instance = toppra.algorithm.TOPPRA([constraint], path, gridpoints=g.xi,
+                                       solver_wrapper="seidel")
+    build = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    result = instance.compute_parameterization(scenario.start_speed, scenario.end_speed,
+                                               return_data=True)
+    solve = time.perf_counter() - t1
+    data = instance.problem_data
+    code = getattr(data.return_code, "name", str(data.return_code))
+    common = dict(xi=g.xi, stance=list(sched.stances), build_time=build, solve_time=solve,
+                  grid=g.n_intervals, backend="seidel")
+    extras = {"solver_status": code, "schedule": sched.source,
+              "schedule_notes": list(sched.notes), "polygons_consistent": consistent}
+    sd = result[1]
+    if code == "Ok" and sd is not None and np.all(np.isfinite(sd)):
+        speed = np.minimum(np.asarray(sd, float), scenario.max_speed)
+        speed[0], speed[-1] = scenario.start_speed, scenario.end_speed
+        return Plan(scenario, "toppra", PlanStatus.SUCCESS, speed=speed, extras=extras, **common)
+    if code == "FailUncontrollable" or not consistent:
+        K = data.K
+        xi_fail = 0.0
+        if K is not None:
+            dead = np.flatnonzero(np.isnan(K).any(axis=1) | (K[:, 0] > K[:, 1]))
+            if dead.size:
+                xi_fail = float(g.xi[dead.max()])
+        reason = (f"toppra: no controllable speed at xi = {xi_fail:.6g} m for the schedule "
+                  f"({code})")
+        return Plan(scenario, "toppra", PlanStatus.INFEASIBLE, speed=np.zeros(0),
+                    failure=Failure(xi_fail, reason), extras=extras, **common)
+    return Plan(scenario, "toppra", PlanStatus.SOLVER_ERROR, speed=np.zeros(0), extras=extras,
+                **common)

@@ -1,0 +1,228 @@
+"""Lipp-Boyd SOCP on fixed schedules: known answers, backend agreement, bounds.
+
+Tolerances (reason):
+
+=====================  ==========  ===================================================
+check                  tolerance   why
+=====================  ==========  ===================================================
+cvxpy vs casadi T      1e-6 rel    issue 4's contract; both solvers run at 1e-9..1e-10
+Plan.check forces      1e-6        N / N m and per-contact sum(phi) - 1: solver
+                                   feasibility 1e-9 relative on O(1e3) N data (IPOPT's
+                                   bound relaxation set to 1e-11 on phi)
+DI order               >= 1        issue 4 (observed order from N, 2N, 4N)
+capped trapezoid       1e-7 abs    exact discretisation (switches on nodes); solver
+                                   tolerance on b near 0 amplified by 1/(2 sqrt b)
+schedule >= automaton  dT + dA     dT = |T(N) - T(2N)| of the method (first-order
+                                   Richardson estimate of its error at 2N), dA = the
+                                   automaton's change when its steps are halved
+=====================  ==========  ===================================================
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from contextlib import redirect_stdout
+from functools import cache
+
+import numpy as np
+import pytest
+
+from formulations import builtin_names, load_scenario
+from formulations.discretize import Grid, uniform_grid
+from formulations.errors import ScheduleError, SolverNotFound
+from formulations.plan import PlanStatus
+from formulations.scenario_io import parse_scenario
+from formulations.schedules import schedule_from_entries
+from formulations.socp import solve_socp
+
+FORCE_TOL = 1e-6
+BACKEND_RTOL = 1e-6
+
+
+@cache
+def _automaton(name: str, fine: bool = False):
+    from automaton import plan_automaton
+
+    sc = load_scenario(name)
+    if not fine:
+        return plan_automaton(sc)
+    return plan_automaton(sc, scan_step=sc.length / 512, sample_step=sc.length / 1024)
+
+
+def _chain_schedule(sc, grid):
+    """Stances in file order, switching at the middle of consecutive validity overlaps.
+
+    Used where the automaton gives no plan to derive ``auto`` from.
+    """
+    entries = []
+    for i, stance in enumerate(sc.stances):
+        entry = {"stance": stance.name}
+        if i < len(sc.stances) - 1:
+            entry["until"] = 0.5 * (sc.stances[i + 1].valid[0][0] + stance.valid[0][1])
+        entries.append(entry)
+    return schedule_from_entries(sc, grid, entries, source="chain")
+
+
+def _schedule(name: str, grid):
+    sc = load_scenario(name)
+    if len(sc.stances) == 1:
+        return "auto", None
+    plan = _automaton(name)
+    if plan.ok:
+        return "auto", plan
+    return _chain_schedule(sc, grid), None
+
+
+def test_double_integrator_converges_first_order():
+    """T -> 2 sqrt(L / a) = sqrt(2) s with observed order >= 1 (from N, 2N, 4N).
+
+    A uniform grid with an even N puts the switch at L/2 on a node, where the
+    Lipp-Boyd discretisation is exact (constant u per interval); the warped grid
+    ``xi = L (t + 0.3 t (1 - t))`` keeps the switch inside an interval so the
+    discretisation error is visible. The order is not a clean 2 because the
+    switch's position within its interval changes with N.
+    """
+    sc = load_scenario("double_integrator")
+    exact = 2.0 * np.sqrt(sc.length / 2.0)
+    errors = []
+    for n in (40, 80, 160):
+        t = np.linspace(0.0, 1.0, n + 1)
+        plan = solve_socp(sc, "auto", Grid(sc.length * (t + 0.3 * t * (1.0 - t))))
+        assert plan.status is PlanStatus.SUCCESS, plan.extras
+        errors.append(plan.duration - exact)
+    errors = np.asarray(errors)
+    assert np.all(errors > 0), f"discrete optimum below the continuous one: {errors}"
+    orders = np.log2(errors[:-1] / errors[1:])
+    assert np.all(orders >= 1.0), f"observed orders {orders}, errors {errors}"
+
+
+@pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
+def test_capped_trapezoid_exact(backend):
+    # Switches at xi = 0.25 and 0.75 are nodes for N = 200: the discretisation is exact.
+    plan = solve_socp(load_scenario("double_integrator_capped"), "auto", 200, backend)
+    assert plan.ok and abs(plan.duration - 1.5) <= 1e-7, (plan.duration, plan.extras)
+    assert plan.backend == backend and plan.build_time > 0 and plan.solve_time > 0
+    assert plan.extras["solver_status"] in ("Solved", "Solve_Succeeded")
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_backends_agree_and_plans_check(name):
+    sc = load_scenario(name)
+    grid = uniform_grid(sc, 200)
+    schedule, plan = _schedule(name, grid)
+    out = {b: solve_socp(sc, schedule, grid, b, automaton_plan=plan) for b in ("cvxpy", "casadi")}
+    for backend, p in out.items():
+        assert p.status is PlanStatus.SUCCESS, (name, backend, p.extras)
+        report = p.check()
+        assert report.ok(FORCE_TOL), f"{name}/{backend}: {report}"
+        assert len(p.speed) == 201 and len(p.stance) == 200
+    a, b = out["cvxpy"].duration, out["casadi"].duration
+    assert abs(a - b) <= BACKEND_RTOL * a, f"{name}: cvxpy {a!r} vs casadi {b!r}"
+
+
+@pytest.mark.parametrize("name", ["arc_single", "hill_single", "lipm", "double_integrator"])
+def test_single_stance_matches_automaton(name):
+    sc = load_scenario(name)
+    coarse = solve_socp(sc, "auto", 200).duration
+    fine = solve_socp(sc, "auto", 400).duration
+    auto = _automaton(name).duration
+    tol = abs(coarse - fine) + abs(auto - _automaton(name, fine=True).duration)
+    assert abs(fine - auto) <= tol, f"{name}: SOCP {fine} vs automaton {auto} (tol {tol:.2e})"
+
+
+@pytest.mark.parametrize("name", ["gap_hop", "complex"])
+@pytest.mark.parametrize("variant", ["auto", "auto-after", "auto-before"])
+def test_schedules_no_faster_than_automaton(name, variant):
+    sc = load_scenario(name)
+    plan = _automaton(name)
+    assert plan.ok, plan.failure
+    t = [solve_socp(sc, variant, n, automaton_plan=plan).duration for n in (400, 800)]
+    t_auto = _automaton(name, fine=True).duration
+    tol = abs(t[0] - t[1]) + abs(plan.duration - t_auto)
+    assert t[1] >= t_auto - tol, f"{name}/{variant}: {t} vs automaton {t_auto} (tol {tol:.2e})"
+    if name == "gap_hop" and variant == "auto":
+        assert t[0] <= 1.02 * plan.duration, f"auto schedule {t[0]} vs automaton {plan.duration}"
+
+
+def test_single_stance_schedules_on_gap_hop_rejected():
+    sc = load_scenario("gap_hop")
+    with pytest.raises(ScheduleError, match="stance 'start' is not valid at xi = "):
+        solve_socp(sc, "single:start", 100)
+    with pytest.raises(ScheduleError, match="unknown stance 'nope'"):
+        solve_socp(sc, "single:nope", 100)
+    with pytest.raises(SolverNotFound, match="SOCP backend 'mosek'"):
+        solve_socp(sc, "auto", 100, backend="mosek")
+
+
+_LIPM_FLIGHT = """
+name = "lipm_flight"
+mass = 30.0
+gravity = [0.0, -9.81]
+max_speed = 2.0
+start_speed = 1.2
+end_speed = {end}
+[path]
+points = [[-0.3, 1.0], [0.3, 1.0]]
+[[contacts]]
+name = "foot"
+position = [0.0, 0.0]
+normal = [0.0, 1.0]
+friction = 1.0
+max_force = 1000.0
+[[stances]]
+name = "single_support"
+contacts = ["foot"]
+[[stances]]
+name = "flight"
+contacts = []
+"""
+
+
+@pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
+def test_infeasible_schedules(backend):
+    # Energy b - (g/h)(xi - p)^2 is conserved on the pendulum: end speed 1.0 != 1.2 is
+    # unreachable although every polygon is non-empty (the solver must say so).
+    sc = parse_scenario(_LIPM_FLIGHT.format(end=1.0))
+    plan = solve_socp(sc, "single:single_support", 100, backend)
+    assert plan.status is PlanStatus.INFEASIBLE, plan.extras
+    assert plan.failure is not None and plan.duration is None
+    assert plan.extras["solver_status"] in ("PrimalInfeasible", "Infeasible_Problem_Detected")
+    # Flight on a horizontal path cannot carry gravity: the polygon is empty.
+    sc = parse_scenario(_LIPM_FLIGHT.format(end=1.2))
+    grid = uniform_grid(sc, 100)
+    names = ["single_support"] * 50 + ["flight"] * 10 + ["single_support"] * 40
+    plan = solve_socp(sc, names, grid, backend)
+    assert plan.status is PlanStatus.INFEASIBLE
+    assert plan.failure.xi == pytest.approx(grid.mid[50]) and "'flight'" in plan.failure.reason
+    plan = solve_socp(sc, names, grid, backend, presolve=False)
+    assert plan.status is PlanStatus.INFEASIBLE, plan.extras
+
+
+def test_status_mapping_limits():
+    sc = load_scenario("gap_hop")
+    plan = solve_socp(sc, "auto", 200, "cvxpy", automaton_plan=_automaton("gap_hop"),
+                      solver_opts={"max_iter": 2})
+    assert plan.status is PlanStatus.SOLVER_ERROR
+    assert plan.extras["solver_status"] == "MaxIterations"
+    plan = solve_socp(sc, "auto", 200, "casadi", automaton_plan=_automaton("gap_hop"),
+                      solver_opts={"max_iter": 2})
+    assert plan.status is PlanStatus.SOLVER_ERROR
+    assert plan.extras["solver_status"] == "Maximum_Iterations_Exceeded"
+    plan = solve_socp(sc, "auto", 200, "cvxpy", automaton_plan=_automaton("gap_hop"),
+                      time_limit=1e-9)
+    assert plan.status is PlanStatus.TIME_LIMIT and plan.extras["solver_status"] == "MaxTime"
+    assert plan.duration is None and plan.to_dict()["duration"] is None
+
+
+def test_cli_plan_socp_json():
+    from comparisons.cli import main
+
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        code = main(["plan", "double_integrator_capped", "--method", "socp", "--grid", "100",
+                     "--backend", "casadi", "--json"])
+    out = json.loads(buf.getvalue())
+    assert code == 0 and out["status"] == "success" and out["grid"] == 100
+    assert out["duration"] == pytest.approx(1.5, abs=1e-7)
+    assert len(out["xi"]) == 101 and out["stance"] == ["both"] * 100
