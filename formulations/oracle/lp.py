@@ -108,6 +108,14 @@ class _StanceLP:
         return ([(r, self.col_u, float(col_u[r])) for r in range(d + nm)]
                 + [(r, self.col_b, float(col_b[r])) for r in range(d + nm)])
 
+    def xi_update(self, xi: float) -> tuple[list[tuple[int, int, float]], list[float]]:
+        """Coefficients and moment right-hand sides at ``xi``, computed once per
+        ``xi`` and shared by the warm models of every query kind."""
+        if getattr(self, "_update_xi", None) != xi:
+            self._update = (self.xi_coefficients(xi), [float(v) for v in self.moment_rhs(xi)])
+            self._update_xi = xi
+        return self._update
+
     def moment_rhs(self, xi: float) -> np.ndarray:
         """Right-hand side ``-m x x g`` of the moment rows (4) at ``xi``."""
         x = self._path(xi)[0]
@@ -135,34 +143,44 @@ class LPStanceOracle(StanceOracle):
         self.model = _StanceLP(scenario, stance)
         self.warm = warm
         self.backend = "lp-warm" if warm else "lp-cold"
-        self._highs: highspy.Highs | None = None
-        self._xi: float | None = None
+        # Warm: one live model per query kind (max/min u at fixed b, max/min b,
+        # polygon support directions). Alternating objectives in one model would
+        # throw the basis between the two ends of the polygon at every query;
+        # per kind, consecutive queries are neighbours and the basis carries over.
+        self._models: dict[tuple, list] = {}
         self.lp_count = 0
         self.run_seconds = 0.0  # CPU time inside HiGHS run() (benchmark diagnostics)
 
     # -- one LP ---------------------------------------------------------------
-    def _prepare(self, xi: float) -> highspy.Highs:
+    def _prepare(self, xi: float, kind: tuple = ()) -> highspy.Highs:
         if not self.warm:
             h = _new_highs()
             h.passModel(self.model.lp(xi))
             return h
-        if self._highs is None:
-            self._highs = _new_highs()
-            self._highs.passModel(self.model.lp(xi))
-        elif xi != self._xi:
-            for row, col, value in self.model.xi_coefficients(xi):
-                self._highs.changeCoeff(row, col, value)
+        entry = self._models.get(kind)
+        if entry is None:
+            h = _new_highs()
+            h.passModel(self.model.lp(xi))
+            self._models[kind] = [h, xi]
+            return h
+        h, last = entry
+        if xi != last:
+            coefficients, rhs = self.model.xi_update(xi)
+            for row, col, value in coefficients:
+                h.changeCoeff(row, col, value)
             d = self.model.dim
-            for k, value in enumerate(self.model.moment_rhs(xi)):
-                self._highs.changeRowBounds(d + k, value, value)
-        self._xi = xi
-        return self._highs
+            for k, value in enumerate(rhs):
+                h.changeRowBounds(d + k, value, value)
+            entry[1] = xi
+        return h
 
     def solve(
         self, xi: float, cost_u: float, cost_b: float, b_fixed: float | None = None
     ) -> np.ndarray | None:
         """Minimise ``cost_u u + cost_b b`` at ``xi``; the optimal ``z`` or None if infeasible."""
-        h = self._prepare(float(xi))
+        axis = (cost_u == 0.0) != (cost_b == 0.0)
+        kind = (np.sign(cost_u), np.sign(cost_b), b_fixed is None) if axis else ("support",)
+        h = self._prepare(float(xi), kind)
         m = self.model
         h.changeColCost(m.col_u, cost_u)
         h.changeColCost(m.col_b, cost_b)
