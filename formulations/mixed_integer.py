@@ -79,7 +79,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .discretize import Grid, interval_dynamics, uniform_grid
-from .errors import ScenarioError, SolverNotFound
+from .errors import MctoppError, ScenarioError, SolverNotFound
 from .lipp_boyd import LippBoydCore, lipp_boyd_core, stance_dynamics_constraints
 from .model import Scenario
 from .plan import CHATTER_SEPARATOR, Failure, Plan, PlanStatus
@@ -833,6 +833,7 @@ def solve_relaxation(
     min_dwell: float = 0.0,
     *,
     formulation: str = "hull",
+    check: bool = True,
 ) -> Plan:
     """The continuous relaxation ``0 <= z <= 1`` (Clarabel): a lower bound on the MI.
 
@@ -841,9 +842,10 @@ def solve_relaxation(
     name where integral). The profile is feasible for the *relaxed* model;
     for a fractional interval the hull lets each stance sit at its own
     ``b``, so it may be outside the fixed-``b`` chatter set that
-    :meth:`Plan.check` verifies: ``extras["check_ok"]`` says whether it is,
-    and nothing else is claimed. ``extras["fractional_intervals"]`` counts
-    the fractional intervals; ``extras["objective"]`` is the relaxation's
+    :meth:`Plan.check` verifies: ``extras["check_ok"]`` says whether it is
+    (``check=False`` skips that LP per interval), and nothing else is
+    claimed. ``extras["fractional_intervals"]`` counts the fractional
+    intervals; ``extras["objective"]`` is the relaxation's
     optimum (``T`` plus the relaxed switch cost), the lower bound.
     """
     g = _grid_of(scenario, grid)
@@ -879,11 +881,23 @@ def solve_relaxation(
         plan.extras["gap"] = None
         plan.extras["fractional_intervals"] = sum(CHATTER_SEPARATOR in lab for lab in labels)
         plan.extras["switch_points"] = _switch_points(g, labels)
-        report = plan.check()
-        # Clarabel's feasibility tolerance (1e-8 relative) on force rows scaled by
-        # the total force limit; a looser residual means the hull point lies
-        # outside the fixed-b chatter set that Plan.check can certify.
-        tol = 1e-6 * sum(c.max_force for c in scenario.contacts)
-        plan.extras["check_residual"] = report.dynamics_residual
-        plan.extras["check_ok"] = report.ok(force_tol=max(tol, 1e-9), speed_tol=1e-9)
+        if check:
+            _flag_chatter_check(plan)
     return plan
+
+
+def _flag_chatter_check(plan: Plan) -> None:
+    """``extras["check_ok"]``: does Plan.check certify the fractional labels?"""
+    # Clarabel's feasibility tolerance (1e-8 relative) on force rows scaled by
+    # the total force limit; a larger residual means the hull point lies
+    # outside the fixed-b chatter set that Plan.check verifies.
+    tol = 1e-6 * sum(c.max_force for c in plan.scenario.contacts)
+    try:
+        report = plan.check()
+    except MctoppError as exc:  # the checker's own LP failed: say so, claim nothing
+        plan.extras["check_residual"] = None
+        plan.extras["check_ok"] = False
+        plan.extras["check_error"] = str(exc)
+        return
+    plan.extras["check_residual"] = report.dynamics_residual
+    plan.extras["check_ok"] = report.ok(force_tol=max(tol, 1e-9), speed_tol=1e-9)

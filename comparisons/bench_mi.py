@@ -1,0 +1,242 @@
+"""Benchmark of the mixed-integer stance selection (``python -m comparisons.bench_mi``).
+
+Writes ``results/bench_mi.csv`` (long format, one row per run) and
+``results/bench_mi.md``. Three parts, all on the ``complex`` built-in:
+
+1. **Sweep**: solve time and node count vs grid size N (25 ... 400) for every
+   MI solver, without and with a switching cost. Each run has a time limit;
+   once a solver hits it, its larger grids are recorded as ``skipped``.
+2. **Time to a certified 1% gap** at N = 200: SCIP on the default (hull)
+   MISOCP with ``limits/gap = 0.01`` against the alternatives (SCIP on the
+   scaled-force form, relax-round, and the HiGHS surrogate, whose answer is
+   certified only by the relaxation bound computed next to it).
+3. **Relaxation gap** vs N: ``(T_MI - T_relax) / T_MI`` with the best
+   certified MI value of the sweep.
+
+Options: ``--quick`` (N up to 100, short limits) for a smoke run,
+``--limit S`` the per-run time limit (default 60 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime as _dt
+import platform
+import time
+import warnings
+from importlib import metadata
+from pathlib import Path
+
+from formulations.mixed_integer import SOLVERS, available_solvers, solve_mi, solve_relaxation
+from formulations.plan import PlanStatus
+from formulations.scenario_io import load_scenario
+
+GRIDS = (25, 50, 100, 200, 400)
+SWITCH_COSTS = (0.0, 0.02)
+SCENARIO = "complex"
+TARGET_GAP = 0.01
+FIELDS = ["part", "scenario", "solver", "formulation", "grid", "switch_cost", "gap_target",
+          "status", "duration", "objective", "lower_bound", "gap", "nodes", "n_switches",
+          "build_time", "solve_time", "wall_time", "solver_status"]
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for pkg in ("numpy", "scipy", "cvxpy", "clarabel", "pyscipopt", "highspy", "casadi"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "missing"
+    return out
+
+
+def _row(part: str, scenario: str, solver: str, formulation: str, grid: int, switch_cost: float,
+         gap_target: float | None, plan=None, wall: float = 0.0, status: str | None = None,
+         note: str = "") -> dict:
+    row = dict.fromkeys(FIELDS, "")
+    row.update(part=part, scenario=scenario, solver=solver, formulation=formulation, grid=grid,
+               switch_cost=switch_cost, gap_target="" if gap_target is None else gap_target)
+    if plan is None:
+        row.update(status=status or "skipped", solver_status=note)
+        return row
+    ex = plan.extras
+    row.update(status=plan.status.value, duration=_fmt(plan.duration),
+               objective=_fmt(ex.get("objective")), lower_bound=_fmt(ex.get("lower_bound")),
+               gap=_fmt(ex.get("gap")), nodes="" if ex.get("nodes") is None else ex["nodes"],
+               n_switches=ex.get("n_switches", ""), build_time=f"{plan.build_time:.4f}",
+               solve_time=f"{plan.solve_time:.4f}", wall_time=f"{wall:.4f}",
+               solver_status=str(ex.get("solver_status", ""))[:60])
+    return row
+
+
+def _fmt(value) -> str:
+    return "" if value is None else f"{float(value):.9g}"
+
+
+def _timed_mi(scenario, **kw):
+    t0 = time.perf_counter()
+    plan = solve_mi(scenario, **kw)
+    return plan, time.perf_counter() - t0
+
+
+def sweep(scenario, grids, limit: float, rows: list) -> None:
+    """Part 1: each solver over N, with and without switching cost."""
+    for solver in sorted(available_solvers()):
+        for cost in SWITCH_COSTS:
+            stopped = ""
+            for n in grids:
+                if solver == "highs" and cost > 0:
+                    rows.append(_row("sweep", SCENARIO, solver, "hull", n, cost, None,
+                                     status="unsupported", note="surrogate has no time units"))
+                    continue
+                if stopped:
+                    rows.append(_row("sweep", SCENARIO, solver, "hull", n, cost, None,
+                                     status="skipped", note=stopped))
+                    continue
+                gap = 1e-4  # SCIP's default relative gap, for every solver
+                plan, wall = _timed_mi(scenario, grid=n, solver=solver, switch_cost=cost,
+                                       time_limit=limit, gap=gap)
+                rows.append(_row("sweep", SCENARIO, solver, "hull", n, cost, gap, plan, wall))
+                print(f"sweep {solver:11s} cost={cost:<5} N={n:<4} {plan.status.value:11s} "
+                      f"T={plan.duration} gap={plan.extras.get('gap')} wall={wall:.2f}s",
+                      flush=True)
+                if plan.status is PlanStatus.TIME_LIMIT or wall > limit:
+                    stopped = f"previous grid hit the {limit:g} s limit"
+
+
+def target(scenario, n: int, limit: float, rows: list) -> dict:
+    """Part 2: wall time to a certified 1% gap at N = n."""
+    out = {}
+    cases = [("scip", "hull"), ("scip", "scaled"), ("relax-round", "hull"),
+             ("relax-round", "scaled"), ("highs", "hull")]
+    for solver, form in cases:
+        if solver not in available_solvers():
+            continue
+        plan, wall = _timed_mi(scenario, grid=n, solver=solver, formulation=form,
+                               time_limit=limit, gap=TARGET_GAP if solver != "highs" else 1e-4)
+        if solver == "highs" and plan.duration is not None:
+            # The surrogate certifies nothing itself; pair it with the hull relaxation.
+            t0 = time.perf_counter()
+            relax = solve_relaxation(scenario, grid=n, formulation=form, check=False)
+            wall += time.perf_counter() - t0
+            lb = relax.extras.get("objective")
+            plan.extras["lower_bound"] = lb
+            plan.extras["gap"] = (plan.duration - lb) / plan.duration if lb is not None else None
+        rows.append(_row("target", SCENARIO, solver, form, n, 0.0, TARGET_GAP, plan, wall))
+        out[(solver, form)] = (plan, wall)
+        print(f"target {solver:11s} {form:6s} {plan.status.value} T={plan.duration} "
+              f"gap={plan.extras.get('gap')} wall={wall:.2f}s", flush=True)
+    return out
+
+
+def relaxation_gaps(scenario, grids, rows: list) -> list:
+    """Part 3: relaxation value and its gap to the best certified MI value per N."""
+    out = []
+    for n in grids:
+        t0 = time.perf_counter()
+        relax = solve_relaxation(scenario, grid=n, check=False)
+        wall = time.perf_counter() - t0
+        rows.append(_row("relaxation", SCENARIO, "clarabel", "hull", n, 0.0, None, relax, wall))
+        best = None
+        for r in rows:
+            if (r["part"] == "sweep" and r["grid"] == n and r["switch_cost"] == 0.0
+                    and r["status"] == "success" and r["gap"] != ""
+                    and SOLVERS[r["solver"]].certifies):
+                ub = float(r["duration"])
+                best = ub if best is None else min(best, ub)
+        lb = relax.extras.get("objective")
+        out.append((n, lb, best, None if best is None or lb is None else (best - lb) / best,
+                    relax.extras.get("fractional_intervals"), wall))
+    return out
+
+
+def _md_table(rows: list, cols: list[str]) -> list[str]:
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        lines.append("| " + " | ".join(str(r[c]) for c in cols) + " |")
+    return lines
+
+
+def write_report(rows: list, tgt: dict, relax: list, settings: dict, out_dir: Path) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "bench_mi.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+    v = _versions()
+    md = ["# Mixed-integer stance selection benchmark", "",
+          f"- date: {_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}",
+          f"- CPU: {_cpu()} ({platform.machine()}), one run per cell, wall-clock seconds "
+          "(model build + solve)",
+          "- versions: " + ", ".join(f"{k} {val}" for k, val in v.items()),
+          "- settings: " + ", ".join(f"{k} = {val}" for k, val in settings.items()),
+          "- command: `python -m comparisons.bench_mi`", ""]
+    md += ["## 1. Sweep on `complex`: time and nodes vs N", "",
+           "Relative MIP gap 1e-4 (SCIP's default). `skipped` = an earlier grid hit the "
+           "time limit; `unsupported` = the HiGHS surrogate cannot price switches. "
+           "Bonmin and HiGHS report no proven bound on T (gap empty).", ""]
+    md += _md_table([r for r in rows if r["part"] == "sweep"],
+                    ["solver", "switch_cost", "grid", "status", "duration", "objective", "gap",
+                     "nodes", "n_switches", "wall_time"])
+    md += ["", f"## 2. Time to a certified {TARGET_GAP:.0%} gap at N = {settings['target N']}",
+           ""]
+    md += _md_table([r for r in rows if r["part"] == "target"],
+                    ["solver", "formulation", "status", "duration", "lower_bound", "gap", "nodes",
+                     "wall_time"])
+    base = tgt.get(("scip", "hull"))
+    if base is not None:
+        md += ["", "Speed-up over SCIP on the hull MISOCP (same run, wall time):", ""]
+        for (solver, form), (plan, wall) in sorted(tgt.items()):
+            gap = plan.extras.get("gap")
+            certified = gap is not None and gap <= TARGET_GAP
+            md.append(f"- {solver} / {form}: {base[1] / wall:.1f}x"
+                      f"{'' if certified else ' (not certified within 1%)'}")
+    md += ["", "## 3. Relaxation gap vs N (hull relaxation, Clarabel)", "",
+           "| grid | relaxation | best certified MI | gap | fractional intervals | wall |",
+           "|---|---|---|---|---|---|"]
+    for n, lb, ub, gap, frac, wall in relax:
+        md.append(f"| {n} | {_fmt(lb)} | {_fmt(ub)} | {_fmt(gap)} | {frac} | {wall:.3f} |")
+    md += ["", "## Known limitations", "",
+           "- One run per cell (no repetition); times include CVXPY compilation.",
+           "- The relax-round certificate is only as good as the relaxation: on a grid "
+           "too coarse for the alternation to imitate chatter it falls back to SCIP.",
+           "- Bonmin's B-BB solves an NLP per node without a proven bound report here.", ""]
+    (out_dir / "bench_mi.md").write_text("\n".join(md))
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="N <= 100, 10 s limits")
+    parser.add_argument("--limit", type=float, default=60.0, help="per-run time limit (s)")
+    parser.add_argument("--out", default="results", help="output directory")
+    args = parser.parse_args(argv)
+    warnings.simplefilter("ignore")
+    grids = GRIDS[:3] if args.quick else GRIDS
+    limit = 10.0 if args.quick else args.limit
+    target_n = 100 if args.quick else 200
+    scenario = load_scenario(SCENARIO)
+    rows: list = []
+    t0 = time.perf_counter()
+    sweep(scenario, grids, limit, rows)
+    tgt = target(scenario, target_n, limit, rows)
+    relax = relaxation_gaps(scenario, grids, rows)
+    settings = {"scenario": SCENARIO, "grids": list(grids), "switch costs (s)": list(SWITCH_COSTS),
+                "time limit per run (s)": limit, "target N": target_n,
+                "total wall (s)": round(time.perf_counter() - t0, 1)}
+    write_report(rows, tgt, relax, settings, Path(args.out))
+    print(f"wrote {args.out}/bench_mi.csv and .md in {settings['total wall (s)']} s")
+
+
+if __name__ == "__main__":
+    main()
