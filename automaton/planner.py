@@ -369,7 +369,7 @@ class _Automaton:
         if span <= 0:
             return None, x0, b0, "window", None
         sol = solve_ivp(rhs, (0.0, span), [b0], method="DOP853", rtol=self.rtol,
-                        atol=self.rtol * max(1.0, cap) * 1e-2, events=events, dense_output=True)
+                        atol=1e-15 * max(1.0, cap), events=events, dense_output=True)
         if sol.status < 0:
             raise _Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
         eta_f = float(sol.t[-1])
@@ -389,7 +389,8 @@ class _Automaton:
         # (near rest at a path end: b ~ distance): the piecewise-constant-u time law
         # of Plan.times() is accurate when b varies by <= 5% per interval, so
         # insert points with geometrically spaced b (b is near-linear in eta there),
-        # down to 2^-40 of the interval next to a zero of b.
+        # down to 2^-20 of the interval next to a zero of b (below that the
+        # integrator's absolute error would dominate b).
         ratio = 1.05
         lo_b = np.minimum(bs[:-1], bs[1:])
         hi_b = np.maximum(bs[:-1], bs[1:])
@@ -398,14 +399,14 @@ class _Automaton:
             extra = []
             for i in coarse:
                 b_a, b_c = bs[i], bs[i + 1]
-                lo_v = max(lo_b[i], hi_b[i] * 2.0 ** -40)
+                lo_v = max(lo_b[i], hi_b[i] * 2.0 ** -20)
                 count = int(np.log(hi_b[i] / lo_v) / np.log(ratio))
                 levels = lo_v * ratio ** np.arange(1, count + 1)
                 levels = levels[levels < hi_b[i]]
                 extra.append(etas[i] + (levels - b_a) / (b_c - b_a) * (etas[i + 1] - etas[i]))
             etas = np.unique(np.clip(np.concatenate([etas] + extra), 0.0, span))
             bs = sol.sol(etas)[0]
-        bs[-1] = b_f
+        bs[0], bs[-1] = b0, b_f
         h = 1e-7 * max(1.0, span)
         e_hi, e_lo = np.clip(etas + h, 0, span), np.clip(etas - h, 0, span)
         d_eta = (sol.sol(e_hi)[0] - sol.sol(e_lo)[0]) / (e_hi - e_lo)
@@ -864,11 +865,15 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     xi, b, db, labels, states, fns = [], [], [], [], [], []
     for p in pieces:
         for i in range(len(p.xi)):
-            if xi and p.xi[i] <= xi[-1] + 1e-13 * max(1.0, L):
-                b[-1] = min(b[-1], p.b[i]) if i == 0 else p.b[i]
+            if xi and p.xi[i] <= xi[-1] + 1e-14 * max(1.0, L):
+                if i == 0:  # piece junction: the lower of the two (a splice point)
+                    b[-1] = min(b[-1], p.b[i])
                 continue
             if xi:
-                fns.append(p.fn if i > 0 else None)
+                # An interval inside one piece (its left sample may have been merged
+                # with the previous piece's last one) uses that piece's exact b(xi);
+                # a gap between pieces (a splice) keeps the chord rule.
+                fns.append(p.fn if i > 0 else False)
                 if i > 0:
                     labels.append(p.labels[i - 1])
                 else:
@@ -903,7 +908,7 @@ def _duration(xi: np.ndarray, b: np.ndarray, db: np.ndarray, fns: list) -> float
     Per interval: 5-point Gauss-Legendre on the exact ``b(xi)`` of an integrated
     (AF/DB) piece, or on the cubic Hermite interpolant of ``(b, db/dxi)`` of a
     curve piece (FF, sliding); an interval touching ``b = 0`` (rest), or where
-    ``b`` varies by more than 5%, keeps the constant-``u`` rule
+    ``b`` varies by more than 5%, or a gap between pieces, keeps the constant-``u`` rule
     ``2 dxi / (s_k + s_{k+1})`` (exact for linear ``b``, the behaviour at rest;
     the samples are graded there).
     """
@@ -924,9 +929,12 @@ def _duration(xi: np.ndarray, b: np.ndarray, db: np.ndarray, fns: list) -> float
         h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
         bb = (h00 * b[idx, None] + h10 * (h[idx] * db[idx])[:, None]
               + h01 * b[idx + 1, None] + h11 * (h[idx] * db[idx + 1])[:, None])
+        keep = np.array([fns[k] is not False for k in idx], bool)
+        T[idx[~keep]] = chord[idx[~keep]]
+        idx, x_nodes, bb = idx[keep], x_nodes[keep], bb[keep]
         groups: dict[int, list[int]] = {}
         for r, k in enumerate(idx):
-            if fns[k] is not None:
+            if fns[k] is not None and fns[k] is not False:
                 groups.setdefault(id(fns[k]), []).append(r)
         for rows in groups.values():
             fn = fns[idx[rows[0]]]
