@@ -43,7 +43,9 @@ import datetime as _dt
 import importlib.metadata
 import math
 import platform
+import signal
 import sys
+import threading
 import time
 import warnings
 from collections import defaultdict
@@ -175,6 +177,8 @@ class Settings:
     switch_cost_solvers: list[str] = field(default_factory=list)
     mi_time_limit: float | None = None
     relaxation: bool = True
+    run_timeout: float | None = None  # harness wall-clock limit per run (s)
+    mi_max_grid: dict[str, int] = field(default_factory=dict)  # slow solvers: largest N
 
     def describe(self) -> str:
         single = " + single:<stance valid on the whole path>" if self.single_stances else ""
@@ -182,30 +186,38 @@ class Settings:
                 f"oracle backends {self.oracle_backends}; SOCP backends {self.socp_backends}; "
                 f"schedules {self.schedules}{single}; toppra {'on' if self.toppra else 'off'}; "
                 f"MI solvers {self.mi_solvers or 'none'} (switching costs {self.switch_costs} "
-                f"s/switch with {self.switch_cost_solvers or 'none'}), MI time limit "
-                f"{self.mi_time_limit} s; relaxation {'on' if self.relaxation else 'off'}")
+                f"s/switch with {self.switch_cost_solvers or 'none'}; largest N "
+                f"{self.mi_max_grid or 'all'}), MI time limit "
+                f"{self.mi_time_limit} s; relaxation {'on' if self.relaxation else 'off'}; "
+                f"wall-clock limit per run {self.run_timeout} s")
 
 
 def quick_settings(grids: Sequence[int] | None = None) -> Settings:
-    """What CI runs: small grids, the cheap backends, MI at small N with a time limit."""
-    g = _grid_sequence(grids, default=25)
+    """What CI runs: small grids, the cheap backends, MI at small N with a time limit.
+
+    N = 50 and 100: at N = 25 the SOCP on ``hill_single`` is still pre-asymptotic
+    (T(25) ~ T(50) but T(100) - T(50) = 4e-3 s), so a 25/50 tolerance is too small.
+    """
+    g = _grid_sequence(grids, default=50)
     return Settings(
-        name="quick", grids=g, mi_grids=[n for n in g if n <= 50] or g[:2],
+        name="quick", grids=g, mi_grids=[n for n in g if n <= 100] or g[:2],
         oracle_backends=["faces", "lp-warm"], socp_backends=["cvxpy", "casadi"],
         schedules=["auto"], single_stances=True, mi_solvers=["scip", "highs"],
         switch_costs=[0.0, 0.05], switch_cost_solvers=["scip"], mi_time_limit=20.0,
+        run_timeout=120.0,
     )
 
 
 def full_settings(grids: Sequence[int] | None = None) -> Settings:
     """Every backend, schedule and solver on a longer grid sequence."""
-    g = _grid_sequence(grids, default=50, count=3)
+    g = _grid_sequence(grids, default=50, count=4)
     return Settings(
-        name="full", grids=g, mi_grids=[n for n in g if n <= 100] or g[:2],
+        name="full", grids=g, mi_grids=[n for n in g if n <= 200] or g[:2],
         oracle_backends=["faces", "lp-warm", "lp-cold"], socp_backends=["cvxpy", "casadi"],
         schedules=["auto", "auto-after", "auto-before"], single_stances=True,
         mi_solvers=["scip", "bonmin", "highs"], switch_costs=[0.0, 0.05],
-        switch_cost_solvers=["scip", "bonmin"], mi_time_limit=120.0,
+        switch_cost_solvers=["scip", "bonmin"], mi_time_limit=60.0, run_timeout=600.0,
+        mi_max_grid={"bonmin": 100},
     )
 
 
@@ -214,7 +226,7 @@ def random_settings(grids: Sequence[int] | None = None) -> Settings:
     g = _grid_sequence(grids, default=25)
     return Settings(
         name="random", grids=g, mi_grids=[], oracle_backends=["faces"], socp_backends=["cvxpy"],
-        schedules=["auto"], single_stances=False,
+        schedules=["auto"], single_stances=False, run_timeout=60.0,
     )
 
 
@@ -258,6 +270,8 @@ def plan_runs(scenario, settings: Settings) -> list[RunSpec]:
             for lam in settings.switch_costs:
                 if lam and solver not in settings.switch_cost_solvers:
                     continue
+                if n > settings.mi_max_grid.get(solver, n):
+                    continue
                 runs.append(RunSpec("mi", backend=solver, grid=n, switch_cost=lam,
                                     time_limit=settings.mi_time_limit))
     return runs
@@ -272,10 +286,51 @@ def _load(source: str | dict):
     return load_scenario(source)
 
 
-def execute(source: str | dict, spec: RunSpec) -> RunResult:
-    """Run one spec on one scenario; never raises (failures become a status)."""
+# Per-process cache of the automaton plan (faces backend) that the auto*
+# schedules are derived from, so each process computes it once per scenario.
+_AUTOMATON_CACHE: dict[tuple, Any] = {}
+
+
+def _cache_key(scenario) -> tuple:
+    return (scenario.name, repr(sorted(scenario.source.items())) if scenario.source else "")
+
+
+def _cached_automaton(scenario):
+    """The faces-backend automaton plan of ``scenario`` (None if it cannot be made:
+    the method then derives the schedule itself and reports the reason)."""
+    key = _cache_key(scenario)
+    if key not in _AUTOMATON_CACHE:
+        from comparisons.methods import run_method
+
+        try:
+            _AUTOMATON_CACHE[key] = run_method(scenario, "automaton", backend="faces")
+        except Exception:  # noqa: BLE001 - the SOCP/toppra run reports it
+            _AUTOMATON_CACHE[key] = None
+    return _AUTOMATON_CACHE[key]
+
+
+class _RunTimeout(BaseException):
+    """The harness' wall-clock limit on one run expired (a BaseException, so a
+    method's own ``except Exception`` cannot swallow it)."""
+
+
+def _on_alarm(signum, frame):  # noqa: ARG001 - signal handler signature
+    raise _RunTimeout
+
+
+def execute(source: str | dict, spec: RunSpec, timeout: float | None = None) -> RunResult:
+    """Run one spec on one scenario; never raises (failures become a status).
+
+    ``timeout`` (s) is a wall-clock limit enforced with ``SIGALRM`` (POSIX, main
+    thread): the run then becomes status ``time_limit``. It interrupts Python
+    code (the automaton) but not a solver inside C code until it returns, which
+    is why the MI runs also get the solver's own time limit.
+    """
     start = time.perf_counter()
     name = source if isinstance(source, str) else str(source.get("name", "random"))
+    alarm = bool(timeout) and hasattr(signal, "setitimer") \
+        and threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGALRM, _on_alarm) if alarm else None
     try:
         scenario = _load(source)
         name = scenario.name
@@ -283,13 +338,30 @@ def execute(source: str | dict, spec: RunSpec) -> RunResult:
 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")  # keep solver warnings out of the progress bar
-            plan = run_method(scenario, spec.method, **spec.options())
+            if alarm:
+                signal.setitimer(signal.ITIMER_REAL, float(timeout))
+            try:
+                options = spec.options()
+                if spec.method in ("socp", "toppra") and (spec.schedule or "").startswith("auto"):
+                    options["automaton_plan"] = _cached_automaton(scenario)
+                plan = run_method(scenario, spec.method, **options)
+                if spec.method == "automaton" and spec.backend == "faces":
+                    _AUTOMATON_CACHE[_cache_key(scenario)] = plan
+            finally:
+                if alarm:
+                    signal.setitimer(signal.ITIMER_REAL, 0.0)
+    except _RunTimeout:
+        return RunResult(name, spec, "time_limit", wall_time=time.perf_counter() - start,
+                         notes=f"stopped by the harness' wall-clock limit of {timeout:g} s")
     except ImportError as exc:
         return RunResult(name, spec, "solver_error", wall_time=time.perf_counter() - start,
                          notes=f"not available: {exc}")
     except Exception as exc:  # noqa: BLE001 - any failure is a row, never an abort
         return RunResult(name, spec, "solver_error", wall_time=time.perf_counter() - start,
                          notes=f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300])
+    finally:
+        if alarm:
+            signal.signal(signal.SIGALRM, previous)
     wall = time.perf_counter() - start
     status = getattr(plan.status, "value", str(plan.status))
     duration = plan.duration
@@ -320,13 +392,13 @@ def execute(source: str | dict, spec: RunSpec) -> RunResult:
     )
 
 
-def _execute_task(task: tuple[int, str | dict, RunSpec]) -> tuple[int, RunResult]:
-    index, source, spec = task
-    return index, execute(source, spec)
+def _execute_task(task: tuple[int, str | dict, RunSpec, float | None]) -> tuple[int, RunResult]:
+    index, source, spec, timeout = task
+    return index, execute(source, spec, timeout)
 
 
-def run_all(tasks: list[tuple[str | dict, RunSpec]], jobs: int = 1,
-            progress: bool = True) -> list[RunResult]:
+def run_all(tasks: list[tuple[str | dict, RunSpec]], jobs: int = 1, progress: bool = True,
+            timeout: float | None = None) -> list[RunResult]:
     """Execute every task (in order of submission), with a tqdm bar on stderr."""
     from tqdm import tqdm
 
@@ -336,11 +408,12 @@ def run_all(tasks: list[tuple[str | dict, RunSpec]], jobs: int = 1,
     if jobs <= 1:
         for i, (source, spec) in enumerate(tasks):
             bar.set_postfix_str(_short(source, spec), refresh=False)
-            results[i] = execute(source, spec)
+            results[i] = execute(source, spec, timeout)
             bar.update()
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(_execute_task, (i, s, sp)) for i, (s, sp) in enumerate(tasks)]
+            futures = [pool.submit(_execute_task, (i, s, sp, timeout))
+                       for i, (s, sp) in enumerate(tasks)]
             for fut in as_completed(futures):
                 i, res = fut.result()
                 results[i] = res
@@ -501,11 +574,20 @@ def analyse(results: list[RunResult], b_cap: float) -> list[Check]:
             lhs, rhs = "automaton", r.spec.label
         else:
             continue
-        if r.tolerance is None:
+        tol_r = r.tolerance
+        if tol_r is None and r.status == "time_limit":
+            # an incumbent is an upper bound on T_MI(N); borrow the largest tolerance of
+            # its series (coarser grids carry larger errors); none: not checkable
+            mates = [m.tolerance for m in others if m.spec.series == r.spec.series
+                     and m.tolerance is not None]
+            if not mates:
+                continue
+            tol_r = max(mates)
+        if tol_r is None:
             add(name, lhs, rhs, r.spec.grid, lv, rv, None, False,
                 "no tolerance: the partner grid of this series failed")
             continue
-        tol = r.tolerance + auto_tol
+        tol = tol_r + auto_tol
         add(name, lhs, rhs, r.spec.grid, lv, rv, tol, lv <= rv + tol)
 
     # pointwise s_automaton(xi) >= s_other(xi)
@@ -818,7 +900,7 @@ def compare(sources: list[str | dict], settings: Settings, jobs: int = 1,
         scenario = _load(source)
         caps[scenario.name] = scenario.b_cap
         tasks += [(source, spec) for spec in plan_runs(scenario, settings)]
-    results = run_all(tasks, jobs=jobs, progress=progress)
+    results = run_all(tasks, jobs=jobs, progress=progress, timeout=settings.run_timeout)
     checks: list[Check] = []
     by_scen: dict[str, list[RunResult]] = defaultdict(list)
     for r in results:

@@ -22,18 +22,20 @@ def _automaton(scenario: Scenario, *, backend: str | None = None, **_: Any) -> P
 
 
 def _socp(scenario: Scenario, *, backend: str | None = None, schedule: str | None = None,
-          grid: int | None = None, **_: Any) -> Plan:
+          grid: int | None = None, automaton_plan: Plan | None = None, **_: Any) -> Plan:
     from formulations.socp import solve_socp
 
+    # automaton_plan: reuse an automaton plan for the auto* schedules (the harness)
     return solve_socp(scenario, schedule=schedule or "auto", grid=grid or 200,
-                      backend=backend or "cvxpy")
+                      backend=backend or "cvxpy", automaton_plan=automaton_plan)
 
 
 def _toppra(scenario: Scenario, *, schedule: str | None = None, grid: int | None = None,
-            **_: Any) -> Plan:
+            automaton_plan: Plan | None = None, **_: Any) -> Plan:
     from formulations.toppra_adapter import solve_toppra
 
-    return solve_toppra(scenario, schedule=schedule or "auto", grid=grid or 200)
+    return solve_toppra(scenario, schedule=schedule or "auto", grid=grid or 200,
+                        automaton_plan=automaton_plan)
 
 
 def _mi(scenario: Scenario, *, solver: str | None = None, grid: int | None = None,
