@@ -635,8 +635,14 @@ def read_comparison_csv(path: FilePath) -> list[dict]:
 
 
 # -- 3-D -------------------------------------------------------------------------
-def figure_3d(plan: Plan, times: Sequence[float] | None = None, *, dpi: int = DPI) -> Any:
-    """A 3-D scenario with its plan: path coloured by stance, CoM at a few times."""
+def figure_3d(plan: Plan, times: Sequence[float] | None = None, *, dpi: int = DPI,
+              automaton_status: str | None = None) -> Any:
+    """A 3-D scenario with its plan: path coloured by stance, CoM at a few times.
+
+    At each frame the CoM is drawn with lines to its contacts, their force
+    arrows and the stance's support polygon; ``automaton_status`` (when the
+    plan shown is not the automaton's) goes into the title.
+    """
     fig = _new_figure(6.0, 5.5, dpi)
     ax = fig.add_subplot(projection="3d")
     states, idx = None, ()
@@ -646,9 +652,16 @@ def figure_3d(plan: Plan, times: Sequence[float] | None = None, *, dpi: int = DP
         idx = range(len(t))
     f = max(c.max_force for c in plan.scenario.contacts) if plan.scenario.contacts else 1.0
     plotting.plot_scenario_3d(ax, plan.scenario, plan, states, idx, force_scale=0.3 / f)
-    if plan.duration is not None:
-        ax.set_title(f"{plan.scenario.name} (3-D): {plan.method}, T = {plan.duration:.3f} s",
-                     fontsize=9)
+    title = f"{plan.scenario.name} (3-D): {plan.method}"
+    if plan.grid:
+        title += f" N={plan.grid}"
+    title += (f", T = {plan.duration:.3f} s" if plan.duration is not None
+              else f", {plan.status.value}")
+    if automaton_status and plan.method != "automaton":
+        title += f"\n(automaton: {automaton_status})"
+    if states is not None:
+        title += "\nCoM at t = " + ", ".join(f"{t:.2f}" for t in states["t"]) + " s"
+    ax.set_title(title, fontsize=8)
     return fig
 
 
@@ -683,7 +696,14 @@ def main(args: argparse.Namespace) -> int:
         if sc.dim == 2 and plan.ok:
             written.append(_save(figure_phase_plane(plan, oracle), out / f"phase_{sc.name}.png"))
         if sc.dim == 3:
-            written.append(_save(figure_3d(plan), out / f"scene3d_{sc.name}.png"))
+            shown = plan
+            if not plan.ok:
+                # The 3-D rendering needs some plan: the MI formulation (coarse
+                # grid) stands in, and the title says so.
+                log.warning("automaton %s on %s; drawing the MI plan", plan.status.value, sc.name)
+                shown = run_method(sc, "mi", grid=40, time_limit=60.0)
+            written.append(_save(figure_3d(shown, automaton_status=plan.status.value),
+                                 out / f"scene3d_{sc.name}.png"))
     if getattr(args, "scenario", None) is None:
         written += _paper_figures(out, plans, scenarios)
     for p in written:

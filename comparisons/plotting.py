@@ -215,7 +215,7 @@ def plot_terrain(ax: Any, scenario: Scenario, half_width: float = 0.12) -> Any:
         ax.plot([a[0], b[0]], [a[1], b[1]], color="0.15", lw=2.0, zorder=2)
     for c in scenario.contacts:
         ax.annotate(c.name, np.asarray(c.position, float)[:2], fontsize=5, color="0.3",
-                    xytext=(0, -9 if c.normal[1] >= 0 else 5), textcoords="offset points",
+                    xytext=(0, -11 if c.normal[1] >= 0 else 8), textcoords="offset points",
                     ha="center")
     return ax
 
@@ -296,10 +296,11 @@ def plot_robot_frame(ax: Any, scenario: Scenario, state: Mapping[str, Any], inde
     if scale_legend:
         _scale_legend(ax, lo, hi, force_scale, speed_scale,
                       accel_scale if accel is not None else None)
+    _nice_grid(ax, lo, hi)
+    # Limits after the ticks: set_ticks would widen the view to the outer ticks.
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal")
-    _nice_grid(ax, lo, hi)
     ax.tick_params(labelsize=6)
     if title is None:
         title = f"t = {float(state['t'][index]):.3f} s  ({stance_label or 'no stance'})"
@@ -491,13 +492,11 @@ def plot_scenario_3d(ax: Any, scenario: Scenario, plan: Plan | None = None,
     xi = np.linspace(0.0, scenario.length, 300)
     path = scenario.path.position(xi)
     if plan is not None and plan.ok:
-        mid = 0.5 * (plan.xi[:-1] + plan.xi[1:])
         for k0, k1, label in label_runs(list(plan.stance)):
             sel = (xi >= plan.xi[k0]) & (xi <= plan.xi[k1] if k1 < len(plan.xi) else True)
             name = label.split(CHATTER_SEPARATOR)[0] if label else ""
             ax.plot(*path[sel].T, color=colors.get(name, "0.5"), lw=2.5,
                     ls="--" if CHATTER_SEPARATOR in label else "-")
-        del mid
     else:
         ax.plot(*path.T, color="#e6550d", lw=1.5)
     if states is not None and plan is not None:
@@ -510,12 +509,20 @@ def plot_scenario_3d(ax: Any, scenario: Scenario, plan: Plan | None = None,
             color = colors.get(names[0], "0.4") if names else "0.4"
             ax.scatter(*x, s=40, color=color, edgecolor="black", depthshade=False)
             for name in names:
+                feet = [np.asarray(c.position, float) for c in scenario.stance(name).contacts]
+                if len(feet) >= 3:  # the support polygon of the stance, in its colour
+                    ax.add_collection3d(Poly3DCollection([feet], facecolor=colors.get(name, "0.4"),
+                                                         alpha=0.25, edgecolor="none"))
                 for c in scenario.stance(name).contacts:
                     p = np.asarray(c.position, float)
                     ax.plot(*np.array([x, p]).T, color=color, lw=1.0)
                     f = np.asarray(states["forces"][c.name][i], float)
                     if np.linalg.norm(f) > 0:
                         ax.quiver(*p, *(force_scale * f), color="#b2182b", lw=1.0)
+    from matplotlib.lines import Line2D
+
+    ax.legend([Line2D([], [], color=colors[st.name], lw=2.5) for st in scenario.stances],
+              [st.name for st in scenario.stances], fontsize=7, loc="upper left")
     pts = np.vstack([path] + [np.asarray(c.position, float)[None] for c in scenario.contacts])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     centre, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo)) + patch

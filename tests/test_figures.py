@@ -110,6 +110,13 @@ def test_illustration_reconstruction_on_gap_hop(tmp_path):
     x, s = ill.final_xi[order], ill.final_speed[order]
     plan = Plan(sc, "illustration", PlanStatus.SUCCESS, x, s, [""] * (len(x) - 1))
     assert plan.duration == pytest.approx(1.03, rel=0.02)
+    # Cross-check against the automaton itself (an independent implementation
+    # of the same algorithm): the 800-point reconstruction cuts the MVC corners
+    # by O(dxi), well under 1 % of the duration.
+    from automaton import plan_automaton
+
+    reference = plan_automaton(sc)
+    assert plan.duration == pytest.approx(reference.duration, rel=0.01)
     figs = figures.figures_algorithm(ill, oracle, dpi=DPI)
     assert set(figs) == {name for _, name, _ in figures.ILLUSTRATION_STEPS}
     for name, fig in figs.items():
@@ -165,3 +172,13 @@ def test_3d_scenario_renders_in_3d(tmp_path):
     fig = figures.figure_3d(plan, times=[0.0, 0.5 * plan.duration], dpi=DPI)
     assert fig.axes[0].name == "3d"
     assert _png_size(fig, tmp_path / "scene3d.png") == _expected(fig)
+
+
+def test_command_writes_the_phase_plane_of_one_scenario(tmp_path, capsys):
+    from comparisons.cli import main
+
+    assert main(["figures", "--scenario", "lipm", "--out", str(tmp_path)]) == 0
+    png = tmp_path / "phase_lipm.png"
+    assert str(png) in capsys.readouterr().out
+    with Image.open(png) as im:
+        assert im.size == (9 * figures.DPI, int(4.2 * figures.DPI))
