@@ -75,18 +75,20 @@ def gridpoint_stances(schedule: Schedule) -> list[str]:
     return list(schedule.stances) + [schedule.stances[-1]]
 
 
-def polygon_rows(scenario: Scenario, schedule: Schedule) -> tuple[np.ndarray, np.ndarray, bool]:
-    """``F (N+1, K, 2)``, ``g (N+1, K)`` of every gridpoint's polygon, and a consistency flag.
+def polygon_rows(scenario: Scenario,
+                 schedule: Schedule) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``F (N+1, K, 2)``, ``g (N+1, K)`` of every gridpoint's polygon, and dead gridpoints.
 
-    The flag is False when a constant row (no ``(u, b)`` dependence) is
-    violated, i.e. some gridpoint's polygon is empty for every ``(u, b)``.
+    A gridpoint is dead when a constant row (no ``(u, b)`` dependence) is
+    violated, i.e. its polygon is empty for every ``(u, b)``; constant rows are
+    replaced by ``0 <= 1`` (toppra's seidel LP divides by zero on a zero row).
     """
     from .oracle.faces import FacesOracle
 
     xi = schedule.grid.xi
     names = np.asarray(gridpoint_stances(schedule))
     blocks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-    consistent = True
+    dead = np.zeros(len(xi), bool)
     for name in dict.fromkeys(names.tolist()):
         idx = np.flatnonzero(names == name)
         G, g, M, r = FacesOracle(scenario, scenario.stance(name)).halfplanes(xi[idx])
@@ -105,10 +107,9 @@ def polygon_rows(scenario: Scenario, schedule: Schedule) -> tuple[np.ndarray, np
         h = np.where(eq[None, :] & ~flat, h + EQ_TOL, h)
         # Constant rows: 0 <= h must hold (up to the oracle's tolerance) or the set is empty.
         bad_const = flat & (h < -EQ_TOL * np.maximum(1.0, np.abs(h)))
-        if bad_const.any():
-            consistent = False
+        dead[idx] |= bad_const.any(axis=1)
         F = np.where(flat[:, :, None], 0.0, F)
-        h = np.where(flat, np.where(bad_const, -1.0, 1.0), h)
+        h = np.where(flat, 1.0, h)
         blocks[name] = (idx, F, h)
     K = max(F.shape[1] for _, F, _ in blocks.values())
     F_all = np.zeros((len(xi), K, 2))
@@ -116,7 +117,7 @@ def polygon_rows(scenario: Scenario, schedule: Schedule) -> tuple[np.ndarray, np
     for idx, F, h in blocks.values():
         F_all[idx, :F.shape[1]] = F
         g_all[idx, :h.shape[1]] = h
-    return F_all, g_all, consistent
+    return F_all, g_all, np.flatnonzero(dead)
 
 
 def _make_constraint(F: np.ndarray, g: np.ndarray):
@@ -156,28 +157,42 @@ def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: in
     g = make_grid(scenario, grid)
     sched = make_schedule(scenario, schedule, g, plan=automaton_plan, chatter=chatter)
     t0 = time.perf_counter()
-    F, h, consistent = polygon_rows(scenario, sched)
+    F, h, dead = polygon_rows(scenario, sched)
+    common = dict(xi=g.xi, stance=list(sched.stances), grid=g.n_intervals, backend="seidel")
+    extras = {"schedule": sched.source, "schedule_notes": list(sched.notes)}
+    if dead.size:  # an empty polygon: no need to ask toppra (and its LP cannot take it)
+        k = int(dead[0])
+        name = gridpoint_stances(sched)[k]
+        return Plan(scenario, "toppra", PlanStatus.INFEASIBLE, speed=np.zeros(0),
+                    failure=Failure(float(g.xi[k]), f"stance {name!r} admits no speed at "
+                                    f"xi = {g.xi[k]:.6g} m (empty polygon)"),
+                    build_time=time.perf_counter() - t0,
+                    extras={**extras, "solver_status": "presolve: empty polygon"}, **common)
     constraint = _make_constraint(F, h)
     path = toppra.SplineInterpolator([0.0, scenario.length], [[0.0], [scenario.length]])
     instance = toppra.algorithm.TOPPRA([constraint], path, gridpoints=g.xi,
                                        solver_wrapper="seidel")
     build = time.perf_counter() - t0
+    common.update(build_time=build)
     t1 = time.perf_counter()
-    result = instance.compute_parameterization(scenario.start_speed, scenario.end_speed,
-                                               return_data=True)
+    try:
+        result = instance.compute_parameterization(scenario.start_speed, scenario.end_speed,
+                                                   return_data=True)
+    except (ArithmeticError, ValueError) as exc:  # seidel LP on degenerate data
+        return Plan(scenario, "toppra", PlanStatus.SOLVER_ERROR, speed=np.zeros(0),
+                    solve_time=time.perf_counter() - t1,
+                    extras={**extras, "solver_status": f"exception: {exc!r}"}, **common)
     solve = time.perf_counter() - t1
+    common.update(solve_time=solve)
     data = instance.problem_data
     code = getattr(data.return_code, "name", str(data.return_code))
-    common = dict(xi=g.xi, stance=list(sched.stances), build_time=build, solve_time=solve,
-                  grid=g.n_intervals, backend="seidel")
-    extras = {"solver_status": code, "schedule": sched.source,
-              "schedule_notes": list(sched.notes), "polygons_consistent": consistent}
+    extras["solver_status"] = code
     sd = result[1]
     if code == "Ok" and sd is not None and np.all(np.isfinite(sd)):
         speed = np.minimum(np.asarray(sd, float), scenario.max_speed)
         speed[0], speed[-1] = scenario.start_speed, scenario.end_speed
         return Plan(scenario, "toppra", PlanStatus.SUCCESS, speed=speed, extras=extras, **common)
-    if code == "FailUncontrollable" or not consistent:
+    if code == "FailUncontrollable":
         K = data.K
         xi_fail = 0.0
         if K is not None:

@@ -106,7 +106,8 @@ def test_capped_trapezoid_exact(backend):
     assert plan.extras["solver_status"] in ("Solved", "Solve_Succeeded")
 
 
-@pytest.mark.parametrize("name", builtin_names())
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "tripod_3d" else n
+                                  for n in builtin_names()])
 def test_backends_agree_and_plans_check(name):
     sc = load_scenario(name)
     grid = uniform_grid(sc, 200)

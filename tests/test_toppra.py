@@ -1,0 +1,153 @@
+"""toppra adapter: agreement with the SOCP and the automaton, statuses, limitations.
+
+Tolerances (reason):
+
+======================  =============  =============================================
+check                   tolerance      why
+======================  =============  =============================================
+double integrators      1e-6 rel       Lipp-Boyd-exact instances; toppra's reachable
+                                       sets are shrunk by a small safety margin per
+                                       step (measured 2e-7 rel at N = 400)
+toppra vs SOCP          shrinks        issue 4: the gap is the collocation (gridpoint)
+                                       vs midpoint discretisation difference, O(dxi)
+toppra vs automaton     dT + dA        dT = |T(N) - T(2N)|, dA = automaton change when
+                                       its steps are halved
+midpoint residual       halves         toppra imposes the polygon at gridpoints, so the
+                                       Lipp-Boyd midpoint check sees an O(dxi) residual
+======================  =============  =============================================
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from contextlib import redirect_stdout
+from functools import cache
+
+import numpy as np
+import pytest
+
+from formulations import load_scenario
+from formulations.discretize import uniform_grid
+from formulations.plan import PlanStatus
+from formulations.scenario_io import parse_scenario
+from formulations.socp import solve_socp
+from formulations.toppra_adapter import gridpoint_stances, polygon_rows, solve_toppra
+
+
+@cache
+def _automaton(name: str, fine: bool = False):
+    from automaton import plan_automaton
+
+    sc = load_scenario(name)
+    if not fine:
+        return plan_automaton(sc)
+    return plan_automaton(sc, scan_step=sc.length / 512, sample_step=sc.length / 1024)
+
+
+@pytest.mark.parametrize(("name", "exact"), [("double_integrator", np.sqrt(2.0)),
+                                             ("double_integrator_capped", 1.5)])
+def test_known_answers(name, exact):
+    plan = solve_toppra(load_scenario(name), "auto", 400)
+    assert plan.status is PlanStatus.SUCCESS and plan.extras["solver_status"] == "Ok"
+    assert abs(plan.duration - exact) <= 1e-6 * exact, plan.duration
+    assert plan.backend == "seidel" and len(plan.speed) == 401
+
+
+@pytest.mark.parametrize("name", ["arc_single", "hill_single", "gap_hop"])
+def test_agrees_with_socp_as_grid_refines(name):
+    sc = load_scenario(name)
+    plan = _automaton(name) if len(sc.stances) > 1 else None
+    gaps, t_toppra, residual = [], [], []
+    for n in (100, 200, 400):
+        tp = solve_toppra(sc, "auto", n, automaton_plan=plan)
+        so = solve_socp(sc, "auto", n, automaton_plan=plan)
+        assert tp.ok and so.ok, (tp.extras, so.extras)
+        gaps.append(abs(tp.duration - so.duration))
+        t_toppra.append(tp.duration)
+        residual.append(tp.check().dynamics_residual)
+    assert gaps[2] < gaps[1] < gaps[0], f"{name}: toppra - SOCP gaps {gaps}"
+    # First-order midpoint residual: at least a factor 1.8 per halving of dxi.
+    assert residual[1] <= residual[0] / 1.8 and residual[2] <= residual[1] / 1.8, residual
+    auto, auto_fine = _automaton(name).duration, _automaton(name, fine=True).duration
+    tol = abs(t_toppra[1] - t_toppra[2]) + abs(auto - auto_fine)
+    assert t_toppra[2] >= auto_fine - tol, f"{name}: toppra {t_toppra} vs automaton {auto_fine}"
+    if len(sc.stances) == 1:
+        assert abs(t_toppra[2] - auto_fine) <= tol, f"{name}: toppra {t_toppra} vs {auto_fine}"
+
+
+def test_gridpoint_stance_rule():
+    sc = load_scenario("gap_hop")
+    grid = uniform_grid(sc, 10)
+    names = ["start"] * 4 + ["bridge"] * 3 + ["end"] * 3
+    from formulations.schedules import make_schedule
+
+    sched = make_schedule(sc, names, grid)
+    # Gridpoint i takes interval i's stance (its u_i); the last takes interval N-1's.
+    assert gridpoint_stances(sched) == names + ["end"]
+    F, g, dead = polygon_rows(sc, sched)
+    assert dead.size == 0 and F.shape[:2] == g.shape and F.shape[0] == 11
+    norms = np.linalg.norm(F, axis=2)
+    assert np.allclose(norms[norms > 0], 1.0)  # rows normalised to unit (u, b) norm
+
+
+_LIPM = """
+name = "lipm_flight"
+mass = 30.0
+gravity = [0.0, -9.81]
+max_speed = 2.0
+start_speed = 1.2
+end_speed = 1.2
+[path]
+points = [[-0.3, 1.0], [0.3, 1.0]]
+[[contacts]]
+name = "foot"
+position = [0.0, 0.0]
+normal = [0.0, 1.0]
+friction = 1.0
+max_force = 1000.0
+[[stances]]
+name = "single_support"
+contacts = ["foot"]
+[[stances]]
+name = "flight"
+contacts = []
+"""
+
+
+def test_infeasible_schedule():
+    sc = parse_scenario(_LIPM)
+    grid = uniform_grid(sc, 100)
+    names = ["single_support"] * 50 + ["flight"] * 10 + ["single_support"] * 40
+    plan = solve_toppra(sc, names, grid)
+    assert plan.status is PlanStatus.INFEASIBLE and plan.duration is None
+    assert plan.extras["solver_status"] == "presolve: empty polygon"
+    assert plan.failure.xi == pytest.approx(grid.xi[50]) and "'flight'" in plan.failure.reason
+    # Non-empty polygons but an unreachable end speed (pendulum energy): toppra itself says so.
+    sc = parse_scenario(_LIPM.replace("end_speed = 1.2", "end_speed = 1.0"))
+    plan = solve_toppra(sc, "single:single_support", 100)
+    assert plan.status is PlanStatus.INFEASIBLE
+    assert plan.extras["solver_status"] == "FailUncontrollable" and plan.failure is not None
+
+
+def test_lipm_collocation_limitation():
+    """Known limitation: on the pendulum u is fixed by xi, and toppra's collocation
+    (u_i at gridpoint xi_i) integrates it by a left Riemann sum, so the conserved
+    energy is missed by O(dxi) and the end speed is unreachable; the SOCP's
+    midpoint rule integrates it exactly. The adapter reports infeasible, not NaN."""
+    sc = load_scenario("lipm")
+    plan = solve_toppra(sc, "auto", 200)
+    assert plan.status is PlanStatus.INFEASIBLE and plan.failure is not None
+    assert solve_socp(sc, "auto", 200).ok
+
+
+def test_cli_plan_toppra_json():
+    from comparisons.cli import main
+
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        code = main(["plan", "double_integrator", "--method", "toppra", "--grid", "50",
+                     "--schedule", "single:both", "--json"])
+    out = json.loads(buf.getvalue())
+    assert code == 0 and out["status"] == "success" and out["method"] == "toppra"
+    assert out["duration"] == pytest.approx(np.sqrt(2.0), rel=1e-6)
