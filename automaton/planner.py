@@ -86,6 +86,10 @@ _SIDE = 1e-8
 _FD_STEP = 1e-6
 # Margin tolerance (m/s^2, scaled by 1 + |value|) for followability tests.
 _M_TOL = 1e-7
+# DB starts this far (relative, in b) below a critical point: steps off the
+# tangency between the DB curve and the MVC there, whose second-order contact
+# rounding and finite-difference slopes cannot resolve (changes T by ~1e-7).
+_CP_OFFSET = 1e-6
 # Hard cap on automaton transitions (guards against a non-terminating loop).
 _MAX_TRANSITIONS = 5000
 
@@ -735,7 +739,7 @@ class _Automaton:
                     continue
                 xc, bc, jc = found
                 self.event(xc, bc, "SA", "DB", "critical point located")
-                b0 = bc * (1 - 1e-9) - 1e-12 if bc > 0 else bc
+                b0 = bc * (1 - _CP_OFFSET) if bc > 0 else bc
                 ref = self.reference(forward)
                 try:
                     pieces, outcome, xi_i, b_i = self.extremal(xc, max(b0, 0.0), -1, "DB", ref)
