@@ -334,3 +334,54 @@ def test_relaxation_labels(three_step):
     frac = sum("|" in lab for lab in plan.stance)
     assert frac == plan.extras["fractional_intervals"]
     assert isinstance(plan.extras["check_ok"], bool)
+
+
+# -- against the automaton (the continuous-time answer) ---------------------------------------
+# tripod_3d is left out: the automaton currently returns solver_error there ("too
+# many automaton transitions"), so there is no continuous-time answer to compare with.
+AUTOMATON_SCENARIOS = [n for n in builtin_names() if n != "tripod_3d"]
+
+
+@pytest.fixture(scope="module")
+def automaton_plans():
+    from automaton import plan_automaton
+
+    return {}, plan_automaton
+
+
+def _automaton(cache, name):
+    plans, plan_automaton = cache
+    if name not in plans:
+        plans[name] = plan_automaton(load_scenario(name))
+    return plans[name]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", AUTOMATON_SCENARIOS)
+def test_mi_not_below_automaton(name, automaton_plans):
+    """T_MI(N) >= T_automaton - tol, tol from the method's own refinement.
+
+    The Lipp-Boyd midpoint discretisation converges at first order here, so
+    ``T_auto - T(N) ~ 2 (T(2N) - T(N))``; the tolerance is 3 |T(2N) - T(N)|
+    plus 1e-6 relative for the automaton's root finding / integration.
+    """
+    sc = load_scenario(name)
+    auto = _automaton(automaton_plans, name)
+    assert auto.status is PlanStatus.SUCCESS, auto.failure
+    # N = 48 / 96: on complex coarser grids are not yet asymptotic (validity ends
+    # falling on either side of a midpoint make T(N) non-monotone below N ~ 40).
+    # MIP gap 1e-5 (~1e-5 s) is negligible against tolerances of ~1e-2 s.
+    t_n = solve_mi(sc, grid=48, gap=1e-5).duration
+    t_2n = solve_mi(sc, grid=96, gap=1e-5).duration
+    tol = 3.0 * abs(t_2n - t_n) + 1e-6 * auto.duration
+    for t in (t_n, t_2n):
+        assert t >= auto.duration - tol, f"{name}: MI {t} vs automaton {auto.duration} (tol {tol})"
+
+
+def test_mi_converges_to_automaton_on_complex(automaton_plans):
+    """Without switching cost, alternating stances approximate chatter: the gap shrinks."""
+    sc = load_scenario("complex")
+    auto = _automaton(automaton_plans, "complex").duration
+    # MIP gap 1e-6 (~2e-6 s) is far below the gaps compared (~1e-2 s).
+    gaps = {n: abs(solve_mi(sc, grid=n, gap=1e-6).duration - auto) for n in (25, 100)}
+    assert gaps[100] < 0.5 * gaps[25], gaps
