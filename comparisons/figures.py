@@ -422,6 +422,13 @@ def _draw_step(ax: Any, ill: Illustration, upto: int, colors: dict, grid: tuple,
     return ax
 
 
+def _duration(ill: Illustration) -> float:
+    """Traversal time of the reconstructed final profile, ``sum 2 dxi / (s_k + s_k+1)`` (s)."""
+    x, s = ill.final_xi, ill.final_speed
+    with np.errstate(divide="ignore"):
+        return float(np.sum(2.0 * np.diff(x) / (s[:-1] + s[1:])))
+
+
 ILLUSTRATION_STEPS = (
     ("af", "algorithm_1_af", "Fig. 3: AF from the start until the max-speed curve"),
     ("ff", "algorithm_2_ff", "Fig. 4: FF follows the MVC until forced off it"),
@@ -448,7 +455,8 @@ def figures_algorithm(ill: Illustration, oracle: Any, *, dpi: int = DPI) -> dict
         fig = _new_figure(9.0, 4.2, dpi)
         ax = fig.add_subplot()
         _draw_step(ax, ill, cut[step], colors, grid, step)
-        ax.set_title(f"{sc.name} — {title}", fontsize=9)
+        ax.set_title(f"{sc.name} — {title}\n(phases re-enacted from the oracle; "
+                     f"final T = {_duration(ill):.4f} s)", fontsize=9)
         out[name] = fig
     return out
 

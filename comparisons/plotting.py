@@ -83,7 +83,8 @@ def plot_speed_limits(ax: Any, scenario: Scenario, xi: np.ndarray, mvc: np.ndarr
             ax.plot([lo, hi], [y, y], transform=top, color=colors[stance.name], lw=3.0,
                     solid_capstyle="butt", zorder=2)
         ax.text(0.005, y, stance.name, transform=ax.transAxes, fontsize=5, va="center",
-                color=colors[stance.name], zorder=3)
+                color=colors[stance.name], zorder=3,
+                bbox=dict(facecolor="white", edgecolor="none", pad=0.3, alpha=0.85))
     shown = np.where(np.isfinite(mvc) & (mvc >= 0.0), np.sqrt(np.clip(mvc, 0.0, None)), np.nan)
     ax.plot(xi, shown, color="0.25", lw=1.0, label="max speed (MVC)", gid="mvc")
     ax.axhline(scenario.max_speed, color="0.6", lw=0.6, ls="--")
