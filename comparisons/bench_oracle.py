@@ -24,13 +24,20 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import os
 import platform
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path as FilePath
 
-import numpy as np
+# Single-threaded BLAS, set before numpy loads (when run as a script): the
+# batched products are small, and on a loaded machine BLAS worker threads
+# spin and double the measured CPU time of the face form.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 
 BACKENDS = ("lp-cold", "lp-warm", "faces", "faces-vec")
 QUERIES = ("u_range", "b_range", "polygon")

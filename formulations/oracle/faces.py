@@ -126,9 +126,10 @@ class FacesOracle(StanceOracle):
         """
         A, c = self.scenario.wrench_map(xi)
         f = self.faces
-        G = np.einsum("kw,nwj->nkj", f.H, A)
+        A = np.ascontiguousarray(A)
+        G = np.matmul(f.H, A)  # (K, w) @ (N, w, 2); ~10x faster than einsum here
         g = f.h[None, :] - c @ f.H.T
-        M = np.einsum("kw,nwj->nkj", f.E, A)
+        M = np.matmul(f.E, A)
         r = f.e[None, :] - c @ f.E.T
         box_G = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
         box_g = np.array([self.u_box, self.u_box, self.b_cap, 0.0])
@@ -177,7 +178,8 @@ class FacesOracle(StanceOracle):
         a = G[:, :, 0]
         with np.errstate(divide="ignore", invalid="ignore"):
             bound = rhs / a
-        pos, neg = a > 1e-12 * np.abs(G).max(axis=2), a < -1e-12 * np.abs(G).max(axis=2)
+        rowmax = _rowmax(G)
+        pos, neg = a > 1e-12 * rowmax, a < -1e-12 * rowmax
         zero = ~(pos | neg)
         hi_free = np.where(pos, bound, np.inf).min(axis=1)
         lo_free = np.where(neg, bound, -np.inf).max(axis=1)
@@ -189,7 +191,7 @@ class FacesOracle(StanceOracle):
         crossing = line & (np.abs(d[:, 1]) > 1e-12)
         t = np.where(crossing, (b_arr - z0[:, 1]) / np.where(crossing, d[:, 1], 1.0), 0.0)
         zl = z0 + t[:, None] * d
-        inside = np.all(np.einsum("nkj,nj->nk", G, zl) <= g + tol, axis=1)
+        inside = _rows_hold(G, g, tol, zl, crossing)
         lo[crossing], hi[crossing] = zl[crossing, 0], zl[crossing, 0]
         feasible[crossing] &= inside[crossing]
         along = line & ~crossing  # the line is b = z0_b: only that b is admissible
@@ -198,7 +200,7 @@ class FacesOracle(StanceOracle):
         feasible[along] &= on[along] & zero_ok[along]
         # Point.
         at = np.abs(b_arr - z0[:, 1]) <= _FEAS_TOL * b_scale
-        inside0 = np.all(np.einsum("nkj,nj->nk", G, z0) <= g + tol, axis=1)
+        inside0 = _rows_hold(G, g, tol, z0, point)
         lo[point], hi[point] = z0[point, 0], z0[point, 0]
         feasible[point] &= at[point] & inside0[point]
 
@@ -210,7 +212,7 @@ class FacesOracle(StanceOracle):
         inverted = np.isfinite(lo) & np.isfinite(hi) & (lo > hi)
         mid = np.where(inverted, 0.5 * (lo + hi), 0.0)
         z_mid = np.stack([mid, b_arr], axis=-1)
-        rows_ok = np.all(np.einsum("nkj,nj->nk", G, z_mid) <= g + tol, axis=1)
+        rows_ok = _rows_hold(G, g, tol, z_mid, inverted)
         feasible &= (lo <= hi + _FEAS_TOL * np.maximum(1.0, np.abs(hi))) | (inverted & rows_ok)
         lo = np.where(inverted, mid, lo)
         hi = np.maximum(hi, lo)  # absorb tolerance-sized inversions
@@ -272,6 +274,22 @@ class FacesOracle(StanceOracle):
         return order_ccw(_clip_box(G, g, self.u_box, self.b_cap))
 
 
+def _rowmax(G: np.ndarray) -> np.ndarray:
+    """``max(|G[..., 0]|, |G[..., 1]|)``; numpy reductions over a length-2 last
+    axis are ~25x slower than this elementwise form."""
+    return np.maximum(np.abs(G[..., 0]), np.abs(G[..., 1]))
+
+
+def _rows_hold(G, g, tol, z, where):
+    """``all(G z <= g + tol)`` per set, evaluated only where ``where`` (False elsewhere)."""
+    out = np.zeros(len(z), dtype=bool)
+    if where.any():
+        idx = np.flatnonzero(where)
+        lhs = np.matmul(G[idx], z[idx, :, None])[..., 0]
+        out[idx] = np.all(lhs <= g[idx] + tol[idx], axis=1)
+    return out
+
+
 def _interval_on_line(G, g, z0, d):
     """``t`` interval of ``G (z0 + t d) <= g`` per row-set (vectorised)."""
     gd = np.einsum("nkj,nj->nk", G, d)
@@ -300,7 +318,7 @@ def _b_range_halfplanes(G: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.nd
     """
     n, k, _ = G.shape
     a, gb = G[:, :, 0], G[:, :, 1]
-    rowmax = np.abs(G).max(axis=2)
+    rowmax = _rowmax(G)
     pos, neg = a > 1e-12 * rowmax, a < -1e-12 * rowmax
     zero = ~(pos | neg)
     lo = np.zeros(n)
@@ -362,7 +380,7 @@ def _b_range_newton(
     back to it.
     """
     a, gb = G[:, :, 0], G[:, :, 1]
-    rowmax = np.abs(G).max(axis=2)
+    rowmax = _rowmax(G)
     pos, neg = a > 1e-12 * rowmax, a < -1e-12 * rowmax
     zero = ~(pos | neg)
     with np.errstate(divide="ignore", invalid="ignore"):
