@@ -10,11 +10,16 @@ and the pointwise speed bound ``s_automaton(xi) >= s_other(xi)``.
 Tolerances are taken from each method itself, never from a loose constant:
 
 * discretisation: a method run on grids ``N < M`` changes by
-  ``d = |T(N) - T(M)|``; assuming first-order convergence (the Lipp-Boyd
-  midpoint rule and toppra's collocation are O(dxi)), Richardson gives the
-  error at ``N`` as ``d M / (M - N)`` (``2 d`` for ``M = 2N``) and at the
-  finest grid ``M`` as ``d N / (M - N)`` (``d`` for ``M = 2N``). The same rule
-  applied to the node speeds gives the pointwise tolerance.
+  ``d = |T(N) - T(M)|``; with first-order convergence (the Lipp-Boyd midpoint
+  rule and toppra's collocation are O(dxi)) Richardson gives the error at
+  ``N`` as ``d M / (M - N)`` (``2 d`` for ``M = 2N``). The same value is used at
+  ``M``, where it is conservative: for ``M = 2N`` it bounds the error at ``M``
+  for any local convergence order ``p >= log2(1.5) = 0.58`` (error
+  ``d / (2^p - 1)``), which covers the slightly sub-linear pre-asymptotic
+  convergence seen on stance-validity edges. Each grid's partner is the next
+  finer grid of its series (the next coarser one for the finest grid). For
+  speeds, ``d`` is the largest difference of the two profiles over the union
+  of their nodes (``b`` linear between nodes).
 * solver: :data:`SOLVER_REL_TOL` relative on durations (interior-point and
   simplex optimality tolerances are <= 1e-8 on the objective; 1e-6 leaves a
   margin for the sqrt in the time objective), :data:`MI_REL_TOL` for
@@ -203,7 +208,7 @@ def quick_settings(grids: Sequence[int] | None = None) -> Settings:
         name="quick", grids=g, mi_grids=[n for n in g if n <= 100] or g[:2],
         oracle_backends=["faces", "lp-warm"], socp_backends=["cvxpy", "casadi"],
         schedules=["auto"], single_stances=True, mi_solvers=["scip", "highs"],
-        switch_costs=[0.0, 0.05], switch_cost_solvers=["scip"], mi_time_limit=20.0,
+        switch_costs=[0.0, 0.05], switch_cost_solvers=["scip"], mi_time_limit=60.0,
         run_timeout=120.0,
     )
 
@@ -223,7 +228,7 @@ def full_settings(grids: Sequence[int] | None = None) -> Settings:
 
 def random_settings(grids: Sequence[int] | None = None) -> Settings:
     """For random scenarios: automaton, SOCP/toppra on the automaton schedule, relaxation."""
-    g = _grid_sequence(grids, default=25)
+    g = _grid_sequence(grids, default=50)
     return Settings(
         name="random", grids=g, mi_grids=[], oracle_backends=["faces"], socp_backends=["cvxpy"],
         schedules=["auto"], single_stances=False, run_timeout=60.0,
@@ -455,12 +460,12 @@ def _discretisation_tolerances(results: list[RunResult], b_cap: float) -> None:
         for i, r in enumerate(runs):
             other = runs[i + 1] if i + 1 < len(runs) else runs[i - 1]
             n, m = r.spec.grid, other.spec.grid
-            factor = m / (m - n) if n < m else m / (n - m)
+            factor = max(n, m) / abs(m - n)  # 2 for doubling grids (module docstring)
             r.tolerance = abs(r.duration - other.duration) * factor + _solver_tol(r)
             if r.xi is not None and other.xi is not None:
-                # compare at the coarser run's nodes (shared nodes for doubling grids)
-                coarse, fine = (r, other) if n < m else (other, r)
-                diff = np.max(np.abs(coarse.speed - _b_interp(fine.xi, fine.speed, coarse.xi)))
+                nodes = np.union1d(r.xi, other.xi)
+                diff = np.max(np.abs(_b_interp(r.xi, r.speed, nodes)
+                                     - _b_interp(other.xi, other.speed, nodes)))
                 r.speed_tolerance = float(diff) * factor + speed_floor
 
 
@@ -732,11 +737,13 @@ def write_markdown(path: FilePath, results: list[RunResult], checks: list[Check]
         f"- scenarios: {len(scenarios)}; bound checks: {len(checks)}, "
         f"{len(checks) - len(failed)} hold, {len(failed)} fail",
         "",
-        "Tolerances: a gridded run's `tolerance` is its first-order Richardson error "
-        "estimate from its own series (grids N < M: |T(N) - T(M)| M/(M-N) at N, "
-        "|T(N) - T(M)| N/(M-N) at M) plus the solver tolerance "
+        "Tolerances: a gridded run's `tolerance` is the first-order Richardson error "
+        "estimate of its own series, |T(N) - T(M)| M/(M-N) for grids N < M (twice the "
+        "N vs 2N change), used at both grids (at the finer one it covers local "
+        "convergence orders >= 0.58), plus the solver tolerance "
         f"({SOLVER_REL_TOL:g} relative; MI {MI_REL_TOL:g} or the reported gap); "
-        "`speed tol` is the same estimate on node speeds plus "
+        "`speed tol` is the same estimate on speeds (largest difference over the union "
+        "of both grids' nodes) plus "
         f"sqrt({SPEED_B_TOL:g} b_cap). The automaton's tolerance is the spread of its "
         f"durations over oracle backends plus {SOLVER_REL_TOL:g} relative. `gap` is "
         "T - T_automaton (s). Same-grid checks (relaxation <= MI <= SOCP) use solver "
@@ -867,8 +874,9 @@ def _scenario_table(scen: str, rows: list[RunResult]) -> list[str]:
 def _limitations(results: list[RunResult], settings: Settings,
                  extra: Sequence[str]) -> list[str]:
     notes = [
-        "Tolerances assume first-order convergence in the grid; a method converging "
-        "non-monotonically between the two grids can be under- or over-estimated.",
+        "Tolerances assume convergence of order >= 1 at the coarser grid of a pair; a "
+        "method still pre-asymptotic there (e.g. the SOCP on hill_single at N = 25: "
+        "T(25) ~ T(50), T(100) - T(50) = 4e-3 s) is underestimated, hence N >= 50.",
         "Only stances valid on the whole path get a single-stance schedule; the others "
         "cannot carry a schedule alone (DESIGN.md: a stance outside its validity is an error).",
         "MI runs stopped by the time limit count only in the automaton <= MI check "

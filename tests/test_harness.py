@@ -69,7 +69,7 @@ def _run(method, duration, grid=None, backend=None, schedule=None, xi=None, spee
 
 def test_richardson_tolerances_and_a_violation_named():
     # automaton T = 1.0; SOCP T(25) = 1.10, T(50) = 1.05: first-order Richardson
-    # error 2 * 0.05 = 0.10 at N = 25 and 0.05 at N = 50 (plus 1e-6 relative).
+    # error 2 * 0.05 = 0.10, used at N = 25 and at N = 50 (plus 1e-6 relative).
     xi = np.linspace(0.0, 1.0, 3)
     results = [
         _run("automaton", 1.0, backend="faces", xi=xi, speed=np.array([0.0, 1.0, 0.0])),
@@ -82,7 +82,7 @@ def test_richardson_tolerances_and_a_violation_named():
     checks = analyse(results, b_cap=1.0)
     socp25 = results[1]
     assert socp25.tolerance == pytest.approx(0.10 + 1.10e-6, rel=1e-9)
-    assert results[2].tolerance == pytest.approx(0.05 + 1.05e-6, rel=1e-9)
+    assert results[2].tolerance == pytest.approx(0.10 + 1.05e-6, rel=1e-9)
     assert socp25.gap == pytest.approx(0.10)
     by = {(c.name, c.grid): c for c in checks}
     assert by[("automaton_le_socp", 25)].holds and by[("automaton_le_socp", 50)].holds
