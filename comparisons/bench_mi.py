@@ -36,6 +36,9 @@ GRIDS = (25, 50, 100, 200, 400)
 SWITCH_COSTS = (0.0, 0.02)
 SCENARIO = "complex"
 TARGET_GAP = 0.01
+# Bonmin checks its time limit only between B&B nodes: on complex at N = 100 a
+# 60 s limit returned after 231 s (measured), so its sweep stops at N = 50.
+MAX_GRID = {"bonmin": 50}
 FIELDS = ["part", "scenario", "solver", "formulation", "grid", "switch_cost", "gap_target",
           "status", "duration", "objective", "lower_bound", "gap", "nodes", "n_switches",
           "build_time", "solve_time", "wall_time", "solver_status"]
@@ -100,6 +103,8 @@ def sweep(scenario, grids, limit: float, rows: list) -> None:
                     rows.append(_row("sweep", SCENARIO, solver, "hull", n, cost, None,
                                      status="unsupported", note="surrogate has no time units"))
                     continue
+                if not stopped and n > MAX_GRID.get(solver, n):
+                    stopped = f"capped at N = {MAX_GRID[solver]} (time limit not enforced)"
                 if stopped:
                     rows.append(_row("sweep", SCENARIO, solver, "hull", n, cost, None,
                                      status="skipped", note=stopped))

@@ -70,6 +70,7 @@ import math
 import os
 import sys
 import time as _time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -434,7 +435,9 @@ def _solve_scip(model: MIModel, *, time_limit: float | None, gap: float,
     value = None
     if "primal" in result:
         try:
-            prob.unpack_results(result, chain, inverse)
+            with warnings.catch_warnings():  # "may be inaccurate": SCIP's gap limit; our status
+                warnings.simplefilter("ignore")
+                prob.unpack_results(result, chain, inverse)
             b, z = _values(model)
             value = prob.value
         except cp.error.SolverError:
@@ -815,10 +818,12 @@ def solve_mi(
     if time_limit is not None and not time_limit > 0:
         raise ScenarioError("time_limit", f"must be > 0 s, got {time_limit}")
     t0 = _time.perf_counter()
-    model = build_model(scenario, g, switch_cost=switch_cost, min_dwell=min_dwell,
-                        formulation=formulation)
-    build = _time.perf_counter() - t0
-    raw = info.run(model, time_limit=time_limit, gap=gap)
+    # CVXPY's bound propagation evaluates 0 ** -1 for inv_pos at b = 0: harmless, silenced.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        model = build_model(scenario, g, switch_cost=switch_cost, min_dwell=min_dwell,
+                            formulation=formulation)
+        build = _time.perf_counter() - t0
+        raw = info.run(model, time_limit=time_limit, gap=gap)
     plan = _plan_from_raw(model, raw, "mi", solver, build)
     if plan.extras.get("gap") is None and raw.bound is not None and plan.duration is not None:
         plan.extras["gap"] = _gap(plan.extras["objective"], raw.bound)
@@ -859,7 +864,8 @@ def solve_relaxation(
     prob = cp.Problem(cp.Minimize(model.objective), model.constraints)
     t1 = _time.perf_counter()
     try:
-        prob.solve(solver=cp.CLARABEL)
+        with np.errstate(divide="ignore", invalid="ignore"):  # see solve_mi
+            prob.solve(solver=cp.CLARABEL)
         status = _CVXPY_STATUS.get(prob.status, PlanStatus.SOLVER_ERROR)
     except cp.error.SolverError as exc:
         status = PlanStatus.SOLVER_ERROR
