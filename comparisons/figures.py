@@ -2,8 +2,9 @@
 
 Written to ``--out`` (default ``results/figures``):
 
-* ``algorithm_1_af.png`` .. ``algorithm_4_end.png`` -- the automaton's phases
-  in the phase plane on ``complex`` (Figs. 3-6), see :func:`illustration_runs`;
+* ``algorithm_1_af_complex.png`` .. ``algorithm_4_end_complex.png`` -- the
+  automaton's phases in the phase plane (Figs. 3-6), re-enacted from the
+  oracle by :func:`illustration_runs`;
 * ``phase_<scenario>.png`` -- the final plan over the MVC and each stance's
   speed limit (Figs. 9, 10);
 * ``frames_gap_hop.png`` and ``gap_hop.gif`` -- the robot crossing the gap
@@ -679,71 +680,88 @@ def _frame_times(plan: Plan, count: int) -> np.ndarray:
 
 
 def main(args: argparse.Namespace) -> int:
-    """``mctopp figures [--scenario S] [--out DIR]``: write every figure (Agg, headless).
+    """``mctopp figures [--scenario S] [--out DIR]``: write the figures (Agg, headless).
 
-    With ``--scenario`` only that scenario's phase-plane (and 3-D, if it is
-    3-D) figure is written.
+    Without ``--scenario``: the phase plane of every built-in 2-D scenario,
+    the 3-D rendering of every 3-D one, the algorithm figures on ``complex``,
+    the frames and animation of ``gap_hop`` and the comparison figures (from
+    ``<out>/../comparison.csv`` when the harness has written it, otherwise
+    from runs made here). With ``--scenario S`` (a name or a TOML path): all
+    per-scenario figures of ``S`` -- phase plane, algorithm phases, frames
+    and animation (2-D) or the 3-D rendering -- and no comparison figures.
+    Prints the path of every file written.
     """
     import matplotlib
 
     matplotlib.use("Agg")
-    from comparisons.methods import run_method
     from formulations import builtin_names, load_scenario
-    from formulations.oracle import Oracle
 
     out = FilePath(getattr(args, "out", None) or "results/figures")
     out.mkdir(parents=True, exist_ok=True)
-    names = [args.scenario] if getattr(args, "scenario", None) else builtin_names()
-    scenarios = [load_scenario(n) for n in names]
+    single = getattr(args, "scenario", None)
+    scenarios = [load_scenario(n) for n in ([single] if single else builtin_names())]
     written: list[FilePath] = []
-    plans: dict[str, Plan] = {}
     for sc in scenarios:
-        oracle = Oracle(sc)
-        plan = run_method(sc, "automaton")
-        plans[sc.name] = plan
-        if sc.dim == 2 and plan.ok:
-            written.append(_save(figure_phase_plane(plan, oracle), out / f"phase_{sc.name}.png"))
-        if sc.dim == 3:
-            shown = plan
-            if not plan.ok:
-                # The 3-D rendering needs some plan: the MI formulation (coarse
-                # grid) stands in, and the title says so.
-                log.warning("automaton %s on %s; drawing the MI plan", plan.status.value, sc.name)
-                shown = run_method(sc, "mi", grid=40, time_limit=60.0)
-            written.append(_save(figure_3d(shown, automaton_status=plan.status.value),
-                                 out / f"scene3d_{sc.name}.png"))
-    if getattr(args, "scenario", None) is None:
-        written += _paper_figures(out, plans, scenarios)
+        written += scenario_figures(sc, out, illustrate=bool(single) or sc.name == "complex",
+                                    animate=bool(single) or sc.name == "gap_hop")
+    if not single:
+        written += comparison_figures(out, scenarios)
     for p in written:
         print(p)
     return 0
 
 
-def _paper_figures(out: FilePath, plans: dict[str, Plan],
-                   scenarios: list[Scenario]) -> list[FilePath]:
+def scenario_figures(sc: Scenario, out: FilePath, *, illustrate: bool = False,
+                     animate: bool = False) -> list[FilePath]:
+    """The per-scenario figures of :func:`main`; returns the paths written."""
+    from comparisons.methods import run_method
     from formulations.oracle import Oracle
 
     written: list[FilePath] = []
-    by_name = {sc.name: sc for sc in scenarios}
-    illus = "complex" if "complex" in by_name else next(
-        (n for n, sc in by_name.items() if sc.dim == 2 and len(sc.stances) > 1), None)
-    if illus is not None:
-        oracle = Oracle(by_name[illus])
-        ill = illustration_runs(by_name[illus], oracle)
+    plan = run_method(sc, "automaton")
+    if sc.dim == 3:
+        shown = plan
+        if not plan.ok:
+            # The 3-D rendering needs some plan: the MI formulation (coarse
+            # grid) stands in, and the title says so.
+            log.warning("automaton %s on %s; drawing the MI plan", plan.status.value, sc.name)
+            shown = run_method(sc, "mi", grid=40, time_limit=60.0)
+        written.append(_save(figure_3d(shown, automaton_status=plan.status.value),
+                             out / f"scene3d_{sc.name}.png"))
+        return written
+    oracle = Oracle(sc)
+    if plan.ok:
+        written.append(_save(figure_phase_plane(plan, oracle), out / f"phase_{sc.name}.png"))
+    else:
+        log.warning("automaton %s on %s: no phase-plane figure", plan.status.value, sc.name)
+    if illustrate:
+        ill = illustration_runs(sc, oracle)
         for name, fig in figures_algorithm(ill, oracle).items():
-            written.append(_save(fig, out / f"{name}.png"))
-    hop = plans.get("gap_hop")
-    if hop is not None and hop.ok:
-        frame_t = np.array([0.2, 0.4, 0.6, 0.8]) * float(hop.duration)
-        written.append(_save(figure_frames(hop, frame_t), out / "frames_gap_hop.png"))
-        written += write_animation(hop, _frame_times(hop, 50), out / "gap_hop.gif")
+            written.append(_save(fig, out / f"{name}_{sc.name}.png"))
+    if animate and plan.ok and plan.duration and math.isfinite(plan.duration):
+        frame_t = np.array([0.2, 0.4, 0.6, 0.8]) * float(plan.duration)
+        written.append(_save(figure_frames(plan, frame_t), out / f"frames_{sc.name}.png"))
+        written += write_animation(plan, _frame_times(plan, ANIMATION_FRAMES),
+                                   out / f"{sc.name}.gif")
+    return written
+
+
+# Frames of the animation: 50 frames at 20 fps play a ~1 s motion in 2.5 s.
+ANIMATION_FRAMES = 50
+
+
+def comparison_figures(out: FilePath, scenarios: list[Scenario]) -> list[FilePath]:
+    """Speed profiles, gap vs grid and work-precision over the 2-D scenarios."""
+    written: list[FilePath] = []
     csv_path = out.parent / "comparison.csv"
     two_d = [sc for sc in scenarios if sc.dim == 2]
-    rows, profiles = comparison_rows(two_d, grids=(25, 50, 100, 200))
-    if csv_path.exists():
-        harness_rows = read_comparison_csv(csv_path)
-        if any(math.isfinite(r["gap"]) for r in harness_rows):
-            rows = harness_rows
+    harness_rows = read_comparison_csv(csv_path) if csv_path.exists() else []
+    if any(math.isfinite(r["gap"]) for r in harness_rows):
+        log.info("comparison rows from %s", csv_path)
+        rows = harness_rows
+        _, profiles = comparison_rows(two_d, grids=(50, 200))
+    else:
+        rows, profiles = comparison_rows(two_d, grids=(25, 50, 100, 200))
     written.append(_save(figure_speed_profiles(profiles), out / "speed_profiles.png"))
     written.append(_save(figure_rows(plotting.plot_gap_vs_grid, rows, "gap vs grid"),
                          out / "gap_vs_grid.png"))

@@ -174,11 +174,18 @@ def test_3d_scenario_renders_in_3d(tmp_path):
     assert _png_size(fig, tmp_path / "scene3d.png") == _expected(fig)
 
 
-def test_command_writes_the_phase_plane_of_one_scenario(tmp_path, capsys):
+def test_command_writes_every_figure_of_one_scenario(tmp_path, capsys, monkeypatch):
     from comparisons.cli import main
 
+    monkeypatch.setattr(figures, "ANIMATION_FRAMES", 3)  # keep the GIF cheap
     assert main(["figures", "--scenario", "lipm", "--out", str(tmp_path)]) == 0
-    png = tmp_path / "phase_lipm.png"
-    assert str(png) in capsys.readouterr().out
-    with Image.open(png) as im:
+    printed = capsys.readouterr().out.split()
+    expected = ["phase_lipm.png", "frames_lipm.png", "lipm.gif"] + [
+        f"{name}_lipm.png" for _, name, _ in figures.ILLUSTRATION_STEPS]
+    for name in expected:
+        assert str(tmp_path / name) in printed, name
+        assert (tmp_path / name).stat().st_size > 0
+    with Image.open(tmp_path / "phase_lipm.png") as im:
         assert im.size == (9 * figures.DPI, int(4.2 * figures.DPI))
+    with Image.open(tmp_path / "lipm.gif") as im:
+        assert im.n_frames == 3
