@@ -548,8 +548,6 @@ class _Automaton:
             if m_prev.min() <= 0:
                 self._fill(piece, samples, sigma)
                 return float(xs[0]), int(np.argmin(m_prev))
-            samples[-1] = (x0,) + samples[-1][1:]
-            record(x_probe)
         elif m_prev.min() <= 0:
             record(xs[0])
             self._fill(piece, samples, sigma)
@@ -790,6 +788,12 @@ class _Automaton:
                 break
             n = int(np.searchsorted(p.xi, xi_cut, side="left"))
             q = _Piece(p.state, p.xi[:n], p.b[:n], p.db[:n], p.labels[:max(n - 1, 0)], p.fn)
+            if len(q.xi) >= 1 and xi_cut > q.xi[-1]:
+                # Close the cut piece at the splice point with its own label, so the
+                # interval up to the intersection keeps the forward stance.
+                w = (xi_cut - p.xi[n - 1]) / (p.xi[n] - p.xi[n - 1])
+                q.add(xi_cut, (1 - w) * p.b[n - 1] + w * p.b[n],
+                      (1 - w) * p.db[n - 1] + w * p.db[n], p.labels[n - 1])
             if len(q.xi) >= 1:
                 kept.append(q)
             break
@@ -866,7 +870,8 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
                     solve_time=time.perf_counter() - t0, build_time=t_build,
                     backend=oracle.backend,
                     extras={"oracle_evaluations": engine.evaluations})
-    xi, b, db, labels, states, fns = [], [], [], [], [], []
+    xi, b, labels, states, fns = [], [], [], [], []
+    d_left, d_right = [], []  # db/dxi at both ends of each interval, from its own piece
     for p in pieces:
         for i in range(len(p.xi)):
             if xi and p.xi[i] <= xi[-1] + 1e-14 * max(1.0, L):
@@ -878,6 +883,8 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
                 # with the previous piece's last one) uses that piece's exact b(xi);
                 # a gap between pieces (a splice) keeps the chord rule.
                 fns.append(p.fn if i > 0 else False)
+                d_left.append(p.db[i - 1] if i > 0 else 0.0)
+                d_right.append(p.db[i])
                 if i > 0:
                     labels.append(p.labels[i - 1])
                 else:
@@ -885,9 +892,9 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
                 states.append(p.state)
             xi.append(p.xi[i])
             b.append(p.b[i])
-            db.append(p.db[i])
     xi_a = np.array(xi)
-    duration = _duration(xi_a, np.maximum(np.array(b), 0.0), np.array(db), fns)
+    duration = _duration(xi_a, np.maximum(np.array(b), 0.0), np.array(d_left),
+                         np.array(d_right), fns)
     speed = np.sqrt(np.maximum(np.array(b), 0.0))
     segments = []
     for k, (lab, st) in enumerate(zip(labels, states, strict=False)):
@@ -906,7 +913,8 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
 
-def _duration(xi: np.ndarray, b: np.ndarray, db: np.ndarray, fns: list) -> float:
+def _duration(xi: np.ndarray, b: np.ndarray, d_left: np.ndarray, d_right: np.ndarray,
+              fns: list) -> float:
     """``T = int dxi / sqrt(b)`` over the samples, more accurately than the chord rule.
 
     Per interval: 5-point Gauss-Legendre on the exact ``b(xi)`` of an integrated
@@ -931,8 +939,8 @@ def _duration(xi: np.ndarray, b: np.ndarray, db: np.ndarray, fns: list) -> float
         t = nodes[None, :]
         h00, h10 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t
         h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
-        bb = (h00 * b[idx, None] + h10 * (h[idx] * db[idx])[:, None]
-              + h01 * b[idx + 1, None] + h11 * (h[idx] * db[idx + 1])[:, None])
+        bb = (h00 * b[idx, None] + h10 * (h[idx] * d_left[idx])[:, None]
+              + h01 * b[idx + 1, None] + h11 * (h[idx] * d_right[idx])[:, None])
         keep = np.array([fns[k] is not False for k in idx], bool)
         T[idx[~keep]] = chord[idx[~keep]]
         idx, x_nodes, bb = idx[keep], x_nodes[keep], bb[keep]

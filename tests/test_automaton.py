@@ -1,0 +1,240 @@
+"""The hybrid bang-bang automaton (paper §IV, Fig. 7): known answers and agreement.
+
+Tolerances and why:
+* durations of the known answers to 1e-6 relative: the automaton integrates with
+  DOP853 at rtol 1e-10 and locates events by Brent's method; the double integrator
+  has constant u so its profile is exact up to rounding;
+* the LIPM invariant to 1e-6 (absolute, m^2/s^2): the same integration accuracy;
+* agreement with toppra better than 2e-3 relative at the finest grid (the issue's
+  bound), with the toppra error shrinking as its grid is refined (its O(dxi) error);
+* the feasibility check: forces re-derived by LP at interval midpoints with the
+  interval's mean acceleration (chord). Inside a smooth piece the chord's mean u
+  differs from the exact u by O(h^2 u''), well below 1e-3 N; an interval next to
+  an event (a critical point where u jumps from u_min to u_max, a chatter partner
+  changing at a validity end) carries O(h |du|) m, up to ~0.2 N with the default
+  sampling. The tolerance is 1e-3 of the weight m |g| (0.29 N for 30 kg), i.e.
+  relative to the forces of O(m g) that the check re-derives.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from automaton import plan_automaton
+from formulations.oracle import Oracle, available_backends
+from formulations.plan import PlanStatus
+from formulations.scenario_io import builtin_names, load_scenario, parse_scenario
+
+FORCE_REL = 1e-3  # of m |g| (see module docstring)
+
+
+@pytest.fixture(scope="module")
+def plans():
+    """One faces plan per built-in scenario (shared by several tests)."""
+    return {name: plan_automaton(load_scenario(name)) for name in builtin_names()}
+
+
+def test_double_integrator_known_answer():
+    plan = plan_automaton(load_scenario("double_integrator"))
+    assert plan.status is PlanStatus.SUCCESS
+    # T = 2 sqrt(L / a) with L = 1 m, a = 2 m/s^2.
+    assert plan.duration == pytest.approx(2.0 * math.sqrt(1.0 / 2.0), rel=1e-6)
+    assert plan.times()[-1] == pytest.approx(math.sqrt(2.0), rel=1e-6)
+    reasons = [(e.source, e.target, e.reason) for e in plan.events]
+    assert reasons[-1] == ("DB", "S", "final intersection")
+    assert plan.events[-1].xi == pytest.approx(0.5, rel=1e-9)  # the switching point
+
+
+def test_double_integrator_capped_trapezoid():
+    plan = plan_automaton(load_scenario("double_integrator_capped"))
+    assert plan.status is PlanStatus.SUCCESS
+    # Trapezoid: T = L / s + s / a = 1 / 1 + 1 / 2.
+    assert plan.duration == pytest.approx(1.5, rel=1e-6)
+    trans = [(e.source, e.target) for e in plan.events]
+    assert ("AF", "FF") in trans and ("DB", "S") in trans
+    assert np.max(plan.speed) <= 1.0 + 1e-12
+
+
+def test_lipm_orbital_energy_is_conserved():
+    sc = load_scenario("lipm")
+    plan = plan_automaton(sc)
+    assert plan.status is PlanStatus.SUCCESS
+    g_over_h = 9.81 / 1.0
+    # Foot at x = 0; xi - 0.3 is the horizontal offset of the CoM from the foot.
+    energy = plan.b - g_over_h * (plan.xi - 0.3) ** 2
+    assert np.ptp(energy) <= 1e-6
+    assert energy[0] == pytest.approx(1.2**2 - g_over_h * 0.3**2, abs=1e-9)
+
+
+def test_complex_transition_log(plans):
+    plan = plans["complex"]
+    assert plan.status is PlanStatus.SUCCESS
+    trans = {(e.source, e.target) for e in plan.events}
+    for edge in [("AF", "FF"), ("FF", "AF"), ("AF", "SA"), ("SA", "DB")]:
+        assert edge in trans, edge
+    assert ("DB", "FF") in trans or ("DB", "SA") in trans
+    reasons = {e.reason for e in plan.events}
+    assert {"followable max speed", "forced deceleration", "non-followable max speed",
+            "critical point located", "intersection found"} <= reasons
+    # A chatter segment (two stances switching at infinite frequency).
+    assert any("|" in s.stance for s in plan.segments)
+    assert any("|" in label for label in plan.stance)
+    # The final DB from the end point, of positive length, meets the forward profile.
+    assert plan.events[-2].target == "DB" and plan.events[-2].reason == "end of path reached"
+    assert plan.events[-2].xi == pytest.approx(plan.scenario.length)
+    final = plan.events[-1]
+    assert (final.source, final.target, final.reason) == ("DB", "S", "final intersection")
+    assert final.xi < plan.scenario.length - 1e-3
+    assert plan.segments[-1].state == "DB"
+
+
+@pytest.mark.parametrize("name", ["arc_single", "hill_single"])
+def test_single_stance_agrees_with_toppra(name):
+    from formulations.toppra_adapter import solve_toppra
+
+    sc = load_scenario(name)
+    auto = plan_automaton(sc)
+    assert auto.status is PlanStatus.SUCCESS
+    errors = []
+    for grid in (50, 200, 800):
+        ref = solve_toppra(sc, schedule=f"single:{sc.stances[0].name}", grid=grid)
+        assert ref.status is PlanStatus.SUCCESS
+        errors.append(abs(ref.duration - auto.duration) / auto.duration)
+    assert errors[0] > errors[1] > errors[2], errors
+    assert errors[-1] < 2e-3
+
+
+@pytest.mark.slow
+def test_every_builtin_below_mvc_positive_and_feasible(plans):
+    for name, plan in plans.items():
+        sc = plan.scenario
+        assert plan.status is PlanStatus.SUCCESS, name
+        mvc = Oracle(sc).mvc(plan.xi)
+        # Never above the MVC (relative 1e-8: the DB starts 1e-6 below critical
+        # points, integration error is ~1e-10).
+        assert np.all(plan.b <= mvc * (1 + 1e-8) + 1e-12), name
+        inside = (plan.xi > 1e-9) & (plan.xi < sc.length - 1e-9)
+        assert np.all(plan.speed[inside] > 0), name
+        assert plan.xi[0] == 0.0 and plan.xi[-1] == pytest.approx(sc.length)
+        assert plan.speed[0] == pytest.approx(sc.start_speed, abs=1e-9)
+        assert plan.speed[-1] == pytest.approx(sc.end_speed, abs=1e-6)
+        assert len(plan.stance) == len(plan.xi) - 1 and all(plan.stance)
+        report = plan.check()
+        force_tol = FORCE_REL * sc.mass * max(float(np.linalg.norm(sc.gravity)), 1.0)
+        assert report.ok(force_tol, speed_tol=1e-9), (name, report)
+
+
+def _with_stances(base: str, stances: str) -> str:
+    return base.split("[[stances]]")[0] + stances
+
+
+def test_no_valid_stance_is_infeasible_inside_the_gap():
+    sc = load_scenario("double_integrator")
+    text = _with_stances(
+        (_builtin_text("double_integrator")),
+        '[[stances]]\nname = "a"\ncontacts = ["pusher", "puller"]\nvalid = [[0.0, 0.4]]\n'
+        '[[stances]]\nname = "b"\ncontacts = ["pusher", "puller"]\nvalid = [[0.6, 1.0]]\n')
+    sc = parse_scenario(text)
+    plan = plan_automaton(sc)
+    assert plan.status is PlanStatus.INFEASIBLE
+    assert 0.4 <= plan.failure.xi <= 0.6
+    assert plan.events[-1].target == "F"
+    assert plan.duration is None
+
+
+CEILING = """
+name = "ceiling_arc"
+mass = 30.0
+gravity = [0.0, -9.81]
+max_speed = {vmax}
+[path]
+points = [[0.0, 0.5], [0.5, 0.6], [1.0, 0.5]]
+[[contacts]]
+name = "floor"
+position = [0.0, 0.0]
+normal = [0.0, 1.0]
+friction = 0.6
+max_force = 600.0
+[[contacts]]
+name = "ceiling"
+position = [0.5, 1.0]
+normal = [0.0, -1.0]
+friction = 0.6
+max_force = 2000.0
+[[stances]]
+name = "floor"
+contacts = ["floor"]
+valid = [[0.0, 0.3]]
+[[stances]]
+name = "ceiling"
+contacts = ["ceiling"]
+valid = [[0.3, 2.0]]
+"""
+
+
+@pytest.mark.parametrize("vmax", [2.0, 6.0])
+def test_speed_based_infeasibility(vmax):
+    # Under the crest only a ceiling contact (pushing down) is valid: the path's
+    # downward curvature kappa must supply the whole of gravity, b >= g / kappa
+    # (~12 m^2/s^2). With s_max = 2 no admissible speed exists there (MVC below the
+    # minimum speed); with s_max = 6 the speed exists but the short floor run-up
+    # cannot reach it.
+    sc = parse_scenario(CEILING.format(vmax=vmax))
+    plan = plan_automaton(sc)
+    assert plan.status is PlanStatus.INFEASIBLE
+    start = sc.stance("ceiling").valid[0][0]
+    assert start - 1e-9 <= plan.failure.xi <= sc.length
+    assert "speed" in plan.failure.reason or "stance" in plan.failure.reason
+
+
+@pytest.mark.parametrize("name", ["double_integrator", "lipm", "double_integrator_capped"])
+def test_backends_agree(name):
+    sc = load_scenario(name)
+    durations = {}
+    for backend in available_backends():
+        if backend == "lp-cold" and name != "lipm":
+            continue  # lp-cold is slow; the cheapest scenario covers it
+        plan = plan_automaton(sc, backend=backend)
+        assert plan.status is PlanStatus.SUCCESS, backend
+        assert plan.backend == backend
+        durations[backend] = plan.duration
+    ref = durations["faces"]
+    for backend, value in durations.items():
+        assert value == pytest.approx(ref, rel=1e-6), backend
+
+
+def test_nonzero_start_and_end_speed():
+    base = _builtin_text("double_integrator").replace("max_speed = 3.0",
+                                                      "max_speed = 3.0\nstart_speed = 0.5\n"
+                                                      "end_speed = 1.0")
+    plan = plan_automaton(parse_scenario(base))
+    assert plan.status is PlanStatus.SUCCESS
+    # Constant |u| = a = 2: b rises from 0.25 and falls to 1.0 and they meet where
+    # 0.25 + 4 x = 1 + 4 (1 - x), i.e. x* = 0.59375, b* = 2.625.
+    a, b0, b1 = 2.0, 0.25, 1.0
+    x_star = (b1 + 2 * a - b0) / (4 * a)
+    s_star = math.sqrt(b0 + 2 * a * x_star)
+    expected = (s_star - 0.5) / a + (s_star - 1.0) / a
+    assert plan.duration == pytest.approx(expected, rel=1e-6)
+    assert plan.speed[0] == pytest.approx(0.5) and plan.speed[-1] == pytest.approx(1.0)
+
+
+def test_json_matches_design():
+    plan = plan_automaton(load_scenario("double_integrator_capped"))
+    d = plan.to_dict()
+    assert d["method"] == "automaton" and d["status"] == "success"
+    assert set(d) >= {"scenario", "method", "status", "duration", "xi", "speed", "stance",
+                      "failure", "events", "solve_time", "grid"}
+    assert len(d["stance"]) == len(d["xi"]) - 1
+    assert set(d["events"][0]) == {"xi", "speed", "from", "to", "reason"}
+
+
+def _builtin_text(name: str) -> str:
+    from pathlib import Path
+
+    import formulations
+
+    return (Path(formulations.__file__).parent / "scenarios" / f"{name}.toml").read_text()
