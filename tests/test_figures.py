@@ -123,6 +123,17 @@ def test_illustration_reconstruction_on_gap_hop(tmp_path):
         assert _png_size(fig, tmp_path / f"{name}.png") == _expected(fig)
 
 
+def test_illustration_reconstruction_known_trapezoid():
+    # double_integrator_capped: u = +-2 m/s^2, s_max = 1 m/s, L = 1 m, so the
+    # trapezoid takes L / s_max + s_max / a = 1.5 s. The reconstruction's
+    # integrator (RK23, rtol 1e-5) and the grid's MVC corner give ~1e-5 s;
+    # 1e-3 relative leaves room without hiding a wrong phase.
+    sc = load_scenario("double_integrator_capped")
+    ill = figures.illustration_runs(sc, Oracle(sc), n=400)
+    assert [r.state for r in ill.runs] == ["AF", "FF", "DB"]
+    assert figures._duration(ill) == pytest.approx(1.5, rel=1e-3)
+
+
 def test_comparison_figures_render(tmp_path):
     ref = _bang_bang(n=201)
     coarse = _bang_bang(n=11)
