@@ -23,7 +23,9 @@ solve the same model:
 
 Default tolerances (chosen so that both backends agree to 1e-6 relative in
 duration on every built-in scenario, see tests/test_socp.py): Clarabel
-``tol_gap_abs = tol_gap_rel = tol_feas = 1e-9``; IPOPT ``tol = 1e-10``,
+``tol_gap_abs = tol_gap_rel = tol_feas = 1e-9`` (re-solved at 1e-8, then 1e-7
+while it answers AlmostSolved; the tolerance used is in
+``extras["tolerance"]``); IPOPT ``tol = 1e-10``,
 ``constr_viol_tol = 1e-9`` (N), ``bound_relax_factor = 1e-11``,
 ``acceptable_*`` disabled (an acceptable point is reported as
 ``solver_error``, not success).
@@ -59,6 +61,9 @@ BACKENDS = ("cvxpy", "casadi")
 # e.g. double_integrator at N = 400, 800, 2000).
 CLARABEL_DEFAULTS = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9,
                      "max_iter": 500}
+# Tolerance multipliers tried in turn while Clarabel answers AlmostSolved
+# (only without user solver_opts, which are taken as given).
+_CLARABEL_RETRY = (1.0, 10.0, 100.0)
 # bound_relax_factor: IPOPT relaxes phi >= 0 and sum(phi) <= 1 by 1e-8 by
 # default, which with 600 N generators shows up as 2e-6 N in Plan.check().
 IPOPT_DEFAULTS = {"tol": 1e-10, "constr_viol_tol": 1e-9, "acceptable_iter": 0,
@@ -205,9 +210,23 @@ def _solve_cvxpy(scenario: Scenario, schedule: Schedule, time_limit: float | Non
     settings = {**CLARABEL_DEFAULTS, **opts}
     if time_limit is not None:
         settings["time_limit"] = float(time_limit)
-    inverse[-1].solver_options = settings  # read back by the chain's invert()
     t1 = time.perf_counter()
-    raw = chain.solver.solve_via_data(data, warm_start=False, verbose=False, solver_opts=settings)
+    history = []
+    # AlmostSolved = only Clarabel's reduced tolerances met. Re-solve at 10x and
+    # 100x looser tolerances (stated in extras["tolerance"]) before giving up:
+    # large grids (e.g. arc_single at N = 2000) hit Clarabel's precision floor
+    # near 1e-9 with a last-step jump of the primal residual.
+    ladder = (1.0,) if opts else _CLARABEL_RETRY
+    for factor in ladder:
+        trial = dict(settings)
+        for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
+            trial[key] = settings[key] * factor
+        raw = chain.solver.solve_via_data(data, warm_start=False, verbose=False,
+                                          solver_opts=trial)
+        history.append(f"{raw.status} at {trial['tol_feas']:.0e}")
+        if str(raw.status) != "AlmostSolved":
+            break
+    inverse[-1].solver_options = trial  # read back by the chain's invert()
     solve = time.perf_counter() - t1
     raw_status = str(raw.status)
     status = _CLARABEL_STATUS.get(raw_status, PlanStatus.SOLVER_ERROR)
@@ -218,7 +237,8 @@ def _solve_cvxpy(scenario: Scenario, schedule: Schedule, time_limit: float | Non
         values = np.asarray(b.value, float)
         objective = float(problem.value)
     return _Solved(status, raw_status, values, objective, build, solve,
-                   {"iterations": int(raw.iterations), "solver": "clarabel"})
+                   {"iterations": int(raw.iterations), "solver": "clarabel",
+                    "tolerance": trial["tol_feas"], "attempts": history})
 
 
 # -- CasADi + IPOPT -------------------------------------------------------------

@@ -12,9 +12,10 @@ Plan.check forces      1e-6        N / N m and per-contact sum(phi) - 1: solver
 DI order               >= 1        issue 4 (observed order from N, 2N, 4N)
 capped trapezoid       1e-7 abs    exact discretisation (switches on nodes); solver
                                    tolerance on b near 0 amplified by 1/(2 sqrt b)
-schedule >= automaton  dT + dA     dT = |T(N) - T(2N)| of the method (first-order
+schedule >= automaton  dT+dA+dS   dT = |T(N) - T(2N)| of the method (first-order
                                    Richardson estimate of its error at 2N), dA = the
-                                   automaton's change when its steps are halved
+                                   automaton's change when its steps are halved,
+                                   dS = 1e-8 T solver precision (SOLVER_RTOL)
 =====================  ==========  ===================================================
 """
 
@@ -38,6 +39,9 @@ from formulations.socp import solve_socp
 
 FORCE_TOL = 1e-6
 BACKEND_RTOL = 1e-6
+# Solver precision in a duration: tolerances 1e-9..1e-10 on b, amplified by the
+# 1/(2 sqrt b) of the speed next to the rest points (measured <= 2.4e-9 rel).
+SOLVER_RTOL = 1e-8
 
 
 @cache
@@ -128,7 +132,7 @@ def test_single_stance_matches_automaton(name):
     coarse = solve_socp(sc, "auto", 200).duration
     fine = solve_socp(sc, "auto", 400).duration
     auto = _automaton(name).duration
-    tol = abs(coarse - fine) + abs(auto - _automaton(name, fine=True).duration)
+    tol = abs(coarse - fine) + abs(auto - _automaton(name, fine=True).duration) + SOLVER_RTOL * auto
     assert abs(fine - auto) <= tol, f"{name}: SOCP {fine} vs automaton {auto} (tol {tol:.2e})"
 
 
@@ -140,7 +144,7 @@ def test_schedules_no_faster_than_automaton(name, variant):
     assert plan.ok, plan.failure
     t = [solve_socp(sc, variant, n, automaton_plan=plan).duration for n in (400, 800)]
     t_auto = _automaton(name, fine=True).duration
-    tol = abs(t[0] - t[1]) + abs(plan.duration - t_auto)
+    tol = abs(t[0] - t[1]) + abs(plan.duration - t_auto) + SOLVER_RTOL * t_auto
     assert t[1] >= t_auto - tol, f"{name}/{variant}: {t} vs automaton {t_auto} (tol {tol:.2e})"
     if name == "gap_hop" and variant == "auto":
         assert t[0] <= 1.02 * plan.duration, f"auto schedule {t[0]} vs automaton {plan.duration}"

@@ -10,8 +10,8 @@ double integrators      1e-6 rel       Lipp-Boyd-exact instances; toppra's reach
                                        step (measured 2e-7 rel at N = 400)
 toppra vs SOCP          shrinks        issue 4: the gap is the collocation (gridpoint)
                                        vs midpoint discretisation difference, O(dxi)
-toppra vs automaton     dT + dA        dT = |T(N) - T(2N)|, dA = automaton change when
-                                       its steps are halved
+toppra vs automaton     dT + dA + dS   dT = |T(N) - T(2N)|, dA = automaton change when
+                                       its steps are halved, dS = 1e-6 T (toppra margin)
 midpoint residual       halves         toppra imposes the polygon at gridpoints, so the
                                        Lipp-Boyd midpoint check sees an O(dxi) residual
 ======================  =============  =============================================
@@ -70,7 +70,8 @@ def test_agrees_with_socp_as_grid_refines(name):
     # First-order midpoint residual: at least a factor 1.8 per halving of dxi.
     assert residual[1] <= residual[0] / 1.8 and residual[2] <= residual[1] / 1.8, residual
     auto, auto_fine = _automaton(name).duration, _automaton(name, fine=True).duration
-    tol = abs(t_toppra[1] - t_toppra[2]) + abs(auto - auto_fine)
+    # + 1e-6 T: toppra's per-step safety margin (see the known answers above).
+    tol = abs(t_toppra[1] - t_toppra[2]) + abs(auto - auto_fine) + 1e-6 * auto_fine
     assert t_toppra[2] >= auto_fine - tol, f"{name}: toppra {t_toppra} vs automaton {auto_fine}"
     if len(sc.stances) == 1:
         assert abs(t_toppra[2] - auto_fine) <= tol, f"{name}: toppra {t_toppra} vs {auto_fine}"
