@@ -407,8 +407,9 @@ def _draw_step(ax: Any, ill: Illustration, upto: int, colors: dict, grid: tuple,
         if (~keep).sum() >= 1:
             tail = np.nonzero(~keep)[0]
             tail = np.concatenate([[max(tail[0] - 1, 0)], tail])
-            ax.plot(r.xi[tail], r.speed[tail], color="0.35", lw=0.8, ls=(0, (1, 1.5)),
-                    label="discarded by a DB splice")
+            # Above the MVC line (zorder) so a discarded FF stretch stays visible.
+            ax.plot(r.xi[tail], r.speed[tail], color="#ff00ff", lw=1.8, ls=(0, (1, 1.2)),
+                    label="discarded by a DB splice", zorder=5)
     if step == "end" and len(ill.final_xi):
         ax.plot(ill.final_xi, ill.final_speed, color="black", lw=0.9, label="optimal trajectory")
     handles, labels = ax.get_legend_handles_labels()

@@ -402,9 +402,13 @@ def _draw_series(ax: Any, series: dict, signed: str, annotate_grid: bool = False
         mag = np.maximum(np.abs(gap), 1e-12)
         xs, ys = (mag, y) if signed == "x" else (x, mag)
         color = METHOD_COLORS.get(method)
-        ax.plot(xs, ys, marker=METHOD_MARKERS.get(method, "o"), ms=4, color=color,
-                ls=_SERIES_STYLES[k % 4], lw=1.0, mfc="white" if np.all(gap < 0) else color,
+        marker = METHOD_MARKERS.get(method, "o")
+        ax.plot(xs, ys, marker=marker, ms=4, color=color, ls=_SERIES_STYLES[k % 4], lw=1.0,
                 label=name)
+        below = gap < 0  # per point: hollow where T < T_automaton
+        if below.any():
+            ax.plot(xs[below], ys[below], ls="none", marker=marker, ms=4, mec=color,
+                    mfc="white", zorder=4)
         if annotate_grid:
             for xv, yv, g in zip(xs, ys, grid, strict=True):
                 if np.isfinite(g):

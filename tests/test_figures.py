@@ -200,3 +200,32 @@ def test_command_writes_every_figure_of_one_scenario(tmp_path, capsys, monkeypat
         assert im.size == (9 * figures.DPI, int(4.2 * figures.DPI))
     with Image.open(tmp_path / "lipm.gif") as im:
         assert im.n_frames == 3
+
+
+def test_harness_csv_rows_feed_the_comparison_figures(tmp_path):
+    import csv
+
+    from comparisons.harness import CSV_COLUMNS
+
+    path = tmp_path / "comparison.csv"
+    rows = [
+        {"scenario": "s", "method": "automaton", "grid": "", "gap_rel": "0", "solve_time": "0.01"},
+        {"scenario": "s", "method": "socp", "backend": "cvxpy", "schedule": "auto", "grid": "50",
+         "gap_rel": "2e-3", "solve_time": "0.02", "status": "success"},
+        {"scenario": "s", "method": "socp", "backend": "cvxpy", "schedule": "auto", "grid": "100",
+         "gap_rel": "-1e-4", "solve_time": "0.04", "status": "success"},
+        {"scenario": "s", "method": "mi", "backend": "scip", "grid": "50", "switch_cost": "0.1",
+         "gap_rel": "", "solve_time": "3", "status": "time_limit"},
+    ]
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=CSV_COLUMNS, extrasaction="raise")
+        writer.writeheader()
+        writer.writerows(rows)
+    got = figures.read_comparison_csv(path)
+    assert [r["series"] for r in got] == ["socp/cvxpy/auto", "socp/cvxpy/auto", "mi/scip/λ=0.1"]
+    assert [r["grid"] for r in got[:2]] == [50.0, 100.0]
+    assert got[1]["gap"] == -1e-4 and np.isnan(got[2]["gap"])
+    fig = figures.figure_rows(plotting.plot_gap_vs_grid, got, "gap", dpi=DPI)
+    # One line for the socp series plus its hollow (negative-gap) overlay; the
+    # MI row has no gap and draws nothing.
+    assert len(fig.axes[0].get_lines()) == 2
