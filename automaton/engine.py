@@ -26,6 +26,9 @@ Both cache the per-``xi`` data (root finding revisits the same abscissae).
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_right
+
 import numpy as np
 
 from formulations.oracle import EMPTY_HI, EMPTY_LO, Oracle
@@ -158,6 +161,7 @@ class FacesEngine(Engine):
         self.eq_idx = [k for k in range(n) if self.has_eq[k]]
         self.kind0 = np.zeros(n, int)
         self.pair_i, self.pair_j = np.triu_indices(K, 1)
+        self.a_eps = 1e-12 * sc.mass * (1.0 + float(np.abs(sc.path.points).max()))
 
     # ------------------------------------------------------------------
     def _xi_data(self, xi: float):
@@ -190,13 +194,17 @@ class FacesEngine(Engine):
             else:
                 kind[k] = 2
         a = G[:, :, 0]
-        rowmax = np.abs(G).max(axis=2)
-        pos = a > 1e-12 * rowmax
-        neg = a < -1e-12 * rowmax
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv_a = np.where(pos | neg, 1.0 / a, 0.0)
+        # Rows of H are unit normals, so |G| ~ m (1 + |x|): an absolute threshold on
+        # the u coefficient relative to that scale separates u-bounding rows.
+        pos = a > self.a_eps
+        neg = a < -self.a_eps
+        inv_a = np.divide(1.0, a, out=np.zeros_like(a), where=pos | neg)
+        # Envelope lines u = c - s b of the rows bounding u above (up) and below (lw).
+        ga, gba = g * inv_a, G[:, :, 1] * inv_a
+        up_c = np.where(pos, ga, np.inf)
+        lw_c = np.where(neg, ga, -np.inf)
         special = [k for k in range(self.n) if kind[k] != 0]
-        hit = (G, g, pos, neg, inv_a, kind, line, special)
+        hit = (G, g, pos, neg, inv_a, kind, line, special, up_c, lw_c, gba)
         self._data.put(xi, hit)
         return hit
 
@@ -210,9 +218,9 @@ class FacesEngine(Engine):
         hit = self._bdata.get(xi)
         if hit is not None:
             return hit
-        G, g, pos, neg, inv_a, kind, line, special = self._xi_data(xi)
+        G, g, pos, neg, inv_a, kind, line, special = self._xi_data(xi)[:8]
         if self.kmax <= _PAIR_ROWS:
-            blo, bhi = self._b_pairs(G, g)
+            blo, bhi = self._b_width(G, g, pos, neg, inv_a)
         else:
             blo, bhi = self._b_newton(G, g, pos, neg, inv_a)
         for k in special:
@@ -237,6 +245,36 @@ class FacesEngine(Engine):
 
     def b_ranges(self, xi):
         return self._b_data(xi)
+
+    def _b_width(self, G, g, pos, neg, inv_a):
+        """Exact b-range from the pairwise widths (few rows).
+
+        The slice at ``b`` is non-empty iff every pair (row j bounding u above,
+        row k below) has width ``alpha_jk + beta_jk b >= 0`` and the rows with
+        zero ``u`` coefficient hold: intersect those half-lines in ``b``.
+        """
+        gb = G[:, :, 1]
+        up_c = np.where(pos, g * inv_a, np.nan)
+        up_s = np.where(pos, -gb * inv_a, np.nan)
+        lw_c = np.where(neg, g * inv_a, np.nan)
+        lw_s = np.where(neg, -gb * inv_a, np.nan)
+        alpha = up_c[:, :, None] - lw_c[:, None, :]
+        beta = up_s[:, :, None] - lw_s[:, None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = -alpha / beta
+            scale = np.maximum(1.0, np.abs(alpha))
+            flat = np.abs(beta) <= 1e-15 * scale
+            hi = np.where(~flat & (beta < 0), root, np.inf).min(axis=(1, 2))
+            lo = np.where(~flat & (beta > 0), root, -np.inf).max(axis=(1, 2))
+            bad = np.any(flat & (alpha < -_TOL * scale), axis=(1, 2))
+            zero = ~(pos | neg)
+            direct = g / gb
+            hi = np.minimum(hi, np.where(zero & (gb > 0), direct, np.inf).min(axis=1))
+            lo = np.maximum(lo, np.where(zero & (gb < 0), direct, -np.inf).max(axis=1))
+            bad |= np.any(zero & (gb == 0) & (g < -_TOL * np.maximum(1.0, np.abs(g))), axis=1)
+        bad |= lo > hi + _TOL * np.maximum(1.0, np.abs(np.where(np.isfinite(hi), hi, 0.0)))
+        hi = np.maximum(hi, lo)
+        return np.where(bad, EMPTY_LO, lo), np.where(bad, EMPTY_HI, hi)
 
     def _b_pairs(self, G, g):
         """Vertex enumeration over all row pairs (few rows)."""
@@ -301,11 +339,12 @@ class FacesEngine(Engine):
         return np.where(bad, EMPTY_LO, blo), np.where(bad, EMPTY_HI, bhi)
 
     def _slices(self, xi, b):
-        G, g, pos, neg, inv_a, kind, line, special = self._xi_data(xi)
-        with np.errstate(invalid="ignore"):
-            bound = (g - G[:, :, 1] * b) * inv_a
-        hi = np.where(pos, bound, np.inf).min(axis=1)
-        lo = np.where(neg, bound, -np.inf).max(axis=1)
+        G, g, pos, neg, inv_a, kind, line, special, up_c, lw_c, gba = self._xi_data(xi)
+        shift = gba * b
+        hi = (up_c - shift).min(axis=1)
+        lo = (lw_c - shift).max(axis=1)
+        if not special:
+            return lo, hi
         for k in special:
             if kind[k] == 1:
                 mu, mb, r = line[k]
@@ -352,19 +391,43 @@ class _WrenchMap:
         self.c_x, self.c_c = cu.x, cu.c  # (4, n-1, dim)
         self.m = scenario.mass
         self.g = np.asarray(scenario.gravity, float)
+        self.g2 = tuple(float(v) for v in self.g)
         self.dim = scenario.dim
+        # Plain-Python copies: scalar evaluation without numpy overhead.
+        self.tx_list = [float(v) for v in self.tx_x]
+        self.tx_coef = [tuple(float(v) for v in self.tx_c[:, i]) for i in range(self.tx_c.shape[1])]
+        self.c_list = [float(v) for v in self.c_x]
+        self.c_coef = [tuple(tuple(float(w) for w in self.c_c[r, i]) for r in range(4))
+                       for i in range(self.c_c.shape[1])]
+        self.n_tx, self.n_c = len(self.tx_list), len(self.c_list)
 
     def __call__(self, xi: float):
-        xi = min(max(xi, 0.0), self.L)
-        xs = self.tx_x
-        i = min(max(int(np.searchsorted(xs, xi, side="right")) - 1, 0), len(xs) - 2)
-        d = xi - xs[i]
-        c0, c1, c2, c3 = self.tx_c[:, i]
+        xi = min(max(float(xi), 0.0), self.L)
+        i = min(max(bisect_right(self.tx_list, xi) - 1, 0), self.n_tx - 2)
+        d = xi - self.tx_list[i]
+        c0, c1, c2, c3 = self.tx_coef[i]
         t = ((c0 * d + c1) * d + c2) * d + c3
-        ks = self.c_x
-        p = min(max(int(np.searchsorted(ks, t, side="right")) - 1, 0), len(ks) - 2)
-        s = t - ks[p]
-        a0, a1, a2, a3 = self.c_c[:, p]  # each (dim,)
+        p = min(max(bisect_right(self.c_list, t) - 1, 0), self.n_c - 2)
+        s = t - self.c_list[p]
+        if self.dim == 2:
+            (a0x, a0y), (a1x, a1y), (a2x, a2y), (a3x, a3y) = self.c_coef[p]
+            x0 = ((a0x * s + a1x) * s + a2x) * s + a3x
+            x1 = ((a0y * s + a1y) * s + a2y) * s + a3y
+            d1x = (3.0 * a0x * s + 2.0 * a1x) * s + a2x
+            d1y = (3.0 * a0y * s + 2.0 * a1y) * s + a2y
+            d2x = 6.0 * a0x * s + 2.0 * a1x
+            d2y = 6.0 * a0y * s + 2.0 * a1y
+            sp2 = d1x * d1x + d1y * d1y
+            inv = 1.0 / math.sqrt(sp2)
+            tx, ty = d1x * inv, d1y * inv
+            dot = d2x * tx + d2y * ty
+            kx, ky = (d2x - dot * tx) / sp2, (d2y - dot * ty) / sp2
+            m, (g0, g1) = self.m, self.g2
+            A = np.array([[m * tx, m * kx], [m * ty, m * ky],
+                          [m * (x0 * ty - x1 * tx), m * (x0 * ky - x1 * kx)]])
+            c = np.array([-m * g0, -m * g1, -m * (x0 * g1 - x1 * g0)])
+            return A, c
+        a0, a1, a2, a3 = (np.asarray(v) for v in self.c_coef[p])
         x = ((a0 * s + a1) * s + a2) * s + a3
         d1 = (3.0 * a0 * s + 2.0 * a1) * s + a2
         d2 = 6.0 * a0 * s + 2.0 * a1
@@ -372,14 +435,9 @@ class _WrenchMap:
         tangent = d1 / np.sqrt(sp2)
         curv = (d2 - (d2 @ tangent) * tangent) / sp2
         m, g = self.m, self.g
-        if self.dim == 2:
-            def mom(r, f):
-                return np.array([r[0] * f[1] - r[1] * f[0]])
-        else:
-            mom = np.cross
-        col_u = np.concatenate([m * tangent, mom(x, m * tangent)])
-        col_b = np.concatenate([m * curv, mom(x, m * curv)])
-        const = np.concatenate([-m * g, mom(x, -m * g)])
+        col_u = np.concatenate([m * tangent, np.cross(x, m * tangent)])
+        col_b = np.concatenate([m * curv, np.cross(x, m * curv)])
+        const = np.concatenate([-m * g, np.cross(x, -m * g)])
         return np.stack([col_u, col_b], axis=-1), const
 
 

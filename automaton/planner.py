@@ -19,7 +19,7 @@ How events are found
 * **AF and DB** are one routine, the *extremal* ``db/deta = 2 p(xi, b)`` in
   the direction of travel ``eta`` (``p = u_max`` forward, ``p = -u_min``
   backward), integrated per *mode* (one stance ``k``) with
-  ``scipy.integrate.solve_ivp`` (DOP853, dense output) and terminal event
+  ``scipy.integrate.solve_ivp`` (RK45, dense output) and terminal event
   functions located by scipy's Brent root finder on the dense output:
   ``b - b_max,k`` (own top: MVC contact or stance speed limit),
   ``b_min,k - b`` (own floor), ``b - s_max^2``, ``max_{j != k} p_j - p_k``
@@ -31,8 +31,10 @@ How events are found
   ``u_max,k`` beyond the stance's own speed range so Runge-Kutta stages that
   overshoot an event by rounding stay finite. solve_ivp was chosen over an
   exact piecewise solution because ``xi`` enters through the spline path
-  nonlinearly; an adaptive 8th-order method with event location is both
-  accurate (1e-10 relative) and needs few right-hand sides.
+  nonlinearly; an adaptive Runge-Kutta method with event location is both
+  accurate (rtol 1e-8 on b) and needs few right-hand sides (RK45 beats DOP853
+  here: ``u_max`` has kinks in ``b`` where the active half-plane changes, which
+  make high-order steps fail).
 * **Sliding / chatter** (FF on the MVC, and AF/DB on one stance's own
   ``b_max,S`` or ``b_min,S`` curve, a Filippov sliding mode on the
   discontinuity of ``p`` in ``b``): the profile is the curve ``beta(xi)``
@@ -152,6 +154,11 @@ class _Automaton:
         for a, c in zip(self.bps[:-1], self.bps[1:], strict=False):
             mid = 0.5 * (a + c)
             self.sets.append(np.flatnonzero([bool(s.is_valid(mid)) for s in scenario.stances]))
+        self.masks = []  # stances outside each window
+        for st in self.sets:
+            out = np.ones(len(scenario.stances), bool)
+            out[st] = False
+            self.masks.append(out)
         self.events: list[Event] = []
         self.b_floor = 1e-14 * max(1.0, self.cap)
         self.transitions = 0
@@ -218,11 +225,10 @@ class _Automaton:
     def slices(self, xi: float, b: float, j: int):
         """Per-stance exact slices restricted to window ``j``'s stances."""
         lo, hi = self.eng.u_ranges(xi, b)
-        st = self.sets[j]
-        mask = np.zeros(len(lo), bool)
-        mask[st] = True
-        lo = np.where(mask, lo, np.inf)
-        hi = np.where(mask, hi, -np.inf)
+        out = self.masks[j]
+        if out.any():
+            lo, hi = lo.copy(), hi.copy()
+            lo[out], hi[out] = np.inf, -np.inf
         return lo, hi
 
     def below(self, b: float) -> float:
@@ -372,7 +378,7 @@ class _Automaton:
             ev.direction = 1
         if span <= 0:
             return None, x0, b0, "window", None
-        sol = solve_ivp(rhs, (0.0, span), [b0], method="DOP853", rtol=self.rtol,
+        sol = solve_ivp(rhs, (0.0, span), [b0], method="RK45", rtol=self.rtol,
                         atol=1e-15 * max(1.0, cap), events=events, dense_output=True)
         if sol.status < 0:
             raise _Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
@@ -571,9 +577,14 @@ class _Automaton:
 
     def _fill(self, piece, samples, sigma):
         for i, (x, beta, d_beta, label) in enumerate(samples):
-            nxt = samples[i + 1][3] if i + 1 < len(samples) else label
+            # The interval ending at sample i carries the stances of both its ends
+            # (the holding stance or chatter pair can change inside a scan step).
+            prev = samples[i - 1][3] if i > 0 else label
+            both = prev.split(CHATTER_SEPARATOR) + label.split(CHATTER_SEPARATOR)
+            names = {n for n in both if n}
             # d_beta is in the travel direction; store d/dxi.
-            piece.add(x, max(beta, 0.0), sigma * d_beta, nxt if label == "" else label)
+            piece.add(x, max(beta, 0.0), sigma * d_beta,
+                      CHATTER_SEPARATOR.join(sorted(names)))
 
     # -- FF and SA ------------------------------------------------------------
     def ff_margins(self, x, j):
@@ -830,7 +841,7 @@ class _Automaton:
 
 
 def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: float | None = None,
-                   sample_step: float | None = None, rtol: float = 1e-10,
+                   sample_step: float | None = None, rtol: float = 1e-8,
                    oracle: Oracle | None = None) -> Plan:
     """Minimum-time speed profile by the hybrid bang-bang automaton (paper §IV, Fig. 7).
 
@@ -839,10 +850,10 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     scenario : the problem.
     backend : oracle backend name (``formulations.oracle.available_backends()``).
     scan_step : step (m) of the scans along sliding curves (FF, SA, chatter in
-        AF/DB); default ``L / 256``. Events are located by Brent's method
+        AF/DB); default ``L / 128``. Events are located by Brent's method
         inside a step; features narrower than a step can be missed.
     sample_step : largest spacing (m) of the output samples; default ``L / 512``.
-    rtol : relative tolerance of the DOP853 integration of AF and DB.
+    rtol : relative tolerance of the RK45 integration of AF and DB.
     oracle : reuse an already-built :class:`Oracle` (its build time is then not counted).
 
     Returns
@@ -858,7 +869,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
         oracle = Oracle(scenario, backend)
     t_build = time.perf_counter() - t0
     engine = make_engine(oracle)
-    auto = _Automaton(scenario, engine, scan_step or L / 256, sample_step or L / 512, rtol)
+    auto = _Automaton(scenario, engine, scan_step or L / 128, sample_step or L / 512, rtol)
     try:
         pieces = auto.run()
     except _Abort as exc:

@@ -2,7 +2,7 @@
 
 Tolerances and why:
 * durations of the known answers to 1e-6 relative: the automaton integrates with
-  DOP853 at rtol 1e-10 and locates events by Brent's method; the double integrator
+  RK45 at rtol 1e-8 and locates events by Brent's method; the double integrator
   has constant u so its profile is exact up to rounding;
 * the LIPM invariant to 1e-6 (absolute, m^2/s^2): the same integration accuracy;
 * agreement with toppra better than 2e-3 relative at the finest grid (the issue's
@@ -114,7 +114,7 @@ def test_every_builtin_below_mvc_positive_and_feasible(plans):
         assert plan.status is PlanStatus.SUCCESS, name
         mvc = Oracle(sc).mvc(plan.xi)
         # Never above the MVC (relative 1e-8: the DB starts 1e-6 below critical
-        # points, integration error is ~1e-10).
+        # points, integration error is ~1e-8 relative).
         assert np.all(plan.b <= mvc * (1 + 1e-8) + 1e-12), name
         inside = (plan.xi > 1e-9) & (plan.xi < sc.length - 1e-9)
         assert np.all(plan.speed[inside] > 0), name
