@@ -543,11 +543,17 @@ def figure_speed_profiles(plans: dict[str, tuple[Plan, list[Plan]]], *, dpi: int
     """One panel per scenario: every method's profile under the automaton's."""
     cols = min(2, len(plans)) or 1
     rows = int(math.ceil(len(plans) / cols)) or 1
-    fig = _new_figure(5.0 * cols, 3.4 * rows, dpi)
+    fig = _new_figure(5.0 * cols, 4.2 * rows, dpi)
+    grid = fig.add_gridspec(rows, cols)
     for i, (_, (ref, others)) in enumerate(sorted(plans.items())):
-        ax = fig.add_subplot(rows, cols, i + 1)
+        # Each cell: the profiles (top) and their difference to the automaton (bottom).
+        cell = grid[i // cols, i % cols].subgridspec(2, 1, height_ratios=(3, 1), hspace=0.0)
+        ax = fig.add_subplot(cell[0])
         labels = [f"{p.method} N={p.grid}" if p.grid else p.method for p in others]
         plotting.plot_speed_profiles(ax, ref, others, labels)
+        ax.set_xlabel("")
+        ax.tick_params(labelbottom=False)
+        plotting.plot_speed_differences(fig.add_subplot(cell[1], sharex=ax), ref, others)
     return fig
 
 

@@ -357,6 +357,27 @@ def plot_speed_profiles(ax: Any, reference: Plan, others: Sequence[Plan],
     return ax
 
 
+def plot_speed_differences(ax: Any, reference: Plan, others: Sequence[Plan]) -> Any:
+    """``s_method(xi) - s_automaton(xi)`` at each method's nodes (m/s).
+
+    The automaton's profile is the pointwise upper bound of the continuous
+    problem (DESIGN §3), so the curves should lie at or below zero up to
+    each method's O(dxi) discretisation error.
+    """
+    ax.axhline(0.0, color="black", lw=1.0)
+    for k, plan in enumerate(others):
+        if not plan.ok or len(plan.xi) < 2:
+            continue
+        diff = plan.speed - np.interp(plan.xi, reference.xi, reference.speed)
+        ax.plot(plan.xi, diff, color=METHOD_COLORS.get(plan.method, None), lw=1.0,
+                ls=["-", "--", "-.", ":"][k % 4])
+    ax.set_xlim(0.0, reference.scenario.length)
+    ax.set_xlabel(r"$\xi$ (m)")
+    ax.set_ylabel(r"$\Delta\dot\xi$ (m/s)", fontsize=7)
+    ax.tick_params(labelsize=6)
+    return ax
+
+
 def _fmt_duration(plan: Plan) -> str:
     return f"T = {plan.duration:.4f} s" if plan.duration is not None else plan.status.value
 
