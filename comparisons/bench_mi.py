@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime as _dt
+import multiprocessing as mp
 import platform
 import time
 import warnings
@@ -29,7 +30,6 @@ from importlib import metadata
 from pathlib import Path
 
 from formulations.mixed_integer import SOLVERS, available_solvers, solve_mi, solve_relaxation
-from formulations.plan import PlanStatus
 from formulations.scenario_io import load_scenario
 
 GRIDS = (25, 50, 100, 200, 400)
@@ -73,6 +73,9 @@ def _row(part: str, scenario: str, solver: str, formulation: str, grid: int, swi
     if plan is None:
         row.update(status=status or "skipped", solver_status=note)
         return row
+    if isinstance(plan, _CellFailed):
+        row.update(status=plan.status_text, solver_status=plan.note, wall_time=f"{wall:.4f}")
+        return row
     ex = plan.extras
     row.update(status=plan.status.value, duration=_fmt(plan.duration),
                objective=_fmt(ex.get("objective")), lower_bound=_fmt(ex.get("lower_bound")),
@@ -87,10 +90,56 @@ def _fmt(value) -> str:
     return "" if value is None else f"{float(value):.9g}"
 
 
-def _timed_mi(scenario, **kw):
-    t0 = time.perf_counter()
-    plan = solve_mi(scenario, **kw)
-    return plan, time.perf_counter() - t0
+class _CellFailed:
+    """Stand-in for a plan when the child process died or had to be killed."""
+
+    def __init__(self, status: str, note: str):
+        self.status_text = status
+        self.note = note
+
+
+def _child(conn, fn, kwargs) -> None:
+    try:
+        t0 = time.perf_counter()
+        plan = fn(**kwargs)
+        wall = time.perf_counter() - t0
+        plan.scenario = None  # the Path's spline objects need not travel back
+        conn.send((plan, wall))
+    except Exception as exc:  # reported as a row, never an aborted benchmark
+        conn.send((_CellFailed("error", f"{type(exc).__name__}: {exc}"[:60]), 0.0))
+    finally:
+        conn.close()
+
+
+def _isolated(fn, hard_limit: float, **kwargs):
+    """Run one cell in a forked child with a hard wall-clock limit.
+
+    Isolation because (a) Bonmin overruns its own time limit (it is checked
+    between nodes only) and (b) one native solver crash (heap corruption was
+    seen once in a long in-process run mixing CasADi/Bonmin, SCIP and HiGHS)
+    must cost one row, not the benchmark.
+    """
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(child, fn, kwargs))
+    proc.start()
+    child.close()
+    if parent.poll(hard_limit):
+        try:
+            plan, wall = parent.recv()
+        except EOFError:
+            plan, wall = _CellFailed("crashed", f"exit code {proc.exitcode}"), 0.0
+    else:
+        proc.kill()
+        plan, wall = _CellFailed("killed", f"no answer within {hard_limit:g} s"), hard_limit
+    proc.join(5)
+    if proc.is_alive():
+        proc.kill()
+    return plan, wall
+
+
+def _timed_mi(scenario, hard_limit: float, **kw):
+    return _isolated(solve_mi, hard_limit, scenario=scenario, **kw)
 
 
 def sweep(scenario, grids, limit: float, rows: list) -> None:
@@ -110,13 +159,13 @@ def sweep(scenario, grids, limit: float, rows: list) -> None:
                                      status="skipped", note=stopped))
                     continue
                 gap = 1e-4  # SCIP's default relative gap, for every solver
-                plan, wall = _timed_mi(scenario, grid=n, solver=solver, switch_cost=cost,
-                                       time_limit=limit, gap=gap)
-                rows.append(_row("sweep", SCENARIO, solver, "hull", n, cost, gap, plan, wall))
-                print(f"sweep {solver:11s} cost={cost:<5} N={n:<4} {plan.status.value:11s} "
-                      f"T={plan.duration} gap={plan.extras.get('gap')} wall={wall:.2f}s",
-                      flush=True)
-                if plan.status is PlanStatus.TIME_LIMIT or wall > limit:
+                plan, wall = _timed_mi(scenario, 2.0 * limit + 30.0, grid=n, solver=solver,
+                                       switch_cost=cost, time_limit=limit, gap=gap)
+                row = _row("sweep", SCENARIO, solver, "hull", n, cost, gap, plan, wall)
+                rows.append(row)
+                print(f"sweep {solver:11s} cost={cost:<5} N={n:<4} {row['status']:11s} "
+                      f"T={row['duration']} gap={row['gap']} wall={wall:.2f}s", flush=True)
+                if row["status"] != "success" or wall > limit:
                     stopped = f"previous grid hit the {limit:g} s limit"
 
 
@@ -128,14 +177,18 @@ def target(scenario, n: int, limit: float, rows: list) -> dict:
     for solver, form in cases:
         if solver not in available_solvers():
             continue
-        plan, wall = _timed_mi(scenario, grid=n, solver=solver, formulation=form,
-                               time_limit=limit, gap=TARGET_GAP if solver != "highs" else 1e-4)
+        plan, wall = _timed_mi(scenario, 2.0 * limit + 30.0, grid=n, solver=solver,
+                               formulation=form, time_limit=limit,
+                               gap=TARGET_GAP if solver != "highs" else 1e-4)
+        if isinstance(plan, _CellFailed):
+            rows.append(_row("target", SCENARIO, solver, form, n, 0.0, TARGET_GAP, plan, wall))
+            continue
         if solver == "highs" and plan.duration is not None:
             # The surrogate certifies nothing itself; pair it with the hull relaxation.
-            t0 = time.perf_counter()
-            relax = solve_relaxation(scenario, grid=n, formulation=form, check=False)
-            wall += time.perf_counter() - t0
-            lb = relax.extras.get("objective")
+            relax, r_wall = _isolated(solve_relaxation, 2.0 * limit, scenario=scenario, grid=n,
+                                      formulation=form, check=False)
+            wall += r_wall
+            lb = None if isinstance(relax, _CellFailed) else relax.extras.get("objective")
             plan.extras["lower_bound"] = lb
             plan.extras["gap"] = (plan.duration - lb) / plan.duration if lb is not None else None
         rows.append(_row("target", SCENARIO, solver, form, n, 0.0, TARGET_GAP, plan, wall))
@@ -149,9 +202,7 @@ def relaxation_gaps(scenario, grids, rows: list) -> list:
     """Part 3: relaxation value and its gap to the best certified MI value per N."""
     out = []
     for n in grids:
-        t0 = time.perf_counter()
-        relax = solve_relaxation(scenario, grid=n, check=False)
-        wall = time.perf_counter() - t0
+        relax, wall = _isolated(solve_relaxation, 120.0, scenario=scenario, grid=n, check=False)
         rows.append(_row("relaxation", SCENARIO, "clarabel", "hull", n, 0.0, None, relax, wall))
         best = None
         for r in rows:
@@ -160,9 +211,10 @@ def relaxation_gaps(scenario, grids, rows: list) -> list:
                     and SOLVERS[r["solver"]].certifies):
                 ub = float(r["duration"])
                 best = ub if best is None else min(best, ub)
-        lb = relax.extras.get("objective")
+        failed = isinstance(relax, _CellFailed)
+        lb = None if failed else relax.extras.get("objective")
         out.append((n, lb, best, None if best is None or lb is None else (best - lb) / best,
-                    relax.extras.get("fractional_intervals"), wall))
+                    None if failed else relax.extras.get("fractional_intervals"), wall))
     return out
 
 

@@ -404,17 +404,17 @@ _CVXPY_STATUS = {
 # --------------------------------------------------------------------------
 # solvers
 # --------------------------------------------------------------------------
-def _solve_scip(model: MIModel, *, time_limit: float | None, gap: float,
-                cuts: tuple[float | None, float | None] = (None, None), **_: Any) -> _Raw:
-    """The MISOCP through CVXPY + SCIP; gap and node count read from SCIP's model."""
+def _solve_scip(model: MIModel, *, time_limit: float | None, gap: float, **_: Any) -> _Raw:
+    """The MISOCP through CVXPY + SCIP; gap and node count read from SCIP's model.
+
+    No objective cut-off is ever added: ``T <= U`` as a constraint (a second
+    copy of the conic time epigraph) made SCIP 10.x report a dual bound above
+    the true optimum on ``complex`` at N = 50 (1.87319 vs 1.87166, measured).
+    """
     params: dict[str, Any] = {"limits/gap": float(gap)}
     if time_limit is not None:
         params["limits/time"] = float(time_limit)
-    cons = list(model.constraints)
-    hi = cuts[1]  # (T >= lower bound would not be convex: only the cut-off is passed)
-    if hi is not None:  # an incumbent's value as an objective cut-off
-        cons.append(model.objective <= hi * (1.0 + 1e-7))
-    prob = cp.Problem(cp.Minimize(model.objective), cons)
+    prob = cp.Problem(cp.Minimize(model.objective), model.constraints)
     t0 = _time.perf_counter()
     # Through the solving chain by hand so that SCIP's own status survives a
     # time limit without incumbent (CVXPY would raise a bare SolverError).
@@ -648,9 +648,9 @@ def _solve_relax_round(model: MIModel, *, time_limit: float | None, gap: float, 
     Lower bound: the hull relaxation (Clarabel). Incumbent: the better of two
     roundings of its ``z`` (:func:`sum_up_rounding`, :func:`argmax_rounding`),
     each solved as a fixed schedule. When ``(U - L) / U <= gap`` the
-    incumbent is returned as certified; otherwise SCIP runs with ``T >= L``
-    and ``T <= U`` as an objective cut-off for the remaining time (the
-    lower bound is kept for the reported gap: ``T >= L`` is not convex).
+    incumbent is returned as certified; otherwise SCIP solves the MISOCP for
+    the remaining time and the better incumbent and the larger bound are kept
+    (no cut-off is passed to SCIP, see :func:`_solve_scip`).
     """
     t0 = _time.perf_counter()
     sc, grid = model.scenario, model.grid
@@ -699,13 +699,19 @@ def _solve_relax_round(model: MIModel, *, time_limit: float | None, gap: float, 
         return _Raw(PlanStatus.SUCCESS, b, z, objective=upper, bound=lower, nodes=0,
                     solver_status="certified by relaxation", solve_time=elapsed, extras=extras)
     remaining = None if time_limit is None else max(time_limit - elapsed, 0.01)
-    raw = _solve_scip(model, time_limit=remaining, gap=gap, cuts=(lower, upper))
+    raw = _solve_scip(model, time_limit=remaining, gap=gap)
     raw.solve_time += elapsed
     raw.extras.update(extras)
-    if raw.b is None and b is not None:  # SCIP found nothing better than the rounding
-        raw = _Raw(raw.status if raw.status is PlanStatus.TIME_LIMIT else PlanStatus.SUCCESS,
-                   b, z, objective=upper, bound=max(lower, raw.bound or lower), nodes=raw.nodes,
-                   solver_status=raw.solver_status, solve_time=raw.solve_time, extras=extras)
+    scip_value = None
+    if raw.b is not None:
+        scip_value = _time_of(grid, raw.b) + model.switch_cost * _n_switches(model.labels(raw.z))
+    if b is not None and (scip_value is None or upper < scip_value):
+        # The rounding stays the incumbent (SCIP stopped early or found nothing better).
+        status = raw.status if raw.status in (PlanStatus.TIME_LIMIT, PlanStatus.SUCCESS) \
+            else PlanStatus.TIME_LIMIT
+        raw = _Raw(status, b, z, objective=upper, bound=max(lower, raw.bound or lower),
+                   nodes=raw.nodes, solver_status=raw.solver_status, solve_time=raw.solve_time,
+                   extras=extras)
     elif raw.bound is not None:
         raw.bound = max(raw.bound, lower)
     return raw
