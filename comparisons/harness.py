@@ -10,16 +10,16 @@ and the pointwise speed bound ``s_automaton(xi) >= s_other(xi)``.
 Tolerances are taken from each method itself, never from a loose constant:
 
 * discretisation: a method run on grids ``N < M`` changes by
-  ``d = |T(N) - T(M)|``; with first-order convergence (the Lipp-Boyd midpoint
-  rule and toppra's collocation are O(dxi)) Richardson gives the error at
-  ``N`` as ``d M / (M - N)`` (``2 d`` for ``M = 2N``). The same value is used at
-  ``M``, where it is conservative: for ``M = 2N`` it bounds the error at ``M``
-  for any local convergence order ``p >= log2(1.5) = 0.58`` (error
-  ``d / (2^p - 1)``), which covers the slightly sub-linear pre-asymptotic
-  convergence seen on stance-validity edges. Each grid's partner is the next
-  finer grid of its series (the next coarser one for the finest grid). For
+  ``d = |T(N) - T(M)|``. With two grids, first-order Richardson (the Lipp-Boyd
+  midpoint rule and toppra's collocation are O(dxi)) gives the error at ``N``
+  as ``d M / (M - N)`` (``2 d`` for ``M = 2N``), and the same value is used at
+  ``M``. With three or more grids the order ``p`` observed on the nearest
+  triple (clipped to [0.5, 1]) replaces 1: ``err(N) = d / (1 - (N/M)^p)`` and,
+  at the finest grid, ``err(M) = d (N/M)^p / (1 - (N/M)^p)``. This matters:
+  near stance-validity edges the discretisations converge sub-linearly on
+  coarse grids (observed p ~ 0.7 on random scenarios at N = 50..200). For
   speeds, ``d`` is the largest difference of the two profiles over the union
-  of their nodes (``b`` linear between nodes).
+  of their nodes (``b`` linear between nodes), with the same factor.
 * solver: :data:`SOLVER_REL_TOL` relative on durations (interior-point and
   simplex optimality tolerances are <= 1e-8 on the objective; 1e-6 leaves a
   margin for the sqrt in the time objective), :data:`MI_REL_TOL` for
@@ -203,7 +203,7 @@ def quick_settings(grids: Sequence[int] | None = None) -> Settings:
     N = 50 and 100: at N = 25 the SOCP on ``hill_single`` is still pre-asymptotic
     (T(25) ~ T(50) but T(100) - T(50) = 4e-3 s), so a 25/50 tolerance is too small.
     """
-    g = _grid_sequence(grids, default=50)
+    g = _grid_sequence(grids, default=50, count=3)
     return Settings(
         name="quick", grids=g, mi_grids=[n for n in g if n <= 100] or g[:2],
         oracle_backends=["faces", "lp-warm"], socp_backends=["cvxpy", "casadi"],
@@ -211,6 +211,15 @@ def quick_settings(grids: Sequence[int] | None = None) -> Settings:
         switch_costs=[0.0, 0.05], switch_cost_solvers=["scip"], mi_time_limit=60.0,
         run_timeout=120.0,
     )
+
+
+def gate_settings() -> Settings:
+    """The CI gate of tests/test_bounds.py: the quick chain with one backend per
+    method (backend agreement is tested in the methods' own tests)."""
+    s = quick_settings()
+    s.name, s.oracle_backends, s.socp_backends, s.mi_solvers = "gate", ["faces"], ["cvxpy"], \
+        ["scip"]
+    return s
 
 
 def full_settings(grids: Sequence[int] | None = None) -> Settings:
@@ -228,7 +237,7 @@ def full_settings(grids: Sequence[int] | None = None) -> Settings:
 
 def random_settings(grids: Sequence[int] | None = None) -> Settings:
     """For random scenarios: automaton, SOCP/toppra on the automaton schedule, relaxation."""
-    g = _grid_sequence(grids, default=50)
+    g = _grid_sequence(grids, default=50, count=3)
     return Settings(
         name="random", grids=g, mi_grids=[], oracle_backends=["faces"], socp_backends=["cvxpy"],
         schedules=["auto"], single_stances=False, run_timeout=60.0,
@@ -446,8 +455,40 @@ def _solver_tol(r: RunResult) -> float:
     return rel * abs(r.duration or 0.0)
 
 
+# Orders of convergence allowed when estimated from three grids: at most the
+# formal order 1 of the O(dxi) discretisations (no credit for super-convergence),
+# at least 0.5 (an observed order below that, or no decrease, is noise or a
+# pre-asymptotic grid: 0.5 gives the generous factor 1 / (1 - 2^-0.5) = 3.4).
+P_FORMAL, P_MIN = 1.0, 0.5
+
+
+def _observed_order(t: Sequence[float], g: Sequence[int]) -> float:
+    """Order ``p`` from three grids ``g0 < g1 < g2`` (``T = T* + C N^-p``), clipped."""
+    d1, d2 = abs(t[0] - t[1]), abs(t[1] - t[2])
+    if d1 <= 0.0 or d2 <= 0.0:
+        return P_FORMAL if d2 <= d1 else P_MIN
+    p = math.log(d1 / d2) / math.log(g[1] / g[0])
+    return min(P_FORMAL, max(P_MIN, p))
+
+
+def _speed_diff(a: RunResult, b: RunResult) -> float | None:
+    if a.xi is None or b.xi is None:
+        return None
+    nodes = np.union1d(a.xi, b.xi)
+    return float(np.max(np.abs(_b_interp(a.xi, a.speed, nodes)
+                               - _b_interp(b.xi, b.speed, nodes))))
+
+
 def _discretisation_tolerances(results: list[RunResult], b_cap: float) -> None:
-    """Fill ``tolerance`` and ``speed_tolerance`` of every gridded run (Richardson, order 1)."""
+    """Fill ``tolerance`` and ``speed_tolerance`` of every gridded run (module docstring).
+
+    Series of two grids: first-order Richardson, ``d M / (M - N)`` at both.
+    Series of three or more: the observed order ``p`` of the nearest triple
+    (clipped to [P_MIN, P_FORMAL]) gives ``err(N) = d / (1 - (N/M)^p)`` for a grid
+    with a finer partner ``M`` and ``err(M) = d (N/M)^p / (1 - (N/M)^p)`` at the
+    finest grid (Richardson with the observed order, as in Roache's grid
+    convergence index without its safety factor).
+    """
     series: dict[tuple, list[RunResult]] = defaultdict(list)
     for r in results:
         if r.spec.grid is not None and r.ok:
@@ -457,16 +498,24 @@ def _discretisation_tolerances(results: list[RunResult], b_cap: float) -> None:
         runs.sort(key=lambda r: r.spec.grid)
         if len(runs) < 2:
             continue  # no partner grid: the tolerance stays unknown (None)
+        t = [r.duration for r in runs]
+        g = [r.spec.grid for r in runs]
+        last = len(runs) - 1
         for i, r in enumerate(runs):
-            other = runs[i + 1] if i + 1 < len(runs) else runs[i - 1]
-            n, m = r.spec.grid, other.spec.grid
-            factor = max(n, m) / abs(m - n)  # 2 for doubling grids (module docstring)
-            r.tolerance = abs(r.duration - other.duration) * factor + _solver_tol(r)
-            if r.xi is not None and other.xi is not None:
-                nodes = np.union1d(r.xi, other.xi)
-                diff = np.max(np.abs(_b_interp(r.xi, r.speed, nodes)
-                                     - _b_interp(other.xi, other.speed, nodes)))
-                r.speed_tolerance = float(diff) * factor + speed_floor
+            j = i + 1 if i < last else i - 1          # partner
+            lo, hi = min(i, j), max(i, j)
+            d = abs(t[lo] - t[hi])
+            if len(runs) < 3:
+                factor = g[hi] / (g[hi] - g[lo])      # order 1, used at both grids
+            else:
+                k = min(max(lo - (1 if hi == last and lo > 0 else 0), 0), last - 2)
+                p = _observed_order(t[k:k + 3], g[k:k + 3])
+                q = (g[lo] / g[hi]) ** p
+                factor = 1.0 / (1.0 - q) if i == lo else q / (1.0 - q)
+            r.tolerance = d * factor + _solver_tol(r)
+            sd = _speed_diff(runs[lo], runs[hi])
+            if sd is not None:
+                r.speed_tolerance = sd * factor + speed_floor
 
 
 def _automaton_reference(results: list[RunResult]) -> tuple[RunResult | None, float]:
@@ -737,10 +786,11 @@ def write_markdown(path: FilePath, results: list[RunResult], checks: list[Check]
         f"- scenarios: {len(scenarios)}; bound checks: {len(checks)}, "
         f"{len(checks) - len(failed)} hold, {len(failed)} fail",
         "",
-        "Tolerances: a gridded run's `tolerance` is the first-order Richardson error "
-        "estimate of its own series, |T(N) - T(M)| M/(M-N) for grids N < M (twice the "
-        "N vs 2N change), used at both grids (at the finer one it covers local "
-        "convergence orders >= 0.58), plus the solver tolerance "
+        "Tolerances: a gridded run's `tolerance` is the Richardson error estimate of "
+        "its own series: with two grids N < M, |T(N) - T(M)| M/(M-N) (twice the N vs 2N "
+        "change) at both; with three or more, d / (1 - (N/M)^p) at N and "
+        "d (N/M)^p / (1 - (N/M)^p) at the finest grid, p the order observed on the "
+        f"nearest three grids clipped to [{P_MIN:g}, {P_FORMAL:g}]; plus the solver tolerance "
         f"({SOLVER_REL_TOL:g} relative; MI {MI_REL_TOL:g} or the reported gap); "
         "`speed tol` is the same estimate on speeds (largest difference over the union "
         "of both grids' nodes) plus "
@@ -874,9 +924,10 @@ def _scenario_table(scen: str, rows: list[RunResult]) -> list[str]:
 def _limitations(results: list[RunResult], settings: Settings,
                  extra: Sequence[str]) -> list[str]:
     notes = [
-        "Tolerances assume convergence of order >= 1 at the coarser grid of a pair; a "
-        "method still pre-asymptotic there (e.g. the SOCP on hill_single at N = 25: "
-        "T(25) ~ T(50), T(100) - T(50) = 4e-3 s) is underestimated, hence N >= 50.",
+        "Tolerances are Richardson estimates: a method still pre-asymptotic on the "
+        "grids (e.g. the SOCP on hill_single at N = 25: T(25) ~ T(50) but T(100) - "
+        "T(50) = 4e-3 s) is underestimated, hence N >= 50; MI series have two grids "
+        "only (first-order rule).",
         "Only stances valid on the whole path get a single-stance schedule; the others "
         "cannot carry a schedule alone (DESIGN.md: a stance outside its validity is an error).",
         "MI runs stopped by the time limit count only in the automaton <= MI check "

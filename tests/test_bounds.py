@@ -1,7 +1,7 @@
 """CI gates on the optimality gaps (DESIGN.md §3).
 
-On every built-in scenario (quick settings: what ``mctopp compare --quick``
-runs) and on a fixed seeded set of random scenarios, every bound check of the
+On every built-in scenario (harness.gate_settings: the quick chain with one
+backend per method) and on a fixed seeded set of random scenarios, every bound check of the
 harness must hold:
 
     T_relax <= T_automaton <= T_MI <= T_SOCP(sigma), T_toppra(sigma),
@@ -60,8 +60,7 @@ def _gate(results, checks, required=REQUIRED_CHECKS) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", builtin_names())
 def test_bound_chain_on_builtin(name):
-    settings = harness.quick_settings()
-    results, checks, _ = harness.compare([name], settings, progress=False)
+    results, checks, _ = harness.compare([name], harness.gate_settings(), progress=False)
     _gate(results, checks)
     sc = load_scenario(name)
     # the single-stance schedules are part of the chain where a stance covers the path

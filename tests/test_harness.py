@@ -52,7 +52,7 @@ def test_a_failing_method_is_a_row_not_an_abort(monkeypatch, tmp_path):
         raise RuntimeError("deliberately broken")
 
     monkeypatch.setitem(methods.METHODS, "toppra", broken)
-    settings = harness.random_settings([10])
+    settings = harness.random_settings([10, 20])
     settings.relaxation = False
     results, checks, _ = harness.compare(["double_integrator"], settings, progress=False)
     toppra = [r for r in results if r.spec.method == "toppra"]
@@ -134,7 +134,7 @@ def test_random_generator_is_seeded_and_valid():
 
 @pytest.mark.slow
 def test_jobs_gives_the_same_rows_as_serial():
-    settings = harness.random_settings([10])
+    settings = harness.random_settings([10, 20])
     serial, _, _ = harness.compare(["double_integrator", "lipm"], settings, progress=False)
     parallel, _, _ = harness.compare(["double_integrator", "lipm"], settings, jobs=2,
                                      progress=False)
@@ -147,3 +147,21 @@ def test_jobs_gives_the_same_rows_as_serial():
         if s[k][1] is not None:
             # same deterministic solvers on the same data: equal to round-off
             assert p[k][1] == pytest.approx(s[k][1], rel=1e-9), k
+
+
+def test_observed_order_from_three_grids():
+    # T(N) = 2 - N^-0.75: observed order 0.75, so the error at N = 50 is
+    # d / (1 - 2^-0.75) with d = T(100) - T(50), exactly 50^-0.75
+    t = {n: 2.0 - n ** -0.75 for n in (50, 100, 200)}
+    results = [_run("automaton", 2.0, backend="faces")]
+    results += [_run("relaxation", t[n], grid=n) for n in (50, 100, 200)]
+    analyse(results, b_cap=1.0)
+    for r in results[1:]:
+        exact = r.spec.grid ** -0.75
+        # Richardson with the exact order is exact up to the 1e-6 solver tolerance
+        assert r.tolerance == pytest.approx(exact + 1e-6 * r.duration, rel=1e-9), r.spec.grid
+    # an observed order above the formal order 1 is not credited: p = 2 -> factor of p = 1
+    t2 = {n: 2.0 - 100.0 * n ** -2.0 for n in (50, 100, 200)}
+    results = [_run("relaxation", t2[n], grid=n) for n in (50, 100, 200)]
+    analyse(results, b_cap=1.0)
+    assert results[0].tolerance == pytest.approx(2 * (t2[100] - t2[50]) + 1e-6 * t2[50])
