@@ -655,6 +655,8 @@ def figure_3d(plan: Plan, times: Sequence[float] | None = None, *, dpi: int = DP
               automaton_status: str | None = None) -> Any:
     """A 3-D scenario with its plan: path coloured by stance, CoM at a few times.
 
+    Default ``times``: the middle of each stance run (the six longest).
+
     At each frame the CoM is drawn with lines to its contacts, their force
     arrows and the stance's support polygon; ``automaton_status`` (when the
     plan shown is not the automaton's) goes into the title.
@@ -663,7 +665,14 @@ def figure_3d(plan: Plan, times: Sequence[float] | None = None, *, dpi: int = DP
     ax = fig.add_subplot(projection="3d")
     states, idx = None, ()
     if plan.ok and plan.duration:
-        t = np.asarray(times if times is not None else np.linspace(0.0, plan.duration, 4), float)
+        if times is None:
+            # One frame in the middle of each stance run (at most six), so every
+            # stance used is shown once.
+            runs = plotting.label_runs(list(plan.stance))
+            runs = sorted(runs, key=lambda r: plan.xi[r[1]] - plan.xi[r[0]], reverse=True)[:6]
+            mids = sorted(0.5 * (plan.xi[k0] + plan.xi[k1]) for k0, k1, _ in runs)
+            times = plan.time_at(np.array(mids))
+        t = np.asarray(times, float)
         states = plan.resample(t)
         idx = range(len(t))
     f = max(c.max_force for c in plan.scenario.contacts) if plan.scenario.contacts else 1.0
