@@ -75,8 +75,8 @@ def gridpoint_stances(schedule: Schedule) -> list[str]:
     return list(schedule.stances) + [schedule.stances[-1]]
 
 
-def polygon_rows(scenario: Scenario,
-                 schedule: Schedule) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def polygon_rows(scenario: Scenario, schedule: Schedule,
+                 at: str = "gridpoint") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``F (N+1, K, 2)``, ``g (N+1, K)`` of every gridpoint's polygon, and dead gridpoints.
 
     A gridpoint is dead when a constant row (no ``(u, b)`` dependence) is
@@ -85,7 +85,7 @@ def polygon_rows(scenario: Scenario,
     """
     from .oracle.faces import FacesOracle
 
-    xi = schedule.grid.xi
+    xi = _evaluation_points(schedule, at)
     names = np.asarray(gridpoint_stances(schedule))
     blocks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     dead = np.zeros(len(xi), bool)
@@ -120,6 +120,16 @@ def polygon_rows(scenario: Scenario,
     return F_all, g_all, np.flatnonzero(dead)
 
 
+def _evaluation_points(schedule: Schedule, at: str) -> np.ndarray:
+    """Where gridpoint ``i``'s polygon is evaluated: ``xi_i``, or interval ``i``'s midpoint."""
+    if at == "gridpoint":
+        return schedule.grid.xi
+    if at == "midpoint":
+        mid = schedule.grid.mid
+        return np.concatenate([mid, mid[-1:]])
+    raise ValueError(f"at must be 'gridpoint' or 'midpoint', got {at!r}")
+
+
 def _make_constraint(F: np.ndarray, g: np.ndarray):
     """A ``toppra.constraint.LinearConstraint`` with ``v = (u, x)`` and ``F_i v <= g_i``."""
     toppra = _toppra()
@@ -142,7 +152,8 @@ def _make_constraint(F: np.ndarray, g: np.ndarray):
 
 
 def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: int | Grid = 200,
-                 *, automaton_plan: Plan | None = None, chatter: str = "alternate") -> Plan:
+                 *, automaton_plan: Plan | None = None, chatter: str = "alternate",
+                 at: str = "gridpoint") -> Plan:
     """TOPP-RA (seidel solver) on a fixed stance schedule (module docstring).
 
     ``schedule`` and ``grid`` as in :func:`formulations.socp.solve_socp`. The
@@ -150,6 +161,19 @@ def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: in
     ``Ok`` -> success, ``FailUncontrollable`` -> infeasible (with the
     gridpoint where the backward controllable sets became empty),
     anything else (e.g. ``ErrUnknown``) -> solver_error.
+
+    ``at="midpoint"`` (an option beyond the standard collocation) evaluates
+    gridpoint ``i``'s polygon at the midpoint of interval ``i`` (the last
+    gridpoint: at the last midpoint), so that ``u_i`` obeys the same
+    dynamics as the SOCP's ``a_i``, with ``x_i`` in place of
+    ``(b_i + b_i+1) / 2``; measured 100x closer to the SOCP than the gridpoint
+    rule on arc_single at N = 100 (8e-6 vs 8e-4 s). On the pendulum (lipm),
+    where ``u`` is fixed by ``xi``, the gridpoint rule's left Riemann sum
+    misses the conserved energy by ``O(dxi)`` and the end speed is
+    unreachable (infeasible); the midpoint rule integrates it exactly, but
+    toppra's seidel LP then works inside the ``EQ_TOL``-thin band of the
+    equality and returns NaN speeds (``ErrUnknown`` -> solver_error) at
+    ``EQ_TOL = 1e-8``: a known limitation.
     """
     from .socp import make_grid
 
@@ -157,15 +181,16 @@ def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: in
     g = make_grid(scenario, grid)
     sched = make_schedule(scenario, schedule, g, plan=automaton_plan, chatter=chatter)
     t0 = time.perf_counter()
-    F, h, dead = polygon_rows(scenario, sched)
+    F, h, dead = polygon_rows(scenario, sched, at)
     common = dict(xi=g.xi, stance=list(sched.stances), grid=g.n_intervals, backend="seidel")
-    extras = {"schedule": sched.source, "schedule_notes": list(sched.notes)}
+    extras = {"schedule": sched.source, "schedule_notes": list(sched.notes), "at": at}
     if dead.size:  # an empty polygon: no need to ask toppra (and its LP cannot take it)
         k = int(dead[0])
         name = gridpoint_stances(sched)[k]
+        where = float(_evaluation_points(sched, at)[k])
         return Plan(scenario, "toppra", PlanStatus.INFEASIBLE, speed=np.zeros(0),
-                    failure=Failure(float(g.xi[k]), f"stance {name!r} admits no speed at "
-                                    f"xi = {g.xi[k]:.6g} m (empty polygon)"),
+                    failure=Failure(where, f"stance {name!r} admits no speed at "
+                                    f"xi = {where:.6g} m (empty polygon)"),
                     build_time=time.perf_counter() - t0,
                     extras={**extras, "solver_status": "presolve: empty polygon"}, **common)
     constraint = _make_constraint(F, h)

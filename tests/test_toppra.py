@@ -31,6 +31,7 @@ from formulations import load_scenario
 from formulations.discretize import uniform_grid
 from formulations.plan import PlanStatus
 from formulations.scenario_io import parse_scenario
+from formulations.schedules import schedule_from_entries
 from formulations.socp import solve_socp
 from formulations.toppra_adapter import gridpoint_stances, polygon_rows, solve_toppra
 
@@ -54,14 +55,29 @@ def test_known_answers(name, exact):
     assert plan.backend == "seidel" and len(plan.speed) == 401
 
 
+def _fixed(name: str, n: int):
+    """A grid-independent schedule: ``auto`` for one stance, else explicit switches.
+
+    gap_hop's automaton-derived schedule alternates over the chatter stretch with
+    a pattern that changes with N, which makes the toppra-SOCP difference erratic;
+    fixed switch points (start -> bridge at 0.45 m, bridge -> end at 0.7 m) isolate
+    the discretisation difference.
+    """
+    sc = load_scenario(name)
+    if len(sc.stances) == 1:
+        return "auto"
+    return schedule_from_entries(sc, uniform_grid(sc, n), [
+        {"stance": "start", "until": 0.45}, {"stance": "bridge", "until": 0.7},
+        {"stance": "end"}])
+
+
 @pytest.mark.parametrize("name", ["arc_single", "hill_single", "gap_hop"])
 def test_agrees_with_socp_as_grid_refines(name):
     sc = load_scenario(name)
-    plan = _automaton(name) if len(sc.stances) > 1 else None
     gaps, t_toppra, residual = [], [], []
     for n in (100, 200, 400):
-        tp = solve_toppra(sc, "auto", n, automaton_plan=plan)
-        so = solve_socp(sc, "auto", n, automaton_plan=plan)
+        tp = solve_toppra(sc, _fixed(name, n), n)
+        so = solve_socp(sc, _fixed(name, n), n)
         assert tp.ok and so.ok, (tp.extras, so.extras)
         gaps.append(abs(tp.duration - so.duration))
         t_toppra.append(tp.duration)
@@ -77,10 +93,22 @@ def test_agrees_with_socp_as_grid_refines(name):
         assert abs(t_toppra[2] - auto_fine) <= tol, f"{name}: toppra {t_toppra} vs {auto_fine}"
 
 
+@pytest.mark.parametrize("name", ["arc_single", "gap_hop"])
+def test_midpoint_rule_closer_to_socp(name):
+    sc = load_scenario(name)
+    for n in (100, 200):
+        so = solve_socp(sc, _fixed(name, n), n).duration
+        grid_rule = solve_toppra(sc, _fixed(name, n), n).duration
+        mid_rule = solve_toppra(sc, _fixed(name, n), n, at="midpoint").duration
+        # Only "closer": the midpoint-rule gap is already at the 1e-7..1e-5 level
+        # (x_i in place of the mean b), too small to be monotone in N.
+        assert abs(mid_rule - so) < abs(grid_rule - so), (name, n, so, grid_rule, mid_rule)
+
+
 def test_gridpoint_stance_rule():
     sc = load_scenario("gap_hop")
     grid = uniform_grid(sc, 10)
-    names = ["start"] * 4 + ["bridge"] * 3 + ["end"] * 3
+    names = ["start"] * 4 + ["bridge"] * 2 + ["end"] * 4
     from formulations.schedules import make_schedule
 
     sched = make_schedule(sc, names, grid)
