@@ -231,8 +231,8 @@ def test_lipm_slice(backend):
             lo, hi = orc.u_range(xi, b)
             assert _rel_err([lo[0], hi[0]], [u_star, u_star]) <= REL_TOL
         poly = orc.polygon(xi)  # the vertical segment u = u_star, b in [0, s_max^2]
-        assert_same_polygon(poly, np.array([[u_star, 0.0], [u_star, 4.0]])[np.argsort(
-            [0, 1])] if poly[0, 1] == 0.0 else np.array([[u_star, 4.0], [u_star, 0.0]]))
+        assert_same_polygon(poly, np.array([[u_star, 0.0], [u_star, 4.0]]), f"xi={xi}")
+        assert_same_interval(orc.b_range(xi), ([0.0], [4.0]))
 
 
 # -- over all stances -------------------------------------------------------------
