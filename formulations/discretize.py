@@ -75,7 +75,8 @@ def interval_dynamics(scenario: Scenario, stance: Stance, xi_mid: np.ndarray) ->
     if stance.contacts:
         B = stance.generators
         P = stance.generator_positions
-        arm = moment(P[None, :, :] - x[:, None, :], np.broadcast_to(B.T, (len(xi_mid),) + B.T.shape))
+        arms = P[None, :, :] - x[:, None, :]
+        arm = moment(arms, np.broadcast_to(B.T, arms.shape))
         arm = np.swapaxes(arm.reshape(len(xi_mid), B.shape[1], nm), 1, 2)
         owner = stance.generator_contact
         incidence = (owner[None, :] == np.arange(len(stance.contacts))[:, None]).astype(float)

@@ -254,7 +254,8 @@ class Scenario:
         g = self.gravity
         col_u = np.concatenate([m * x1, moment(x, m * x1)], axis=-1)
         col_b = np.concatenate([m * x2, moment(x, m * x2)], axis=-1)
-        const = np.concatenate([-m * np.broadcast_to(g, x.shape), moment(x, -m * np.broadcast_to(g, x.shape))], axis=-1)
+        weight = -m * np.broadcast_to(g, x.shape)
+        const = np.concatenate([weight, moment(x, weight)], axis=-1)
         return np.stack([col_u, col_b], axis=-1), const
 
     def u_bound(self) -> float:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -24,7 +24,7 @@ from .model import Scenario
 CHATTER_SEPARATOR = "|"
 
 
-class PlanStatus(str, Enum):
+class PlanStatus(StrEnum):
     """Outcome of a planning run (cf. toppra's ParameterizationReturnCode)."""
 
     SUCCESS = "success"
@@ -174,7 +174,7 @@ class Plan:
         pos, tangent, _ = sc.path.evaluate(xi)
         forces = {c.name: np.zeros((len(xi), sc.dim)) for c in sc.contacts}
         u = self.accelerations()
-        for i, (x_i, s_i, k_i) in enumerate(zip(xi, speed, k)):
+        for i, (x_i, s_i, k_i) in enumerate(zip(xi, speed, k, strict=True)):
             stances = self.interval_stances(int(k_i))
             if not stances:
                 continue
@@ -208,7 +208,9 @@ class Plan:
                 continue
             if not all(bool(s.is_valid(mid[k])) for s in stances):
                 invalid += 1
-            residual, phi = admissible_residual(sc, stances, float(mid[k]), float(u[k]), float(b_mid[k]))
+            residual, phi = admissible_residual(
+                sc, stances, float(mid[k]), float(u[k]), float(b_mid[k])
+            )
             cone = _cone_violation(stances, phi)
             if max(residual, cone) > max(worst):
                 worst_xi = float(mid[k])

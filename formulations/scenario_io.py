@@ -199,7 +199,8 @@ def scenario_from_dict(data: Mapping[str, Any], default_name: str = "scenario") 
             if contacts[cname] in members:
                 raise ScenarioError(f"{where}.contacts[{j}]", f"contact {cname!r} listed twice")
             members.append(contacts[cname])
-        intervals = _intervals(table.get("valid", [[0.0, path.length]]), f"{where}.valid", path.length)
+        raw_valid = table.get("valid", [[0.0, path.length]])
+        intervals = _intervals(raw_valid, f"{where}.valid", path.length)
         stances.append(Stance(name=sname, contacts=tuple(members), valid=intervals))
 
     return Scenario(

@@ -45,7 +45,10 @@ def available_backends() -> list[str]:
     return sorted(_FACTORIES)
 
 
-def make_stance_oracle(scenario: Scenario, stance: Stance, backend: str = DEFAULT_BACKEND) -> StanceOracle:
+def make_stance_oracle(
+    scenario: Scenario, stance: Stance, backend: str = DEFAULT_BACKEND
+) -> StanceOracle:
+    """The per-stance oracle of ``backend`` (raises SolverNotFound if unavailable)."""
     if backend not in _FACTORIES:
         hint = _MISSING.get(backend, f"known backends: {', '.join(available_backends())}")
         raise SolverNotFound(f"oracle backend {backend!r} is not available: {hint}")
@@ -113,7 +116,10 @@ class Oracle:
         return value, np.where(np.isfinite(value), best, -1)
 
     def mvc(self, xi) -> np.ndarray:
-        """``MVC(xi) = min(s_max^2, max_S b_max,S(xi))``; ``-inf`` where no stance admits any speed."""
+        """``MVC(xi) = min(s_max^2, max_S b_max,S(xi))``.
+
+        ``-inf`` where no stance admits any speed.
+        """
         _, hi = self.stance_b_ranges(xi)
         return np.minimum(self.scenario.b_cap, hi.max(axis=0))
 

@@ -42,7 +42,9 @@ class StanceOracle(ABC):
         """Counter-clockwise vertices ``(V, 2)`` of ``P_S(xi)``; ``(0, 2)`` if empty."""
 
     @abstractmethod
-    def u_range(self, xi: np.ndarray | float, b: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    def u_range(
+        self, xi: np.ndarray | float, b: np.ndarray | float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(u_min, u_max)`` over ``P_S(xi)`` at squared speed ``b``."""
 
     @abstractmethod
