@@ -285,13 +285,23 @@ def make_schedule(scenario: Scenario, spec: str | Schedule | Sequence[str], grid
                         "or an existing TOML file")
 
 
-def _automaton_plan(scenario: Scenario) -> Plan:
+def needs_automaton(scenario: Scenario, spec: object) -> bool:
+    """True when ``spec`` is an ``auto*`` source that needs an automaton plan."""
+    return isinstance(spec, str) and spec in AUTO_SOURCES and len(scenario.stances) > 1
+
+
+def automaton_plan(scenario: Scenario) -> Plan:
+    """``automaton.plan_automaton(scenario)``, whatever its status."""
     try:
         from automaton import plan_automaton
     except ImportError as exc:
         raise ScheduleError("schedule: 'auto' needs the automaton package "
                             f"(automaton.plan_automaton): {exc}") from exc
-    plan = plan_automaton(scenario)
+    return plan_automaton(scenario)
+
+
+def _automaton_plan(scenario: Scenario) -> Plan:
+    plan = automaton_plan(scenario)
     if not plan.stance:
         raise ScheduleError(f"schedule: the automaton found no plan to derive a schedule from "
                             f"(status {plan.status.value}"

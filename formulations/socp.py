@@ -35,7 +35,15 @@ The returned :class:`~formulations.plan.Plan` samples the grid nodes with
 by at most the solver's feasibility tolerance) and the duration recomputed
 from those speeds by the same formula. Solver statuses map to
 :class:`~formulations.plan.PlanStatus`; the solver's own status is kept in
-``plan.extras["solver_status"]``.
+``plan.extras["solver_status"]``. Successful plans pass
+``Plan.check().ok(1e-6)`` (N, N m and per-contact ``sum(phi) - 1``): the
+solvers' feasibility tolerances are 1e-9 relative on O(1e3) N data.
+
+CVXPY parameters (DPP) are not used: nothing in the toolkit re-solves one
+(grid, schedule) with changed numbers, and any new grid or schedule changes
+the problem's sparsity, so a parametrised build would only add the cost of
+canonicalising parameter-affine data. The model is built once per call and
+vectorised (one constraint block per stance and equation row).
 """
 
 from __future__ import annotations
@@ -50,7 +58,7 @@ from .discretize import Grid, interval_dynamics, uniform_grid
 from .errors import SolverNotFound
 from .model import Scenario
 from .plan import Failure, Plan, PlanStatus
-from .schedules import Schedule, make_schedule
+from .schedules import Schedule, automaton_plan, make_schedule, needs_automaton
 
 log = logging.getLogger(__name__)
 
@@ -140,8 +148,12 @@ def solve_socp(scenario: Scenario, schedule: str | Schedule = "auto", grid: int 
     if backend not in BACKENDS:
         raise SolverNotFound(f"SOCP backend {backend!r} unknown; choose from {', '.join(BACKENDS)}")
     g = make_grid(scenario, grid)
-    sched = make_schedule(scenario, schedule, g, plan=automaton_plan, chatter=chatter)
     method = "socp"
+    automaton_plan, verdict = automaton_for(scenario, schedule, automaton_plan, g, method,
+                                            backend)
+    if verdict is not None:
+        return verdict
+    sched = make_schedule(scenario, schedule, g, plan=automaton_plan, chatter=chatter)
     if presolve:
         dead = empty_polygon_interval(scenario, sched)
         if dead is not None:
@@ -169,6 +181,29 @@ def solve_socp(scenario: Scenario, schedule: str | Schedule = "auto", grid: int 
     return Plan(scenario, method, PlanStatus.SUCCESS, xi=g.xi, speed=np.sqrt(b),
                 stance=list(sched.stances), build_time=out.build_time, solve_time=out.solve_time,
                 grid=g.n_intervals, backend=backend, extras=extras)
+
+
+def automaton_for(scenario: Scenario, schedule: object, plan: Plan | None, grid: Grid,
+                  method: str, backend: str) -> tuple[Plan | None, Plan | None]:
+    """The automaton plan an ``auto*`` schedule needs, and a verdict if there is none.
+
+    When the automaton proves the path untraversable (status infeasible) no
+    schedule can traverse it either (the automaton's profile is the pointwise
+    maximum of all feasible ones), so the verdict is an infeasible plan with
+    the automaton's failure instead of an error.
+    """
+    if plan is not None or not needs_automaton(scenario, schedule):
+        return plan, None
+    plan = automaton_plan(scenario)
+    if plan.status is PlanStatus.INFEASIBLE:
+        failure = plan.failure or Failure(0.0, "automaton: infeasible")
+        verdict = Plan(scenario, method, PlanStatus.INFEASIBLE, xi=grid.xi, speed=np.zeros(0),
+                       failure=Failure(failure.xi, f"automaton: {failure.reason}"),
+                       grid=grid.n_intervals, backend=backend,
+                       extras={"solver_status": "automaton: infeasible",
+                               "schedule": str(schedule)})
+        return plan, verdict
+    return plan, None
 
 
 def _infeasible(scenario: Scenario, sched: Schedule, method: str, backend: str, status: str,

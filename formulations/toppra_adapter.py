@@ -175,10 +175,14 @@ def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: in
     equality and returns NaN speeds (``ErrUnknown`` -> solver_error) at
     ``EQ_TOL = 1e-8``: a known limitation.
     """
-    from .socp import make_grid
+    from .socp import automaton_for, make_grid
 
     toppra = _toppra()
     g = make_grid(scenario, grid)
+    automaton_plan, verdict = automaton_for(scenario, schedule, automaton_plan, g, "toppra",
+                                            "seidel")
+    if verdict is not None:
+        return verdict
     sched = make_schedule(scenario, schedule, g, plan=automaton_plan, chatter=chatter)
     t0 = time.perf_counter()
     F, h, dead = polygon_rows(scenario, sched, at)

@@ -36,6 +36,7 @@ from formulations.plan import PlanStatus
 from formulations.scenario_io import parse_scenario
 from formulations.schedules import schedule_from_entries
 from formulations.socp import solve_socp
+from formulations.toppra_adapter import solve_toppra
 
 FORCE_TOL = 1e-6
 BACKEND_RTOL = 1e-6
@@ -231,3 +232,13 @@ def test_cli_plan_socp_json():
     assert code == 0 and out["status"] == "success" and out["grid"] == 100
     assert out["duration"] == pytest.approx(1.5, abs=1e-7)
     assert len(out["xi"]) == 101 and out["stance"] == ["both"] * 100
+
+
+def test_untraversable_path_gives_infeasible_plan():
+    # With both stances the automaton proves the pendulum cannot end at 1.0 m/s, so
+    # an automaton-derived schedule is an infeasible verdict, not an error.
+    sc = parse_scenario(_LIPM_FLIGHT.format(end=1.0))
+    for plan in (solve_socp(sc, "auto", 50), solve_toppra(sc, "auto-after", 50)):
+        assert plan.status is PlanStatus.INFEASIBLE, plan.extras
+        assert plan.extras["solver_status"] == "automaton: infeasible"
+        assert plan.failure.reason.startswith("automaton: ")
