@@ -142,6 +142,8 @@ def test_small_instances_agree_with_enumeration(name, n, three_step):
         assert _rel(again.duration, best) < RTOL_MI
         report = plan.check()
         assert report.ok(FORCE_TOL), f"{name} {plan.backend}: {report}"
+    # SCIP's proven bound is a valid lower bound on the enumerated optimum.
+    assert scip.extras["lower_bound"] <= best * (1 + RTOL_MI)
 
 
 def test_formulations_agree(three_step):
@@ -266,13 +268,16 @@ def test_min_dwell_runs(three_step):
     assert relax.extras["objective"] <= plan.duration * (1 + RTOL_ORDER)
 
 
-def test_relax_round_certificate():
+@pytest.mark.parametrize("name,n,gap", [("gap_hop", 40, 0.01),
+                                        # complex N=50 at 1e-4 goes through the SCIP
+                                        # fallback (a cut-off there once gave a bad bound)
+                                        ("complex", 50, 1e-4)])
+def test_relax_round_certificate(name, n, gap):
     """relax-round returns a proven gap: bound <= SCIP's optimum <= its incumbent."""
-    sc = load_scenario("gap_hop")
-    n = 40
-    rr = solve_mi(sc, grid=n, solver="relax-round", gap=0.01)
+    sc = load_scenario(name)
+    rr = solve_mi(sc, grid=n, solver="relax-round", gap=gap)
     exact = solve_mi(sc, grid=n, solver="scip", gap=TIGHT_GAP)
-    assert rr.status is PlanStatus.SUCCESS and rr.extras["gap"] <= 0.01
+    assert rr.status is PlanStatus.SUCCESS and rr.extras["gap"] <= gap
     assert rr.extras["lower_bound"] <= exact.duration * (1 + RTOL_ORDER)
     assert rr.duration >= exact.duration * (1 - RTOL_ORDER)
     assert rr.check().ok(FORCE_TOL)
@@ -378,6 +383,7 @@ def test_mi_not_below_automaton(name, automaton_plans):
         assert t >= auto.duration - tol, f"{name}: MI {t} vs automaton {auto.duration} (tol {tol})"
 
 
+@pytest.mark.slow
 def test_mi_converges_to_automaton_on_complex(automaton_plans):
     """Without switching cost, alternating stances approximate chatter: the gap shrinks."""
     sc = load_scenario("complex")
