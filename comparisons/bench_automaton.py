@@ -75,7 +75,11 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
     from automaton import plan_automaton
     from formulations.oracle import available_backends
     from formulations.scenario_io import builtin_names, load_scenario
-    from formulations.toppra_adapter import solve_toppra
+
+    def solve_toppra(*args, **kwargs):  # imported lazily: the adapter pulls in CVXPY
+        from formulations.toppra_adapter import solve_toppra as _solve
+
+        return _solve(*args, **kwargs)
 
     names = list(scenarios or builtin_names())
     rows: list[dict] = []
@@ -105,8 +109,13 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
         stance = sc.stances[0].name
         grid = 50
         while grid <= max_grid:
-            t, tp = _cpu_time(lambda g=grid, sc=sc, st=stance: solve_toppra(
-                sc, schedule=f"single:{st}", grid=g), 1)
+            try:
+                t, tp = _cpu_time(lambda g=grid, sc=sc, st=stance: solve_toppra(
+                    sc, schedule=f"single:{st}", grid=g), 1)
+            except Exception as exc:  # noqa: BLE001 - report and go on with the others
+                log(f"{name:26s} toppra    N = {grid:6d}: error {exc!r}")
+                add(name, "toppra", "seidel", grid, "status_ok", 0)
+                break
             if not tp.ok:
                 log(f"{name:26s} toppra    N = {grid:6d}: {tp.status.value}")
                 add(name, "toppra", "seidel", grid, "status_ok", 0)
