@@ -54,12 +54,19 @@ How events are found
 Chatter labels are ``"A|B"``: in FF the stance with the largest ``u_max``
 (accelerates relative to the MVC) and the one with the smallest ``u_min``
 (decelerates) when no single stance holds the curve; in a sliding mode the
-stance below the curve and the one above it.
+stance below the curve and the one above it. A scan interval carries the
+stances of both its ends (the holding stance or pair can change inside a
+step), so a one-interval ``"A|B"`` also marks a plain switch on the MVC.
+A DB from a critical point starts ``1e-6`` (relative, in ``b``) below it to
+step off the tangency with the MVC there.
 
-Durations come from dense samples with ``dt = 2 dxi / (s_k + s_{k+1})``
-(:meth:`Plan.times`, exact for piecewise-constant ``u``; with samples every
-``sample_step`` the relative error is O(step^2), about 1e-7 on the
-built-ins).
+Durations: ``T = int dxi / sqrt(b)`` per sample interval by 5-point
+Gauss-Legendre on the exact dense output of the AF/DB pieces (on a cubic
+Hermite of ``(b, db/dxi)`` for FF and sliding pieces), with the samples
+graded geometrically where ``b`` changes fast (rest at a path end, where
+the constant-``u`` rule ``dt = 2 dxi / (s_k + s_{k+1})`` of
+:meth:`Plan.times` is used); about 1e-6 relative on the built-ins with the
+defaults (``Plan.times()`` on the same samples agrees to ~1e-5).
 """
 
 from __future__ import annotations
