@@ -230,7 +230,7 @@ def full_settings(grids: Sequence[int] | None = None) -> Settings:
         oracle_backends=["faces", "lp-warm", "lp-cold"], socp_backends=["cvxpy", "casadi"],
         schedules=["auto", "auto-after", "auto-before"], single_stances=True,
         mi_solvers=["scip", "bonmin", "highs"], switch_costs=[0.0, 0.05],
-        switch_cost_solvers=["scip", "bonmin"], mi_time_limit=60.0, run_timeout=600.0,
+        switch_cost_solvers=["scip", "bonmin"], mi_time_limit=60.0, run_timeout=300.0,
         mi_max_grid={"bonmin": 100},
     )
 
