@@ -39,6 +39,7 @@ TARGET_GAP = 0.01
 # Bonmin checks its time limit only between B&B nodes: on complex at N = 100 a
 # 60 s limit returned after 231 s (measured), so its sweep stops at N = 50.
 MAX_GRID = {"bonmin": 50}
+REPEATS = 3  # runs per cell of the target comparison (median wall time reported)
 FIELDS = ["part", "scenario", "solver", "formulation", "grid", "switch_cost", "gap_target",
           "status", "duration", "objective", "lower_bound", "gap", "nodes", "n_switches",
           "build_time", "solve_time", "wall_time", "solver_status"]
@@ -177,9 +178,12 @@ def target(scenario, n: int, limit: float, rows: list) -> dict:
     for solver, form in cases:
         if solver not in available_solvers():
             continue
-        plan, wall = _timed_mi(scenario, 2.0 * limit + 30.0, grid=n, solver=solver,
-                               formulation=form, time_limit=limit,
-                               gap=TARGET_GAP if solver != "highs" else 1e-4)
+        # Three runs each (fresh child process every time); the median wall time counts.
+        runs = [_timed_mi(scenario, 2.0 * limit + 30.0, grid=n, solver=solver,
+                          formulation=form, time_limit=limit,
+                          gap=TARGET_GAP if solver != "highs" else 1e-4) for _ in range(REPEATS)]
+        runs.sort(key=lambda pw: pw[1])
+        plan, wall = runs[len(runs) // 2]
         if isinstance(plan, _CellFailed):
             rows.append(_row("target", SCENARIO, solver, form, n, 0.0, TARGET_GAP, plan, wall))
             continue
@@ -247,7 +251,8 @@ def write_report(rows: list, tgt: dict, relax: list, settings: dict, out_dir: Pa
                     ["solver", "switch_cost", "grid", "status", "duration", "objective", "gap",
                      "nodes", "n_switches", "wall_time"])
     md += ["", f"## 2. Time to a certified {TARGET_GAP:.0%} gap at N = {settings['target N']}",
-           ""]
+           "", f"Median wall time of {REPEATS} runs (each in a fresh process, model build "
+           "included). The HiGHS row adds the hull relaxation's time, its only certificate.", ""]
     md += _md_table([r for r in rows if r["part"] == "target"],
                     ["solver", "formulation", "status", "duration", "lower_bound", "gap", "nodes",
                      "wall_time"])

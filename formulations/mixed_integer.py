@@ -113,6 +113,8 @@ class MIModel:
     relaxed: bool
     min_dwell: float = 0.0
     extra_vars: list = field(default_factory=list)
+    z_lo: cp.Parameter | None = None  # relaxed bounds as parameters (re-solve with z fixed)
+    z_hi: cp.Parameter | None = None
 
     @property
     def n_switches(self) -> cp.Expression | float:
@@ -158,9 +160,14 @@ def valid_pairs(scenario: Scenario, grid: Grid) -> tuple[np.ndarray, np.ndarray,
 
 def build_model(
     scenario: Scenario, grid: Grid, *, switch_cost: float = 0.0, min_dwell: float = 0.0,
-    formulation: str = "hull", relaxed: bool = False,
+    formulation: str = "hull", relaxed: bool = False, z_bounds: bool = False,
 ) -> MIModel:
-    """Assemble the MI model (or its relaxation ``0 <= z <= 1``) in CVXPY."""
+    """Assemble the MI model (or its relaxation ``0 <= z <= 1``) in CVXPY.
+
+    ``z_bounds`` (relaxed only): the bounds of ``z`` are CVXPY parameters
+    ``z_lo``, ``z_hi`` (0 and 1), so that fixing ``z`` to a rounding and
+    re-solving reuses the compiled problem.
+    """
     if formulation not in FORMULATIONS:
         raise ScenarioError("formulation", f"unknown {formulation!r}; choose from {FORMULATIONS}")
     if not switch_cost >= 0.0 or not math.isfinite(switch_cost):
@@ -175,7 +182,12 @@ def build_model(
     core = lipp_boyd_core(scenario, grid)
     z = cp.Variable(n_pairs, boolean=not relaxed, name="z")
     cons = list(core.constraints)
-    if relaxed:
+    z_lo = z_hi = None
+    if relaxed and z_bounds:
+        z_lo = cp.Parameter(n_pairs, name="z_lo", value=np.zeros(n_pairs))
+        z_hi = cp.Parameter(n_pairs, name="z_hi", value=np.ones(n_pairs))
+        cons += [z >= z_lo, z <= z_hi]
+    elif relaxed:
         cons += [z >= 0, z <= 1]
     # exactly one stance per interval
     one = sp.csr_matrix((np.ones(n_pairs), (pair_k, np.arange(n_pairs))), shape=(n, n_pairs))
@@ -238,7 +250,7 @@ def build_model(
     return MIModel(scenario=scenario, grid=grid, core=core, z=z, pair_k=pair_k, pair_s=pair_s,
                    w=w, constraints=cons, switch_cost=float(switch_cost),
                    formulation=formulation, relaxed=relaxed, min_dwell=float(min_dwell),
-                   extra_vars=extra)
+                   extra_vars=extra, z_lo=z_lo, z_hi=z_hi)
 
 
 def _dwell_constraints(grid: Grid, zd: cp.Expression, n_st: int, min_dwell: float,
@@ -653,9 +665,8 @@ def _solve_relax_round(model: MIModel, *, time_limit: float | None, gap: float, 
     (no cut-off is passed to SCIP, see :func:`_solve_scip`).
     """
     t0 = _time.perf_counter()
-    sc, grid = model.scenario, model.grid
-    relaxed = build_model(sc, grid, switch_cost=model.switch_cost, min_dwell=model.min_dwell,
-                          formulation=model.formulation, relaxed=True)
+    relaxed = model  # built by solve_mi with relaxed=True, z_bounds=True
+    sc, grid = relaxed.scenario, relaxed.grid
     rprob = cp.Problem(cp.Minimize(relaxed.objective), relaxed.constraints)
     try:
         rprob.solve(solver=cp.CLARABEL)
@@ -670,25 +681,27 @@ def _solve_relax_round(model: MIModel, *, time_limit: float | None, gap: float, 
                     solve_time=_time.perf_counter() - t0)
     lower = float(rprob.value)
     zr = np.asarray(relaxed.z.value)
-    # Two roundings, each solved as the fixed-schedule SOCP that remains (the
-    # relaxed model with z fixed, so the dwell rows still apply); keep the best.
-    zfix = cp.Parameter(len(zr), name="z_fixed")
-    fixed = cp.Problem(cp.Minimize(relaxed.objective), relaxed.constraints + [relaxed.z == zfix])
+    # Two roundings, each solved as the fixed-schedule SOCP that remains: the
+    # same compiled problem with z_lo = z_hi = rounding (dwell rows still apply).
     upper = None
     b = z = None
     tried = {}
-    for rule, rounded in (("sum-up", sum_up_rounding(model, zr)),
-                          ("argmax", argmax_rounding(model, zr))):
-        zfix.value = rounded
+    for rule, rounder in (("sum-up", sum_up_rounding), ("argmax", argmax_rounding)):
+        g = _gap(upper, lower)
+        if g is not None and g <= gap:
+            break  # sum-up already certifies: skip the second SOCP
+        rounded = rounder(relaxed, zr)
+        relaxed.z_lo.value = rounded
+        relaxed.z_hi.value = rounded
         try:
-            fixed.solve(solver=cp.CLARABEL)
+            rprob.solve(solver=cp.CLARABEL)
         except cp.error.SolverError:
             continue
-        if fixed.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or relaxed.core.b.value is None:
+        if rprob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or relaxed.core.b.value is None:
             tried[rule] = None
             continue
         b_r = np.asarray(relaxed.core.b.value)
-        value = _time_of(grid, b_r) + model.switch_cost * _n_switches(model.labels(rounded))
+        value = _time_of(grid, b_r) + relaxed.switch_cost * _n_switches(relaxed.labels(rounded))
         tried[rule] = value
         if upper is None or value < upper:
             upper, b, z = value, b_r, rounded.copy()
@@ -699,6 +712,8 @@ def _solve_relax_round(model: MIModel, *, time_limit: float | None, gap: float, 
         return _Raw(PlanStatus.SUCCESS, b, z, objective=upper, bound=lower, nodes=0,
                     solver_status="certified by relaxation", solve_time=elapsed, extras=extras)
     remaining = None if time_limit is None else max(time_limit - elapsed, 0.01)
+    model = build_model(sc, grid, switch_cost=relaxed.switch_cost, min_dwell=relaxed.min_dwell,
+                        formulation=relaxed.formulation)
     raw = _solve_scip(model, time_limit=remaining, gap=gap)
     raw.solve_time += elapsed
     raw.extras.update(extras)
@@ -826,11 +841,14 @@ def solve_mi(
     t0 = _time.perf_counter()
     # CVXPY's bound propagation evaluates 0 ** -1 for inv_pos at b = 0: harmless, silenced.
     with np.errstate(divide="ignore", invalid="ignore"):
+        # relax-round starts from the relaxation and builds the MI model only if needed.
         model = build_model(scenario, g, switch_cost=switch_cost, min_dwell=min_dwell,
-                            formulation=formulation)
+                            formulation=formulation, relaxed=solver == "relax-round",
+                            z_bounds=solver == "relax-round")
         build = _time.perf_counter() - t0
         raw = info.run(model, time_limit=time_limit, gap=gap)
-    plan = _plan_from_raw(model, raw, "mi", solver, build)
+    labels = model.labels(raw.z) if raw.z is not None else None
+    plan = _plan_from_raw(model, raw, "mi", solver, build, labels=labels)
     if plan.extras.get("gap") is None and raw.bound is not None and plan.duration is not None:
         plan.extras["gap"] = _gap(plan.extras["objective"], raw.bound)
     plan.extras["min_dwell"] = float(min_dwell)
