@@ -57,6 +57,8 @@ EQ_TOL = 1e-8
 # A polygon row with (u, b) norm below this fraction of the largest row is
 # treated as a constant (no information on u, b).
 ROW_EPS = 1e-12
+# Where the polygons are imposed (see solve_toppra).
+AT_RULES = ("gridpoint", "midpoint", "interpolation")
 
 
 def _toppra():
@@ -75,18 +77,16 @@ def gridpoint_stances(schedule: Schedule) -> list[str]:
     return list(schedule.stances) + [schedule.stances[-1]]
 
 
-def polygon_rows(scenario: Scenario, schedule: Schedule,
-                 at: str = "gridpoint") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``F (N+1, K, 2)``, ``g (N+1, K)`` of every gridpoint's polygon, and dead gridpoints.
+def _stance_rows(scenario: Scenario, names: np.ndarray,
+                 xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised half-planes of stance ``names[j]`` at ``xi[j]``: ``F (n, K, 2)``, ``g``, dead.
 
-    A gridpoint is dead when a constant row (no ``(u, b)`` dependence) is
+    A point is dead when a constant row (no ``(u, b)`` dependence) is
     violated, i.e. its polygon is empty for every ``(u, b)``; constant rows are
     replaced by ``0 <= 1`` (toppra's seidel LP divides by zero on a zero row).
     """
     from .oracle.faces import FacesOracle
 
-    xi = _evaluation_points(schedule, at)
-    names = np.asarray(gridpoint_stances(schedule))
     blocks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     dead = np.zeros(len(xi), bool)
     for name in dict.fromkeys(names.tolist()):
@@ -117,7 +117,35 @@ def polygon_rows(scenario: Scenario, schedule: Schedule,
     for idx, F, h in blocks.values():
         F_all[idx, :F.shape[1]] = F
         g_all[idx, :h.shape[1]] = h
-    return F_all, g_all, np.flatnonzero(dead)
+    return F_all, g_all, dead
+
+
+def polygon_rows(scenario: Scenario, schedule: Schedule,
+                 at: str = "gridpoint") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``F (N+1, K, m)``, ``g (N+1, K)`` of the constraint ``F_i v <= g_i``, dead gridpoints.
+
+    ``gridpoint`` / ``midpoint``: ``m = 2``, ``v = (u_i, x_i)`` in gridpoint
+    ``i``'s polygon evaluated at ``xi_i`` / at interval ``i``'s midpoint.
+    ``interpolation``: ``m = 4``, ``v = (u_i, x_i, u_i, x_i + 2 dxi_i u_i)``
+    with interval ``i``'s stance imposed at both ends ``xi_i`` and
+    ``xi_i+1`` (block-diagonal ``F``; gridpoint ``N`` carries only its own
+    ``(u_N, x_N)`` block).
+    """
+    names = np.asarray(gridpoint_stances(schedule))
+    if at != "interpolation":
+        F, g, dead = _stance_rows(scenario, names, _evaluation_points(schedule, at))
+        return F, g, np.flatnonzero(dead)
+    xi = schedule.grid.xi
+    left, gl, dead_l = _stance_rows(scenario, names, xi)
+    right, gr, dead_r = _stance_rows(scenario, names[:-1], xi[1:])
+    n, K = left.shape[:2]
+    F = np.zeros((n, 2 * K, 4))
+    g = np.ones((n, 2 * K))
+    F[:, :K, :2], g[:, :K] = left, gl
+    F[:-1, K:, 2:], g[:-1, K:] = right, gr
+    dead = dead_l.copy()
+    dead[:-1] |= dead_r
+    return F, g, np.flatnonzero(dead)
 
 
 def _evaluation_points(schedule: Schedule, at: str) -> np.ndarray:
@@ -127,11 +155,17 @@ def _evaluation_points(schedule: Schedule, at: str) -> np.ndarray:
     if at == "midpoint":
         mid = schedule.grid.mid
         return np.concatenate([mid, mid[-1:]])
-    raise ValueError(f"at must be 'gridpoint' or 'midpoint', got {at!r}")
+    if at == "interpolation":
+        return schedule.grid.xi
+    raise ValueError(f"at must be one of {', '.join(AT_RULES)}, got {at!r}")
 
 
-def _make_constraint(F: np.ndarray, g: np.ndarray):
-    """A ``toppra.constraint.LinearConstraint`` with ``v = (u, x)`` and ``F_i v <= g_i``."""
+def _make_constraint(F: np.ndarray, g: np.ndarray, dxi: np.ndarray | None = None):
+    """A ``toppra.constraint.LinearConstraint`` with ``F_i v <= g_i``.
+
+    ``v = (u, x)`` (``a = [1, 0]``, ``b = [0, 1]``, ``c = 0``); with ``dxi``
+    (interpolation) ``v = (u, x, u, x + 2 dxi u)``.
+    """
     toppra = _toppra()
 
     class PolygonConstraint(toppra.constraint.LinearConstraint):
@@ -143,9 +177,14 @@ def _make_constraint(F: np.ndarray, g: np.ndarray):
 
         def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
             n = len(gridpoints)
-            a = np.tile([1.0, 0.0], (n, 1))
-            b = np.tile([0.0, 1.0], (n, 1))
-            c = np.zeros((n, 2))
+            if dxi is None:
+                a = np.tile([1.0, 0.0], (n, 1))
+                b = np.tile([0.0, 1.0], (n, 1))
+            else:
+                step = np.concatenate([dxi, [0.0]])
+                a = np.column_stack([np.ones(n), np.zeros(n), np.ones(n), 2.0 * step])
+                b = np.tile([0.0, 1.0, 0.0, 1.0], (n, 1))
+            c = np.zeros_like(a)
             return a, b, c, F, g, None, None
 
     return PolygonConstraint()
@@ -174,6 +213,14 @@ def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: in
     toppra's seidel LP then works inside the ``EQ_TOL``-thin band of the
     equality and returns NaN speeds (``ErrUnknown`` -> solver_error) at
     ``EQ_TOL = 1e-8``: a known limitation.
+
+    ``at="interpolation"`` (toppra's second discretisation scheme, built
+    here per interval so that a switch node never mixes two stances in one
+    interval) imposes interval ``i``'s stance at both ends with the same
+    ``u_i``: ``(u_i, x_i) in P_S(xi_i)`` and ``(u_i, x_i + 2 dxi u_i) in
+    P_S(xi_i+1)``. Conservative in practice (measured above the automaton
+    on every built-in at N = 100..400, where the gridpoint rule is up to
+    8e-3 s below it on tripod_3d at N = 100), still first order.
     """
     from .socp import automaton_for, make_grid
 
@@ -197,7 +244,7 @@ def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: in
                                     f"xi = {where:.6g} m (empty polygon)"),
                     build_time=time.perf_counter() - t0,
                     extras={**extras, "solver_status": "presolve: empty polygon"}, **common)
-    constraint = _make_constraint(F, h)
+    constraint = _make_constraint(F, h, g.dxi if at == "interpolation" else None)
     path = toppra.SplineInterpolator([0.0, scenario.length], [[0.0], [scenario.length]])
     instance = toppra.algorithm.TOPPRA([constraint], path, gridpoints=g.xi,
                                        solver_wrapper="seidel")

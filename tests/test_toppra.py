@@ -105,6 +105,19 @@ def test_midpoint_rule_closer_to_socp(name):
         assert abs(mid_rule - so) < abs(grid_rule - so), (name, n, so, grid_rule, mid_rule)
 
 
+@pytest.mark.parametrize("name", ["arc_single", "complex"])
+def test_interpolation_rule_conservative(name):
+    sc = load_scenario(name)
+    plan = _automaton(name) if len(sc.stances) > 1 else None
+    auto = _automaton(name, fine=True).duration
+    t = [solve_toppra(sc, "auto", n, automaton_plan=plan, at="interpolation").duration
+         for n in (100, 200, 400)]
+    excess = np.asarray(t) - auto
+    # Above the automaton (minus its own step-halving change) and converging to it.
+    assert np.all(excess >= -abs(auto - _automaton(name).duration)), (name, t, auto)
+    assert excess[2] < excess[1] < excess[0], (name, t, auto)
+
+
 def test_gridpoint_stance_rule():
     sc = load_scenario("gap_hop")
     grid = uniform_grid(sc, 10)
