@@ -88,8 +88,11 @@ class OracleEngine(Engine):
             self.evaluations += 1
             lo = np.full(self.n, EMPTY_LO)
             hi = np.full(self.n, EMPTY_HI)
-            for k, so in enumerate(self.oracle.stances):
-                a, c = so.b_range(np.array([xi]))
+            # Only stances valid at xi (closed intervals; a window's stances are
+            # valid all over it), as Oracle itself does: fewer LPs, and no LP on
+            # geometry where a stance is meaningless.
+            for k in self._valid(xi):
+                a, c = self.oracle.stances[k].b_range(np.array([xi]))
                 lo[k], hi[k] = a[0], c[0]
             hit = (lo, hi)
             self._b.put(xi, hit)
@@ -99,10 +102,13 @@ class OracleEngine(Engine):
         self.evaluations += 1
         lo = np.full(self.n, EMPTY_LO)
         hi = np.full(self.n, EMPTY_HI)
-        for k, so in enumerate(self.oracle.stances):
-            a, c = so.u_range(np.array([xi]), np.array([b]))
+        for k in self._valid(xi):
+            a, c = self.oracle.stances[k].u_range(np.array([xi]), np.array([b]))
             lo[k], hi[k] = a[0], c[0]
         return lo, hi
+
+    def _valid(self, xi: float) -> np.ndarray:
+        return np.flatnonzero(self.scenario.valid_mask(np.array([xi]))[:, 0])
 
     def u_extended(self, xi, b):
         # Clamp b into each stance's own range: continuous, and exact inside.
@@ -110,7 +116,8 @@ class OracleEngine(Engine):
         lo = np.full(self.n, EMPTY_LO)
         hi = np.full(self.n, EMPTY_HI)
         self.evaluations += 1
-        for k, so in enumerate(self.oracle.stances):
+        for k in self._valid(xi):
+            so = self.oracle.stances[k]
             if blo[k] <= bhi[k]:
                 bb = min(max(b, blo[k]), bhi[k])
                 a, c = so.u_range(np.array([xi]), np.array([bb]))

@@ -80,6 +80,7 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicHermiteSpline
 from scipy.optimize import brentq
 
+from formulations.errors import MctoppError
 from formulations.model import Scenario
 from formulations.oracle import Oracle
 from formulations.plan import CHATTER_SEPARATOR, Event, Failure, Plan, PlanStatus, Segment
@@ -878,7 +879,11 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     engine = make_engine(oracle)
     auto = _Automaton(scenario, engine, scan_step or L / 128, sample_step or L / 512, rtol)
     try:
-        pieces = auto.run()
+        try:
+            pieces = auto.run()
+        except MctoppError as exc:  # an oracle/LP failure: a status, never an exception
+            raise _Abort(auto.events[-1].xi if auto.events else 0.0, f"oracle failed: {exc}",
+                         PlanStatus.SOLVER_ERROR) from exc
     except _Abort as exc:
         if not auto.events or auto.events[-1].target != "F":
             source = auto.events[-1].target if auto.events else "AF"
