@@ -31,11 +31,12 @@ def _socp(scenario: Scenario, *, backend: str | None = None, schedule: str | Non
 
 
 def _toppra(scenario: Scenario, *, schedule: str | None = None, grid: int | None = None,
-            automaton_plan: Plan | None = None, **_: Any) -> Plan:
+            automaton_plan: Plan | None = None, at: str | None = None, **_: Any) -> Plan:
     from formulations.toppra_adapter import solve_toppra
 
+    # at: gridpoint (toppra's collocation, default) | midpoint | interpolation (conservative)
     return solve_toppra(scenario, schedule=schedule or "auto", grid=grid or 200,
-                        automaton_plan=automaton_plan)
+                        automaton_plan=automaton_plan, at=at or "gridpoint")
 
 
 def _mi(scenario: Scenario, *, solver: str | None = None, grid: int | None = None,
