@@ -36,6 +36,10 @@ toppra's gridpoint speeds ``sd``, so it is directly comparable with
 :func:`formulations.socp.solve_socp`. Note toppra's collocation imposes the
 polygon at gridpoints with ``(u_i, x_i)`` where the SOCP imposes it at
 midpoints with ``(a_k, (b_k + b_k+1) / 2)``: the two agree to ``O(dxi)``.
+For the same reason ``Plan.check()`` (which reads any plan the Lipp-Boyd
+way, at midpoints) reports an ``O(dxi)`` dynamics residual for a toppra plan
+(measured 1.03 / 0.52 / 0.26 N on arc_single at N = 100 / 200 / 400); toppra
+plans are not held to the SOCP's 1e-6 check.
 """
 
 from __future__ import annotations
