@@ -19,7 +19,11 @@ Tolerances are taken from each method itself, never from a loose constant:
   near stance-validity edges the discretisations converge sub-linearly on
   coarse grids (observed p ~ 0.7 on random scenarios at N = 50..200). For
   speeds, ``d`` is the largest difference of the two profiles over the union
-  of their nodes (``b`` linear between nodes), with the same factor.
+  of their nodes (``b`` linear between nodes), with the same factor. With
+  three or more grids the duration tolerance is at least the first-order
+  envelope ``C / N``, ``C`` the steepest ``|dT / d(1/N)|`` between any two
+  grids of the series: convergence can stall on one pair (tripod_3d: T(100)
+  ~ T(200), then T(400) moves by 2e-3 s towards the automaton).
 * solver: :data:`SOLVER_REL_TOL` relative on durations (interior-point and
   simplex optimality tolerances are <= 1e-8 on the objective; 1e-6 leaves a
   margin for the sqrt in the time objective), :data:`MI_REL_TOL` for
@@ -487,7 +491,9 @@ def _discretisation_tolerances(results: list[RunResult], b_cap: float) -> None:
     (clipped to [P_MIN, P_FORMAL]) gives ``err(N) = d / (1 - (N/M)^p)`` for a grid
     with a finer partner ``M`` and ``err(M) = d (N/M)^p / (1 - (N/M)^p)`` at the
     finest grid (Richardson with the observed order, as in Roache's grid
-    convergence index without its safety factor).
+    convergence index without its safety factor). With three or more grids the
+    tolerance is the larger of that and the first-order envelope ``C / N``,
+    ``C = max |T(N_a) - T(N_b)| / |1/N_a - 1/N_b|`` over all pairs of the series.
     """
     series: dict[tuple, list[RunResult]] = defaultdict(list)
     for r in results:
@@ -501,6 +507,8 @@ def _discretisation_tolerances(results: list[RunResult], b_cap: float) -> None:
         t = [r.duration for r in runs]
         g = [r.spec.grid for r in runs]
         last = len(runs) - 1
+        envelope_c = max(abs(t[a] - t[b]) / (1.0 / g[a] - 1.0 / g[b])
+                         for a in range(len(runs)) for b in range(a + 1, len(runs)))
         for i, r in enumerate(runs):
             j = i + 1 if i < last else i - 1          # partner
             lo, hi = min(i, j), max(i, j)
@@ -512,7 +520,11 @@ def _discretisation_tolerances(results: list[RunResult], b_cap: float) -> None:
                 p = _observed_order(t[k:k + 3], g[k:k + 3])
                 q = (g[lo] / g[hi]) ** p
                 factor = 1.0 / (1.0 - q) if i == lo else q / (1.0 - q)
-            r.tolerance = d * factor + _solver_tol(r)
+            # first-order envelope: |T(N) - T*| <= C / N with C the steepest observed
+            # |dT / d(1/N)| over all pairs; catches a stalled pair (T(N) ~ T(2N) but
+            # T(4N) moves, seen on tripod_3d at N = 100, 200, 400)
+            envelope = envelope_c / r.spec.grid if len(runs) >= 3 else 0.0
+            r.tolerance = max(d * factor, envelope) + _solver_tol(r)
             sd = _speed_diff(runs[lo], runs[hi])
             if sd is not None:
                 r.speed_tolerance = sd * factor + speed_floor
@@ -790,7 +802,9 @@ def write_markdown(path: FilePath, results: list[RunResult], checks: list[Check]
         "its own series: with two grids N < M, |T(N) - T(M)| M/(M-N) (twice the N vs 2N "
         "change) at both; with three or more, d / (1 - (N/M)^p) at N and "
         "d (N/M)^p / (1 - (N/M)^p) at the finest grid, p the order observed on the "
-        f"nearest three grids clipped to [{P_MIN:g}, {P_FORMAL:g}]; plus the solver tolerance "
+        f"nearest three grids clipped to [{P_MIN:g}, {P_FORMAL:g}], and at least the "
+        "first-order envelope C/N (C = the largest |T(N_a) - T(N_b)| / |1/N_a - 1/N_b| of "
+        "the series); plus the solver tolerance "
         f"({SOLVER_REL_TOL:g} relative; MI {MI_REL_TOL:g} or the reported gap); "
         "`speed tol` is the same estimate on speeds (largest difference over the union "
         "of both grids' nodes) plus "

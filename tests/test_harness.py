@@ -165,3 +165,16 @@ def test_observed_order_from_three_grids():
     results = [_run("relaxation", t2[n], grid=n) for n in (50, 100, 200)]
     analyse(results, b_cap=1.0)
     assert results[0].tolerance == pytest.approx(2 * (t2[100] - t2[50]) + 1e-6 * t2[50])
+
+
+def test_stalled_pair_is_caught_by_the_envelope():
+    # tripod_3d's SOCP (auto schedule): T(100) ~ T(200), then T(400) moves 2.2e-3 s
+    # towards the automaton (1.46079 s); Richardson on (100, 200) alone would give a
+    # tolerance of 1e-4 s. The envelope C / N with C = 2.19e-3 / (1/200 - 1/400) covers it.
+    t = {100: 1.45792, 200: 1.45786, 400: 1.46005}
+    results = [_run("automaton", 1.46079, backend="faces")]
+    results += [_run("socp", t[n], grid=n, backend="cvxpy", schedule="auto") for n in t]
+    checks = analyse(results, b_cap=1.0)
+    c = (t[400] - t[200]) / (1 / 200 - 1 / 400)
+    assert results[1].tolerance == pytest.approx(c / 100 + 1e-6 * t[100], rel=1e-9)
+    assert all(ch.holds for ch in checks if ch.name == "automaton_le_socp")
