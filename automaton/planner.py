@@ -850,7 +850,7 @@ class _Automaton:
 
 def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: float | None = None,
                    sample_step: float | None = None, rtol: float = 1e-8,
-                   oracle: Oracle | None = None) -> Plan:
+                   oracle: Oracle | None = None, engine: Engine | None = None) -> Plan:
     """Minimum-time speed profile by the hybrid bang-bang automaton (paper §IV, Fig. 7).
 
     Parameters
@@ -863,6 +863,8 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     sample_step : largest spacing (m) of the output samples; default ``L / 512``.
     rtol : relative tolerance of the RK45 integration of AF and DB.
     oracle : reuse an already-built :class:`Oracle` (its build time is then not counted).
+    engine : a custom slice engine (:class:`automaton.engine.Engine`: analytic
+        polygons in tests); by default the fast path of the oracle's backend.
 
     Returns
     -------
@@ -873,10 +875,13 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     """
     t0 = time.perf_counter()
     L = scenario.length
-    if oracle is None:
-        oracle = Oracle(scenario, backend)
+    if engine is None:
+        if oracle is None:
+            oracle = Oracle(scenario, backend)
+        engine = make_engine(oracle)
+    else:
+        oracle = engine.oracle
     t_build = time.perf_counter() - t0
-    engine = make_engine(oracle)
     auto = _Automaton(scenario, engine, scan_step or L / 128, sample_step or L / 512, rtol)
     try:
         try:
@@ -891,7 +896,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
         return Plan(scenario=scenario, method="automaton", status=exc.status,
                     failure=Failure(float(exc.xi), exc.reason), events=auto.events,
                     solve_time=time.perf_counter() - t0, build_time=t_build,
-                    backend=oracle.backend,
+                    backend=getattr(oracle, "backend", None),
                     extras={"oracle_evaluations": engine.evaluations})
     xi, b, labels, states, fns = [], [], [], [], []
     d_left, d_right = [], []  # db/dxi at both ends of each interval, from its own piece
@@ -928,7 +933,8 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     plan = Plan(scenario=scenario, method="automaton", status=PlanStatus.SUCCESS, xi=xi_a,
                 speed=speed, stance=labels, events=auto.events, duration=duration,
                 segments=[Segment(s, float(a), float(c), lab) for s, a, c, lab in segments],
-                solve_time=time.perf_counter() - t0, build_time=t_build, backend=oracle.backend,
+                solve_time=time.perf_counter() - t0, build_time=t_build,
+                backend=getattr(oracle, "backend", None),
                 extras={"oracle_evaluations": engine.evaluations})
     return plan
 

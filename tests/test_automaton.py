@@ -238,3 +238,49 @@ def _builtin_text(name: str) -> str:
     import formulations
 
     return (Path(formulations.__file__).parent / "scenarios" / f"{name}.toml").read_text()
+
+
+class _TwoBoxes:
+    """Analytic slice engine: 'fast' u in [-1, 2] for b in [0, 1], 'slow' u in
+    [-1, -0.5] for b in [0, 4] (cap 4), the same at every xi."""
+
+    oracle = None
+
+    def __init__(self):
+        self.evaluations = 0
+
+    def b_ranges(self, xi):
+        return np.array([0.0, 0.0]), np.array([1.0, 4.0])
+
+    def u_extended(self, xi, b):
+        return np.array([-1.0, -1.0]), np.array([2.0, -0.5])
+
+    def u_ranges(self, xi, b):
+        lo, hi = self.u_extended(xi, b)
+        blo, bhi = self.b_ranges(xi)
+        inside = (b >= blo - 1e-9) & (b <= bhi + 1e-9)
+        return np.where(inside, lo, np.inf), np.where(inside, hi, -np.inf)
+
+
+def test_af_slides_along_a_stance_speed_limit():
+    # 'fast' accelerates up to its own limit b = 1 where only 'slow' (which can
+    # only decelerate) admits higher speeds: the maximal profile slides along
+    # b_max,fast = 1 (a Filippov sliding mode, chatter fast|slow) inside AF, well
+    # below the MVC (4), until the final braking at u = -1. Known answer on
+    # L = 2 m: accelerate 0.25 m at 2 (0.5 s), hold speed 1 for 1.25 m (1.25 s),
+    # brake 0.5 m at 1 (1 s): T = 2.75 s.
+    text = _builtin_text("double_integrator").split("[[stances]]")[0]
+    text = text.replace("max_speed = 3.0", "max_speed = 2.0")
+    text = text.replace("[[0.0, 0.0], [1.0, 0.0]]", "[[0.0, 0.0], [2.0, 0.0]]")
+    text += ('[[stances]]\nname = "fast"\ncontacts = ["pusher", "puller"]\n'
+             '[[stances]]\nname = "slow"\ncontacts = ["pusher", "puller"]\n')
+    sc = parse_scenario(text)
+    plan = plan_automaton(sc, engine=_TwoBoxes())
+    assert plan.status is PlanStatus.SUCCESS
+    assert plan.duration == pytest.approx(2.75, rel=1e-6)
+    sliding = [s for s in plan.segments if s.state == "AF" and s.stance == "fast|slow"]
+    assert len(sliding) == 1
+    assert sliding[0].xi_start == pytest.approx(0.25, abs=1e-9)
+    assert sliding[0].xi_end == pytest.approx(1.5, abs=1e-9)
+    # No MVC following: the slide is internal to AF.
+    assert not any(e.target == "FF" for e in plan.events)
