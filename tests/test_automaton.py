@@ -284,3 +284,31 @@ def test_af_slides_along_a_stance_speed_limit():
     assert sliding[0].xi_end == pytest.approx(1.5, abs=1e-9)
     # No MVC following: the slide is internal to AF.
     assert not any(e.target == "FF" for e in plan.events)
+
+
+class _BrakeCoast(_TwoBoxes):
+    """'brake' u in [-2, 1] for b in [0, 1], 'coast' u in [0.5, 1] for b in [0, 4]."""
+
+    def u_extended(self, xi, b):
+        return np.array([-2.0, 0.5]), np.array([1.0, 1.0])
+
+
+def test_db_slides_along_a_stance_speed_limit():
+    # Mirror image: only 'brake' can decelerate, and only up to b = 1; above it
+    # 'coast' pushes forward. The final DB brakes at 2 up to b = 1, then slides
+    # back along b_max,brake = 1 (chatter brake|coast) until it meets the forward
+    # AF (u = 1) at xi = 0.5. T = 1 s (accelerate 0.5 m) + 1.25 s (hold speed 1)
+    # + 0.5 s (brake 0.25 m) = 2.75 s.
+    text = _builtin_text("double_integrator").split("[[stances]]")[0]
+    text = text.replace("max_speed = 3.0", "max_speed = 2.0")
+    text = text.replace("[[0.0, 0.0], [1.0, 0.0]]", "[[0.0, 0.0], [2.0, 0.0]]")
+    text += ('[[stances]]\nname = "brake"\ncontacts = ["pusher", "puller"]\n'
+             '[[stances]]\nname = "coast"\ncontacts = ["pusher", "puller"]\n')
+    plan = plan_automaton(parse_scenario(text), engine=_BrakeCoast())
+    assert plan.status is PlanStatus.SUCCESS
+    assert plan.duration == pytest.approx(2.75, rel=1e-6)
+    sliding = [s for s in plan.segments if s.state == "DB" and s.stance == "brake|coast"]
+    assert len(sliding) == 1
+    assert sliding[0].xi_start == pytest.approx(0.5, abs=1e-9)
+    assert sliding[0].xi_end == pytest.approx(1.75, abs=1e-9)
+    assert plan.events[-1].reason == "final intersection"
