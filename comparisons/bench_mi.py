@@ -62,6 +62,12 @@ def _versions() -> dict[str, str]:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             out[pkg] = "missing"
+    try:
+        import pyscipopt
+
+        out["SCIP"] = str(pyscipopt.Model().version())
+    except ImportError:
+        out["SCIP"] = "missing"
     return out
 
 
@@ -100,11 +106,18 @@ class _CellFailed:
 
 
 def _child(conn, fn, kwargs) -> None:
+    warnings.simplefilter("ignore")
     try:
+        # Warm-up on a tiny grid (imports, solver libraries, CVXPY caches) so the
+        # timed run measures solving, not first-call overhead -- equally for all.
+        kwargs = dict(kwargs, scenario=load_scenario(kwargs["scenario"]))
+        small = dict(kwargs, grid=8)
+        small.pop("time_limit", None)
+        fn(**small)
         t0 = time.perf_counter()
         plan = fn(**kwargs)
         wall = time.perf_counter() - t0
-        plan.scenario = None  # the Path's spline objects need not travel back
+        plan.scenario = None  # the scenario need not travel back
         conn.send((plan, wall))
     except Exception as exc:  # reported as a row, never an aborted benchmark
         conn.send((_CellFailed("error", f"{type(exc).__name__}: {exc}"[:60]), 0.0))
@@ -113,14 +126,16 @@ def _child(conn, fn, kwargs) -> None:
 
 
 def _isolated(fn, hard_limit: float, **kwargs):
-    """Run one cell in a forked child with a hard wall-clock limit.
+    """Run one cell in a fresh (spawned) process with a hard wall-clock limit.
 
     Isolation because (a) Bonmin overruns its own time limit (it is checked
-    between nodes only) and (b) one native solver crash (heap corruption was
-    seen once in a long in-process run mixing CasADi/Bonmin, SCIP and HiGHS)
-    must cost one row, not the benchmark.
+    between nodes only) and (b) a native crash (SCIP aborts with heap
+    corruption on complex at N = 400 with a switching cost, reproducibly)
+    must cost one row, not the benchmark. Spawned, not forked: a child forked
+    after HiGHS has started its thread pool deadlocks.
     """
-    ctx = mp.get_context("fork")
+    ctx = mp.get_context("spawn")
+    kwargs = dict(kwargs, scenario=kwargs["scenario"].name)  # a built-in: reload in the child
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child, args=(child, fn, kwargs))
     proc.start()
@@ -238,8 +253,7 @@ def write_report(rows: list, tgt: dict, relax: list, settings: dict, out_dir: Pa
     v = _versions()
     md = ["# Mixed-integer stance selection benchmark", "",
           f"- date: {_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}",
-          f"- CPU: {_cpu()} ({platform.machine()}), one run per cell, wall-clock seconds "
-          "(model build + solve)",
+          f"- CPU: {_cpu()} ({platform.machine()}); wall-clock seconds (model build + solve)",
           "- versions: " + ", ".join(f"{k} {val}" for k, val in v.items()),
           "- settings: " + ", ".join(f"{k} = {val}" for k, val in settings.items()),
           "- command: `python -m comparisons.bench_mi`", ""]
@@ -270,10 +284,21 @@ def write_report(rows: list, tgt: dict, relax: list, settings: dict, out_dir: Pa
     for n, lb, ub, gap, frac, wall in relax:
         md.append(f"| {n} | {_fmt(lb)} | {_fmt(ub)} | {_fmt(gap)} | {frac} | {wall:.3f} |")
     md += ["", "## Known limitations", "",
-           "- One run per cell (no repetition); times include CVXPY compilation.",
-           "- The relax-round certificate is only as good as the relaxation: on a grid "
-           "too coarse for the alternation to imitate chatter it falls back to SCIP.",
-           "- Bonmin's B-BB solves an NLP per node without a proven bound report here.", ""]
+           "- Sweep: one run per cell; target: median of 3. Every cell runs in a fresh "
+           "process after a warm-up solve at N = 8; times include CVXPY compilation. "
+           "The machine is shared, so ratios carry maybe +-30 % noise.",
+           "- `crashed`: SCIP 10.0 (pyscipopt 6.3) aborts with heap corruption inside "
+           "`Model.optimize` on `complex`, N = 400, switching cost 0.02; reproducible "
+           "outside the benchmark (CVXPY's SCIP interface, same data). relax-round falls "
+           "back to SCIP there and crashes with it.",
+           "- relax-round with the default gap 1e-4 is SCIP plus a relaxation: the "
+           "relaxation gap (section 3) is 0.05-0.4 %, so only looser targets are "
+           "certified without branching.",
+           "- Bonmin: no proven bound is reported, and its time limit is only checked "
+           "between nodes (sweep capped at N = 50).",
+           "- HiGHS surrogate (max sum b): its duration is exact (time formula), but its "
+           "optimality for T is not certified by HiGHS; it matched SCIP's minimum time on "
+           "every built-in at N = 24 (tests) and at N <= 100 here.", ""]
     (out_dir / "bench_mi.md").write_text("\n".join(md))
 
 
