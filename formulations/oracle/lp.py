@@ -33,6 +33,9 @@ from ..model import Scenario, Stance, moment
 from .base import EMPTY_HI, EMPTY_LO, StanceOracle, order_ccw
 
 _INF = highspy.kHighsInf
+_DEFINITE_STATUSES = (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kInfeasible)
+# Option changes tried, in order, when HiGHS ends an LP undecided.
+_UNDECIDED_RETRIES = (("simplex_scale_strategy", 0), ("simplex_strategy", 4))
 # Relative improvement below which support-function expansion of the polygon
 # stops; HiGHS' primal/dual feasibility tolerance is 1e-7 on O(1) scaled data.
 _SUPPORT_TOL = 1e-9
@@ -150,6 +153,7 @@ class LPStanceOracle(StanceOracle):
         self._models: dict[tuple, list] = {}
         self.lp_count = 0
         self.run_seconds = 0.0  # CPU time inside HiGHS run() (benchmark diagnostics)
+        self.undecided_retries = 0  # re-solves of LPs HiGHS left undecided
 
     # -- one LP ---------------------------------------------------------------
     def _prepare(self, xi: float, kind: tuple = ()) -> highspy.Highs:
@@ -190,9 +194,11 @@ class LPStanceOracle(StanceOracle):
             h.changeColBounds(m.col_b, b_fixed, b_fixed)
         start = time.process_time()
         h.run()
+        status = h.getModelStatus()
+        if status not in _DEFINITE_STATUSES:
+            status = self._retry_undecided(h)
         self.run_seconds += time.process_time() - start
         self.lp_count += 1
-        status = h.getModelStatus()
         if status == highspy.HighsModelStatus.kOptimal:
             return np.asarray(h.getSolution().col_value)
         if status == highspy.HighsModelStatus.kInfeasible:
@@ -201,6 +207,27 @@ class LPStanceOracle(StanceOracle):
             f"HiGHS returned {h.modelStatusToString(status)} for stance "
             f"{self.stance.name!r} at xi={xi:.6g}"
         )
+
+    def _retry_undecided(self, h: highspy.Highs) -> highspy.HighsModelStatus:
+        """Re-solve an LP that HiGHS left undecided ("Unknown").
+
+        Seen on near-degenerate polygons (gap_hop's ``end`` stance where it
+        thins to a point): HiGHS' default scaling stalls, while the same LP
+        without scaling or with primal simplex solves cleanly. Each retry
+        starts from scratch; the options are restored afterwards so the
+        warm model keeps its normal behaviour.
+        """
+        for option, value in _UNDECIDED_RETRIES:
+            _, default = h.getOptionValue(option)  # (status, value)
+            h.setOptionValue(option, value)
+            h.clearSolver()
+            h.run()
+            h.setOptionValue(option, default)
+            self.undecided_retries += 1
+            status = h.getModelStatus()
+            if status in _DEFINITE_STATUSES:
+                return status
+        return status
 
     # -- queries --------------------------------------------------------------
     def u_range(self, xi, b):
@@ -308,7 +335,7 @@ def admissible_residual(
     rows: list[tuple[np.ndarray, float, float]] = []
     offset = 0
     eq_index = 0
-    for blk, size in zip(blocks, sizes):
+    for blk, size in zip(blocks, sizes, strict=True):
         n = blk.n
         iv, it = offset + n, offset + n + 1
         for r in range(d):  # m x' v + m x'' b theta - B phi - m g theta + s+ - s- = 0
