@@ -563,7 +563,7 @@ def figure_rows(draw: Callable[[Any, list], Any], rows: list[dict], title: str, 
     names = sorted({r["scenario"] for r in rows}) or ["(no rows)"]
     cols = min(2, len(names))
     nrows = int(math.ceil(len(names) / cols))
-    fig = _new_figure(5.0 * cols, 3.6 * nrows, dpi)
+    fig = _new_figure(7.0 * cols, 3.6 * nrows, dpi)  # room for the legends on the right
     for i, name in enumerate(names):
         ax = fig.add_subplot(nrows, cols, i + 1)
         draw(ax, [r for r in rows if r["scenario"] == name])

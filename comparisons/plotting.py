@@ -408,13 +408,38 @@ def _series(rows: Sequence[Mapping[str, Any]], x_key: str, y_key: str,
 _SERIES_STYLES = ("-", "--", "-.", ":")
 
 
+# Per-method colour ramps for the series of one method (backends, schedules):
+# each series gets its own shade, so many series stay apart.
+METHOD_CMAPS = {"automaton": "Greys", "socp": "Blues", "toppra": "Oranges", "mi": "Greens",
+                "relaxation": "Purples"}
+
+
+def _series_colors(series: dict) -> dict[str, Any]:
+    from matplotlib import colormaps
+
+    by_method: dict[str, list[str]] = {}
+    for name, (method, *_rest) in sorted(series.items()):
+        by_method.setdefault(method, []).append(name)
+    out: dict[str, Any] = {}
+    for method, names in by_method.items():
+        if len(names) == 1 or method not in METHOD_CMAPS:
+            out.update({n: METHOD_COLORS.get(method, "0.4") for n in names})
+            continue
+        cmap = colormaps[METHOD_CMAPS[method]]
+        for n, level in zip(names, np.linspace(0.95, 0.45, len(names)), strict=True):
+            out[n] = cmap(level)
+    return out
+
+
 def _draw_series(ax: Any, series: dict, signed: str, annotate_grid: bool = False) -> None:
     """One line per series; the ``signed`` axis ('x' or 'y') holds a signed gap, drawn as |gap|.
 
     Hollow markers where the gap is negative (below the automaton: a
     relaxation by construction, or an O(dxi) discretisation error); a zero
-    gap is drawn at 1e-12, the floor of the log axis.
+    gap is drawn at 1e-12, the floor of the log axis. Series of one method
+    share its marker and a colour ramp, and cycle line styles.
     """
+    colors = _series_colors(series)
     per_method: dict[str, int] = {}
     for name, (method, x, y, grid) in sorted(series.items()):
         k = per_method.get(method, 0)
@@ -422,7 +447,7 @@ def _draw_series(ax: Any, series: dict, signed: str, annotate_grid: bool = False
         gap = x if signed == "x" else y
         mag = np.maximum(np.abs(gap), 1e-12)
         xs, ys = (mag, y) if signed == "x" else (x, mag)
-        color = METHOD_COLORS.get(method)
+        color = colors[name]
         marker = METHOD_MARKERS.get(method, "o")
         ax.plot(xs, ys, marker=marker, ms=4, color=color, ls=_SERIES_STYLES[k % 4], lw=1.0,
                 label=name)
@@ -435,6 +460,10 @@ def _draw_series(ax: Any, series: dict, signed: str, annotate_grid: bool = False
                 if np.isfinite(g):
                     ax.annotate(f"{g:.0f}", (xv, yv), fontsize=5, xytext=(3, 2),
                                 textcoords="offset points", color=color)
+
+
+def _outside_legend(ax: Any) -> None:
+    ax.legend(fontsize=5, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
 def _grid_ticks(ax: Any, rows: Sequence[Mapping[str, Any]]) -> None:
@@ -466,7 +495,7 @@ def plot_gap_vs_grid(ax: Any, rows: Sequence[Mapping[str, Any]]) -> Any:
     ax.set_ylabel(r"$|T / T_{automaton} - 1|$")
     ax.grid(True, which="both", color="0.9", lw=0.5)
     if series:
-        ax.legend(fontsize=5, ncol=2)
+        _outside_legend(ax)
     return ax
 
 
@@ -481,11 +510,14 @@ def plot_work_precision(ax: Any, rows: Sequence[Mapping[str, Any]]) -> Any:
     _draw_series(ax, series, signed="x", annotate_grid=True)
     ax.set_xscale("log")
     ax.set_yscale("log")
+    from matplotlib.ticker import NullFormatter
+
+    ax.xaxis.set_minor_formatter(NullFormatter())  # minor labels collide on short decades
     ax.set_xlabel(r"error $|T / T_{automaton} - 1|$  (labels: N; hollow: below)")
     ax.set_ylabel("solve time (s)")
     ax.grid(True, which="both", color="0.9", lw=0.5)
     if series:
-        ax.legend(fontsize=5, ncol=2)
+        _outside_legend(ax)
     return ax
 
 
