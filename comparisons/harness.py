@@ -165,7 +165,7 @@ class Check:
     lhs_value: float | None
     rhs_value: float | None
     tol: float | None
-    holds: bool
+    holds: bool | None  # None: not verifiable (a partner run failed, so no tolerance)
     message: str = ""
 
 
@@ -559,7 +559,8 @@ def analyse(results: list[RunResult], b_cap: float) -> list[Check]:
     _discretisation_tolerances(results, b_cap)
 
     def add(name, lhs, rhs, grid, lv, rv, tol, holds, msg=""):
-        checks.append(Check(scen, name, lhs, rhs, grid, lv, rv, tol, bool(holds), msg))
+        checks.append(Check(scen, name, lhs, rhs, grid, lv, rv, tol,
+                            None if holds is None else bool(holds), msg))
 
     others = [r for r in results if r.spec.method != "automaton"]
     by_grid: dict[int, list[RunResult]] = defaultdict(list)
@@ -585,7 +586,7 @@ def analyse(results: list[RunResult], b_cap: float) -> list[Check]:
                 elif hi.spec.method == "toppra" and hi.ok:
                     if lo.tolerance is None or hi.tolerance is None:
                         add("mi_le_toppra", lo.spec.label, hi.spec.label, n, lo.duration,
-                            hi.duration, None, False, "no tolerance: a partner grid failed")
+                            hi.duration, None, None, "no tolerance: a partner grid failed")
                         continue
                     tol = lo.tolerance + hi.tolerance
                     add("mi_le_toppra", lo.spec.label, hi.spec.label, n, lo.duration,
@@ -650,7 +651,7 @@ def analyse(results: list[RunResult], b_cap: float) -> list[Check]:
                 continue
             tol_r = max(mates)
         if tol_r is None:
-            add(name, lhs, rhs, r.spec.grid, lv, rv, None, False,
+            add(name, lhs, rhs, r.spec.grid, lv, rv, None, None,
                 "no tolerance: the partner grid of this series failed")
             continue
         tol = tol_r + auto_tol
@@ -666,7 +667,7 @@ def analyse(results: list[RunResult], b_cap: float) -> list[Check]:
             where = f"s_other - s_automaton = {excess[k]:.3g} m/s at xi = {r.xi[k]:.4g} m"
             if r.speed_tolerance is None:
                 add("speed_pointwise", r.spec.label, "automaton", r.spec.grid, float(excess[k]),
-                    0.0, None, False, "no tolerance: the partner grid failed; " + where)
+                    0.0, None, None, "no tolerance: the partner grid failed; " + where)
                 continue
             holds = excess[k] <= r.speed_tolerance
             add("speed_pointwise", r.spec.label, "automaton", r.spec.grid, float(excess[k]), 0.0,
@@ -700,6 +701,7 @@ def _row_verdicts(results: list[RunResult], checks: list[Check]) -> None:
         if r.spec.method == "automaton":
             mine = [c.holds for c in checks
                     if c.name in ("automaton_backends_agree", "automaton_available")]
+        mine = [m for m in mine if m is not None]
         r.bound_holds = all(mine) if mine else None
 
 
@@ -784,7 +786,8 @@ def write_markdown(path: FilePath, results: list[RunResult], checks: list[Check]
                    settings: Settings, versions: dict[str, str], elapsed: float,
                    command: str, jobs: int, extra_notes: Sequence[str] = ()) -> None:
     now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    failed = [c for c in checks if not c.holds]
+    failed = [c for c in checks if c.holds is False]
+    unverified = [c for c in checks if c.holds is None]
     scenarios = sorted({r.scenario for r in results})
     lines = [
         "# mctopp comparison",
@@ -796,7 +799,8 @@ def write_markdown(path: FilePath, results: list[RunResult], checks: list[Check]
         "- packages: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
         f"- settings: {settings.describe()}",
         f"- scenarios: {len(scenarios)}; bound checks: {len(checks)}, "
-        f"{len(checks) - len(failed)} hold, {len(failed)} fail",
+        f"{len(checks) - len(failed) - len(unverified)} hold, {len(failed)} fail, "
+        f"{len(unverified)} unverified (a partner run failed, so no tolerance)",
         "",
         "Tolerances: a gridded run's `tolerance` is the Richardson error estimate of "
         "its own series: with two grids N < M, |T(N) - T(M)| M/(M-N) (twice the N vs 2N "
@@ -819,7 +823,8 @@ def write_markdown(path: FilePath, results: list[RunResult], checks: list[Check]
     by_name: dict[str, list[Check]] = defaultdict(list)
     for c in checks:
         by_name[c.name].append(c)
-    lines += ["| check | meaning | runs | hold | fail |", "|---|---|---:|---:|---:|"]
+    lines += ["| check | meaning | runs | hold | fail | unverified |",
+              "|---|---|---:|---:|---:|---:|"]
     meaning = {
         "relax_le_automaton": "T_relax(N) <= T_automaton + tol",
         "automaton_le_mi": "T_automaton <= T_MI(N) + tol",
@@ -837,16 +842,23 @@ def write_markdown(path: FilePath, results: list[RunResult], checks: list[Check]
     }
     for name in sorted(by_name):
         cs = by_name[name]
-        nf = sum(not c.holds for c in cs)
-        lines.append(f"| {name} | {meaning.get(name, '')} | {len(cs)} | {len(cs) - nf} | {nf} |")
-    if failed:
-        lines += ["", "Failures:", ""]
-        for c in failed[:200]:
-            lines.append(f"- {c.scenario}: {c.name}: {c.lhs} vs {c.rhs}"
-                         f"{f' (N={c.grid})' if c.grid else ''}: lhs {_fmt(c.lhs_value)}, "
-                         f"rhs {_fmt(c.rhs_value)}, tol {_fmt(c.tol, '.3g')}. {c.message}")
-        if len(failed) > 200:
-            lines.append(f"- ... and {len(failed) - 200} more (see the CSV)")
+        nf = sum(c.holds is False for c in cs)
+        nu = sum(c.holds is None for c in cs)
+        lines.append(f"| {name} | {meaning.get(name, '')} | {len(cs)} | {len(cs) - nf - nu} | "
+                     f"{nf} | {nu} |")
+    for title, group in (("Failures", failed), ("Unverified", unverified)):
+        if not group:
+            continue
+        lines += ["", f"{title}:", ""]
+        for c in group[:200]:
+            values = ", ".join(f"{k} {_fmt(v, f)}" for k, v, f in (
+                ("lhs", c.lhs_value, ".6g"), ("rhs", c.rhs_value, ".6g"), ("tol", c.tol, ".3g"))
+                if v is not None)
+            lines.append(f"- {c.scenario}: {c.name}: {c.lhs}" + (f" vs {c.rhs}" if c.rhs else "")
+                         + (f" (N={c.grid})" if c.grid else "") + (f": {values}" if values else "")
+                         + (f". {c.message}" if c.message else ""))
+        if len(group) > 200:
+            lines.append(f"- ... and {len(group) - 200} more (see the CSV)")
     conv = [c for c in checks if c.name == "mi_converges"]
     if conv:
         lines += ["", "## Convergence of T_MI(N) towards T_automaton (no switching cost)", ""]
@@ -985,7 +997,8 @@ def compare(sources: list[str | dict], settings: Settings, jobs: int = 1,
 
 def main(args: argparse.Namespace) -> int:
     """``mctopp compare``: writes ``OUT/comparison.{csv,md}`` (``comparison_random`` for
-    ``--random``). Returns 0 when every bound check holds, 1 otherwise."""
+    ``--random``). Returns 0 when no bound check fails (unverified ones, whose partner
+    run failed, are reported but not counted), 1 otherwise."""
     from formulations.scenario_io import builtin_names
 
     from .random_scenarios import random_scenario_dicts
@@ -1014,9 +1027,11 @@ def main(args: argparse.Namespace) -> int:
         write_csv(out / f"{stem}.csv", results, versions)
         write_markdown(out / f"{stem}.md", results, checks, settings, versions, elapsed,
                        command, jobs, extra)
-        failed = [c for c in checks if not c.holds]
+        failed = [c for c in checks if c.holds is False]
+        unverified = sum(c.holds is None for c in checks)
         print(f"mctopp compare: {len(results)} runs on {len({r.scenario for r in results})} "
-              f"scenarios in {elapsed:.1f} s; {len(checks)} bound checks, {len(failed)} fail; "
+              f"scenarios in {elapsed:.1f} s; {len(checks)} bound checks, {len(failed)} fail, "
+              f"{unverified} unverified; "
               f"wrote {out / stem}.csv and .md", file=sys.stderr)
         for c in failed[:10]:
             print(f"  FAIL {c.scenario}: {c.name} {c.lhs} vs {c.rhs} (N={c.grid}) {c.message}",

@@ -37,6 +37,7 @@ def _describe(checks) -> str:
 
 
 def _gate(results, checks, required=REQUIRED_CHECKS) -> None:
+    # unverified checks (holds None: a partner run failed) fail the gate too
     failed = [c for c in checks if not c.holds]
     assert not failed, "bound checks fail:\n" + _describe(failed)
     by_scen: dict[str, list] = {}
