@@ -290,7 +290,7 @@ def write_report(rows: list, tgt: dict, relax: list, settings: dict, out_dir: Pa
            "- `crashed`: SCIP 10.0 (pyscipopt 6.3) aborts with heap corruption inside "
            "`Model.optimize` on `complex`, N = 400, switching cost 0.02; reproducible "
            "outside the benchmark (CVXPY's SCIP interface, same data). relax-round falls "
-           "back to SCIP there and crashes with it.",
+           "back to SCIP there and crashes with it. A hung crash shows as `killed`.",
            "- relax-round with the default gap 1e-4 is SCIP plus a relaxation: the "
            "relaxation gap (section 3) is 0.05-0.4 %, so only looser targets are "
            "certified without branching.",
