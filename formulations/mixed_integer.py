@@ -36,8 +36,14 @@ stance B's forces -- which is weaker whenever the union of the contacts can
 do more than either stance alone (generic in 3-D with vector moments, and
 already in 2-D). Its price is size: the hull has ``2`` more continuous
 variables and ``dim + (1 or 3)`` more equality rows per (interval, stance);
-the scaled form has those rows once per interval. Branch and bound pays for
-weak relaxations in nodes, so the hull wins (see ``comparisons/bench_mi.py``).
+the scaled form has those rows once per interval. Measured on ``complex``
+(2-D, ``comparisons/bench_mi.py``, N = 200) the two relaxations give the
+same bound (1.88717 s), SCIP reaches a 1 % gap somewhat faster on the
+smaller scaled form, but the hull's relaxed ``z`` rounds to a far better
+incumbent (1.88841 s vs 1.90275 s), which is what makes ``relax-round``
+work. In 3-D (``tripod_3d``, N = 48) the hull's bound is the higher one,
+1.445045 s vs 1.444989 s: pooled contacts balance vector moments that
+neither stance balances alone -- small here, but only the hull is ideal.
 
 Options beyond the paper:
 
