@@ -581,14 +581,20 @@ def _solve_bonmin(model: MIModel, *, time_limit: float | None, gap: float, **_: 
 
 @contextlib.contextmanager
 def _quiet_stdout():
-    """Silence C-level stdout (Bonmin prints its node log whatever its log levels say),
-    so that ``mctopp plan --json`` stays one JSON object."""
+    """Silence stdout (Bonmin prints its node log whatever its log levels say),
+    so that ``mctopp plan --json`` stays one JSON object.
+
+    Both levels: the C file descriptor 1 and Python's ``sys.stdout`` (CasADi
+    routes solver output through ``sys.stdout`` when it is not the terminal's,
+    e.g. under pytest's capture).
+    """
     sys.stdout.flush()
     saved = os.dup(1)
     try:
         with open(os.devnull, "w") as null:
             os.dup2(null.fileno(), 1)
-        yield
+            with contextlib.redirect_stdout(null):
+                yield
     finally:
         sys.stdout.flush()
         os.dup2(saved, 1)

@@ -391,3 +391,20 @@ def test_mi_converges_to_automaton_on_complex(automaton_plans):
     # MIP gap 1e-6 (~2e-6 s) is far below the gaps compared (~1e-2 s).
     gaps = {n: abs(solve_mi(sc, grid=n, gap=1e-6).duration - auto) for n in (25, 100)}
     assert gaps[100] < 0.5 * gaps[25], gaps
+
+
+@pytest.mark.parametrize("extra", [
+    ["--method", "mi", "--solver", "bonmin"],
+    ["--method", "mi", "--switch-cost", "0.01", "--min-dwell", "0.2"],
+    ["--method", "relaxation"],
+])
+def test_cli_plan_json(extra, capsys):
+    """``mctopp plan --json`` prints exactly one JSON object (Bonmin's log is silenced)."""
+    import json
+
+    from comparisons.cli import main
+
+    assert main(["plan", "gap_hop", "--grid", "10", "--json", *extra]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "success" and len(out["stance"]) == 10
+    assert out["method"] == ("relaxation" if "relaxation" in extra else "mi")
