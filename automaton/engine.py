@@ -74,6 +74,11 @@ class Engine:
         """Continuous extension of ``(u_min,S, u_max,S)`` in ``b`` (finite near the polygon)."""
         raise NotImplementedError
 
+    def u_extended_one(self, xi: float, b: float, k: int) -> tuple[float, float]:
+        """Stance ``k``'s entry of :meth:`u_extended` (engines may answer it faster)."""
+        lo, hi = self.u_extended(xi, b)
+        return float(lo[k]), float(hi[k])
+
 
 class OracleEngine(Engine):
     """Any backend, one query per stance (the LP baselines)."""
@@ -401,12 +406,38 @@ class _WrenchMap:
         self.g2 = tuple(float(v) for v in self.g)
         self.dim = scenario.dim
         # Plain-Python copies: scalar evaluation without numpy overhead.
-        self.tx_list = [float(v) for v in self.tx_x]
-        self.tx_coef = [tuple(float(v) for v in self.tx_c[:, i]) for i in range(self.tx_c.shape[1])]
-        self.c_list = [float(v) for v in self.c_x]
-        self.c_coef = [tuple(tuple(float(w) for w in self.c_c[r, i]) for r in range(4))
-                       for i in range(self.c_c.shape[1])]
+        # (.tolist() converts in C: the t(xi) spline has 256 pieces per path piece.)
+        self.tx_list = self.tx_x.tolist()
+        self.tx_coef = self.tx_c.T.tolist()
+        self.c_list = self.c_x.tolist()
+        self.c_coef = [tuple(tuple(w) for w in piece)
+                       for piece in np.transpose(self.c_c, (1, 0, 2)).tolist()]
         self.n_tx, self.n_c = len(self.tx_list), len(self.c_list)
+
+    def floats2d(self, xi: float) -> tuple[float, ...]:
+        """2-D only: ``A`` (row-major, 6 floats) then ``c`` (3 floats), plain floats."""
+        xi = min(max(float(xi), 0.0), self.L)
+        i = min(max(bisect_right(self.tx_list, xi) - 1, 0), self.n_tx - 2)
+        d = xi - self.tx_list[i]
+        c0, c1, c2, c3 = self.tx_coef[i]
+        t = ((c0 * d + c1) * d + c2) * d + c3
+        p = min(max(bisect_right(self.c_list, t) - 1, 0), self.n_c - 2)
+        s = t - self.c_list[p]
+        (a0x, a0y), (a1x, a1y), (a2x, a2y), (a3x, a3y) = self.c_coef[p]
+        x0 = ((a0x * s + a1x) * s + a2x) * s + a3x
+        x1 = ((a0y * s + a1y) * s + a2y) * s + a3y
+        d1x = (3.0 * a0x * s + 2.0 * a1x) * s + a2x
+        d1y = (3.0 * a0y * s + 2.0 * a1y) * s + a2y
+        d2x = 6.0 * a0x * s + 2.0 * a1x
+        d2y = 6.0 * a0y * s + 2.0 * a1y
+        sp2 = d1x * d1x + d1y * d1y
+        inv = 1.0 / math.sqrt(sp2)
+        tx, ty = d1x * inv, d1y * inv
+        dot = d2x * tx + d2y * ty
+        kx, ky = (d2x - dot * tx) / sp2, (d2y - dot * ty) / sp2
+        m, (g0, g1) = self.m, self.g2
+        return (m * tx, m * kx, m * ty, m * ky, m * (x0 * ty - x1 * tx), m * (x0 * ky - x1 * kx),
+                -m * g0, -m * g1, -m * (x0 * g1 - x1 * g0))
 
     def __call__(self, xi: float):
         xi = min(max(float(xi), 0.0), self.L)
@@ -448,8 +479,256 @@ class _WrenchMap:
         return np.stack([col_u, col_b], axis=-1), const
 
 
+class FacesEngine2D(FacesEngine):
+    """Plain-float version of :class:`FacesEngine` for planar scenarios.
+
+    Same maths and the same tolerances, row for row: at one ``xi`` the
+    half-planes ``G (u, b) <= g`` of every stance are a few dozen rows, where
+    numpy's per-call overhead (~1 µs per operation, dozens of operations per
+    query) dominates; plain Python floats on these small lists are several
+    times faster. Per ``xi``: ``A(xi), c(xi)`` (:meth:`_WrenchMap.floats2d`),
+    then per row ``G = (H A)``, ``g = h - H c`` and its envelope line
+    ``u <= c_r - s_r b`` (``a > eps``) or ``u >= c_r - s_r b`` (``a < -eps``)
+    with ``c_r = g / a``, ``s_r = G_b / a``, or a pure ``b`` bound. The exact
+    b-range is the pairwise-width rule of :meth:`FacesEngine._b_width` (all
+    pairs of an upper and a lower line, few rows). Results agree with the
+    numpy path to rounding (sums in a different order: ~1e-16 relative).
+
+    Used when the scenario is planar, no stance has equality rows (no
+    lower-dimensional wrench set) and every stance has at most
+    ``_PAIR_ROWS`` rows; otherwise :class:`FacesEngine`.
+    """
+
+    def __init__(self, oracle: Oracle):
+        super().__init__(oracle)
+        sc = self.scenario
+        u_box = float(sc.u_bound())
+        # All stances' rows stacked: one 3x3 product per xi gives (a, G_b, H c).
+        self.H_all = np.vstack([so.faces.H for so in oracle.stances])
+        self.h_all = np.concatenate([so.faces.h for so in oracle.stances]).tolist()
+        self.counts = [so.faces.H.shape[0] for so in oracle.stances]
+        # Equality rows E w = e (lower-dimensional wrench sets), stacked likewise.
+        self.E_all = np.vstack([so.faces.E.reshape(-1, 3) for so in oracle.stances])
+        self.e_all = np.concatenate([so.faces.e for so in oracle.stances]).tolist()
+        self.e_counts = [so.faces.E.shape[0] for so in oracle.stances]
+        self.tols = [_TOL * float(v) for v in self.scale]
+        self.h_off = np.concatenate([[0], np.cumsum(self.counts)[:-1]]).astype(int).tolist()
+        self.e_off = np.concatenate([[0], np.cumsum(self.e_counts)[:-1]]).astype(int).tolist()
+        # Box rows (u <= u_box, -u <= u_box, b <= cap, -b <= 0) in the same form.
+        self.box_up = [(u_box * 1.0, 0.0 * 1.0)]
+        self.box_lw = [(u_box * -1.0, 0.0 * -1.0)]
+        self.box_zero = [(1.0, float(sc.b_cap)), (-1.0, 0.0)]
+        self.eps = float(self.a_eps)
+        self._py = _Cache()
+        self._pyb = _Cache()
+
+    @staticmethod
+    def eligible(oracle: Oracle) -> bool:
+        faces = [so.faces for so in oracle.stances]
+        return (oracle.scenario.dim == 2 and bool(faces)
+                and max(f.H.shape[0] for f in faces) + 4 <= _PAIR_ROWS)
+
+    def _lines(self, xi: float):
+        hit = self._py.get(xi)
+        if hit is not None:
+            return hit
+        self.evaluations += 1
+        a00, a01, a10, a11, a20, a21, c0, c1, c2 = self.wmap.floats2d(xi)
+        M = np.array(((a00, a01, c0), (a10, a11, c1), (a20, a21, c2)))
+        if self.E_all.shape[0]:
+            # Equalities (M_u, M_b) z = e - E c per stance: all trivial (kind 0 of
+            # FacesEngine) keeps the plain path, a trivially infeasible one empties
+            # its stance; a real line (kind 1) or more (kind 2) hands this xi to
+            # the numpy path (False).
+            eq = (self.E_all @ M).tolist()
+            e_all = self.e_all
+            j = 0
+            empty = []
+            for ne, tol in zip(self.e_counts, self.tols, strict=True):
+                trivial, feasible = True, True
+                for r in range(j, j + ne):
+                    mu, mb, ec = eq[r]
+                    if abs(mu) > tol or abs(mb) > tol:
+                        trivial = False
+                    if abs(e_all[r] - ec) > tol:
+                        feasible = False
+                j += ne
+                if not trivial:
+                    self._py.put(xi, False)
+                    return False
+                empty.append(not feasible)
+        else:
+            empty = [False] * self.n
+        prod = (self.H_all @ M).tolist()  # rows (a, G_b, H c)
+        out = []
+        i = 0
+        for count, void in zip(self.counts, empty, strict=True):
+            out.append(None if void else self._classify(prod[i:i + count], i))
+            i += count
+        self._py.put(xi, out)
+        return out
+
+    def _classify(self, rows: list, i: int):
+        """Envelope lines of one stance from its rows ``(a, G_b, H c)`` (offsets ``h_all[i:]``)."""
+        eps = self.eps
+        h_all = self.h_all
+        up = list(self.box_up)
+        lw = list(self.box_lw)
+        zero = list(self.box_zero)
+        for r, (a, gb, hc) in enumerate(rows, i):
+            g = h_all[r] - hc
+            if a > eps:
+                inv = 1.0 / a
+                up.append((g * inv, gb * inv))
+            elif a < -eps:
+                inv = 1.0 / a
+                lw.append((g * inv, gb * inv))
+            else:
+                zero.append((gb, g))
+        return up, lw, zero
+
+    def u_extended_one(self, xi, b, k):
+        """Stance ``k``'s entry of :meth:`u_extended` only (the ODE right-hand side).
+
+        A Runge-Kutta stage abscissa is new, so only stance ``k``'s rows are
+        formed (not cached); the same arithmetic as :meth:`_lines`.
+        """
+        hit = self._py.get(xi)
+        if hit is None:
+            self.evaluations += 1
+            a00, a01, a10, a11, a20, a21, c0, c1, c2 = self.wmap.floats2d(xi)
+            M = np.array(((a00, a01, c0), (a10, a11, c1), (a20, a21, c2)))
+            ne = self.e_counts[k]
+            if ne:
+                j = self.e_off[k]
+                eq = (self.E_all[j:j + ne] @ M).tolist()
+                tol = self.tols[k]
+                if any(abs(mu) > tol or abs(mb) > tol for mu, mb, _ in eq):
+                    lo, hi = FacesEngine.u_extended(self, xi, b)
+                    return float(lo[k]), float(hi[k])
+                if any(abs(self.e_all[j + r] - ec) > tol for r, (_, _, ec) in enumerate(eq)):
+                    return EMPTY_LO, EMPTY_HI
+            i, count = self.h_off[k], self.counts[k]
+            up, lw, _ = self._classify((self.H_all[i:i + count] @ M).tolist(), i)
+        elif hit is False:
+            lo, hi = FacesEngine.u_extended(self, xi, b)
+            return float(lo[k]), float(hi[k])
+        else:
+            item = hit[k]
+            if item is None:
+                return EMPTY_LO, EMPTY_HI
+            up, lw, _ = item
+        return max([c - s * b for c, s in lw]), min([c - s * b for c, s in up])
+
+    def _b_py(self, xi: float):
+        hit = self._pyb.get(xi)
+        if hit is not None:
+            return hit
+        lines = self._lines(xi)
+        if lines is False:
+            a, c = FacesEngine._b_data(self, xi)
+            hit = (a, c, a.tolist(), c.tolist())
+            self._pyb.put(xi, hit)
+            return hit
+        tol_r = _TOL
+        blo, bhi = [], []
+        for item in lines:
+            if item is None:  # infeasible equality
+                blo.append(EMPTY_LO)
+                bhi.append(EMPTY_HI)
+                continue
+            up, lw, zero = item
+            lo, hi, bad = -math.inf, math.inf, False
+            # Width of the slice between upper line j and lower line k:
+            # alpha + beta b with alpha = c_j - c_k, beta = s_k - s_j.
+            for cj, sj in up:
+                for ck, sk in lw:
+                    alpha = cj - ck
+                    beta = sk - sj
+                    scale = max(1.0, abs(alpha))
+                    if abs(beta) <= 1e-15 * scale:
+                        if alpha < -tol_r * scale:
+                            bad = True
+                    elif beta < 0.0:
+                        r = -alpha / beta
+                        if r < hi:
+                            hi = r
+                    else:
+                        r = -alpha / beta
+                        if r > lo:
+                            lo = r
+            for gb, g in zero:
+                if gb > 0.0:
+                    r = g / gb
+                    if r < hi:
+                        hi = r
+                elif gb < 0.0:
+                    r = g / gb
+                    if r > lo:
+                        lo = r
+                elif g < -tol_r * max(1.0, abs(g)):
+                    bad = True
+            if lo > hi + tol_r * max(1.0, abs(hi) if math.isfinite(hi) else 0.0):
+                bad = True
+            hi = max(hi, lo)
+            if bad:
+                blo.append(EMPTY_LO)
+                bhi.append(EMPTY_HI)
+                continue
+            lo = max(lo, 0.0)
+            if lo > hi:
+                blo.append(EMPTY_LO)
+                bhi.append(EMPTY_HI)
+            else:
+                blo.append(lo)
+                bhi.append(hi)
+        hit = (np.array(blo), np.array(bhi), blo, bhi)
+        self._pyb.put(xi, hit)
+        return hit
+
+    def b_ranges(self, xi):
+        return self._b_py(xi)[:2]
+
+    def _slices_py(self, xi: float, b: float):
+        lines = self._lines(xi)
+        if lines is False:
+            return None
+        lo, hi = [], []
+        for item in lines:
+            if item is None:
+                lo.append(EMPTY_LO)
+                hi.append(EMPTY_HI)
+                continue
+            up, lw, _ = item
+            hi.append(min([c - s * b for c, s in up]))
+            lo.append(max([c - s * b for c, s in lw]))
+        return lo, hi
+
+    def u_extended(self, xi, b):
+        res = self._slices_py(xi, b)
+        if res is None:
+            return FacesEngine.u_extended(self, xi, b)
+        return np.array(res[0]), np.array(res[1])
+
+    def u_ranges(self, xi, b):
+        res = self._slices_py(xi, b)
+        if res is None:
+            return FacesEngine.u_ranges(self, xi, b)
+        lo, hi = res
+        _, _, blo, bhi = self._b_py(xi)
+        tol = _TOL * max(1.0, abs(b))
+        for k in range(self.n):
+            if blo[k] - tol <= b <= bhi[k] + tol:
+                hi[k] = max(hi[k], lo[k])
+            else:
+                lo[k], hi[k] = EMPTY_LO, EMPTY_HI
+        return np.array(lo), np.array(hi)
+
+
 def make_engine(oracle: Oracle) -> Engine:
     """The fast path for ``faces``, the generic one for every other backend."""
     if oracle.backend == "faces":
+        if FacesEngine2D.eligible(oracle):
+            return FacesEngine2D(oracle)
         return FacesEngine(oracle)
     return OracleEngine(oracle)

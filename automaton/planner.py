@@ -336,10 +336,17 @@ class _Automaton:
         def xi_of(eta):
             return x0 + sigma * eta
 
+        # Engines may answer one stance's slice faster (duck-typed test engines may not).
+        one = getattr(eng, "u_extended_one", None)
+
         def rhs(eta, y):
-            lo, hi = eng.u_extended(xi_of(eta), y[0])
-            v = hi[k] if sigma > 0 else -lo[k]
-            if not np.isfinite(v):
+            if one is not None:
+                lo, hi = one(xi_of(eta), y[0], k)
+            else:
+                lo_a, hi_a = eng.u_extended(xi_of(eta), y[0])
+                lo, hi = float(lo_a[k]), float(hi_a[k])
+            v = hi if sigma > 0 else -lo
+            if not math.isfinite(v):
                 v = 0.0
             return [2.0 * v]
 
