@@ -85,6 +85,7 @@ from formulations.model import Scenario
 from formulations.oracle import Oracle
 from formulations.plan import CHATTER_SEPARATOR, Event, Failure, Plan, PlanStatus, Segment
 
+from . import _rk45
 from .engine import Engine, make_engine
 
 # Relative tolerance on the squared speed for "on the curve" decisions.
@@ -142,13 +143,15 @@ class _Piece:
 
 class _Automaton:
     def __init__(self, scenario: Scenario, engine: Engine, scan_step: float, sample_step: float,
-                 rtol: float):
+                 rtol: float, scalar_ode: bool = False):
         self.sc = scenario
         self.eng = engine
         self.L = scenario.length
         self.cap = scenario.b_cap
         self.names = [s.name for s in scenario.stances]
         self.rtol = rtol
+        # The plain-float RK45 port (automaton/_rk45.py) or scipy's solve_ivp.
+        self.scalar_ode = scalar_ode
         self.scan_step = scan_step
         self.sample_step = sample_step
         ends = {0.0, self.L}
@@ -393,8 +396,12 @@ class _Automaton:
             ev.direction = 1
         if span <= 0:
             return None, x0, b0, "window", None
-        sol = solve_ivp(rhs, (0.0, span), [b0], method="RK45", rtol=self.rtol,
-                        atol=1e-15 * max(1.0, cap), events=events, dense_output=True)
+        if self.scalar_ode:
+            sol = _rk45.solve(lambda eta, y: rhs(eta, (y,))[0], span, b0, self.rtol,
+                              1e-15 * max(1.0, cap), events)
+        else:
+            sol = solve_ivp(rhs, (0.0, span), [b0], method="RK45", rtol=self.rtol,
+                            atol=1e-15 * max(1.0, cap), events=events, dense_output=True)
         if sol.status < 0:
             raise _Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
         eta_f = float(sol.t[-1])
@@ -857,7 +864,8 @@ class _Automaton:
 
 def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: float | None = None,
                    sample_step: float | None = None, rtol: float = 1e-8,
-                   oracle: Oracle | None = None, engine: Engine | None = None) -> Plan:
+                   oracle: Oracle | None = None, engine: Engine | None = None,
+                   integrator: str | None = None) -> Plan:
     """Minimum-time speed profile by the hybrid bang-bang automaton (paper §IV, Fig. 7).
 
     Parameters
@@ -872,6 +880,10 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     oracle : reuse an already-built :class:`Oracle` (its build time is then not counted).
     engine : a custom slice engine (:class:`automaton.engine.Engine`: analytic
         polygons in tests); by default the fast path of the oracle's backend.
+    integrator : ``"scalar"`` (plain-float port of scipy's RK45 with the same
+        step control and event location, :mod:`automaton._rk45`) or ``"scipy"``
+        (``solve_ivp``); default ``"scalar"`` for the faces engines, ``"scipy"``
+        for the LP baselines and custom engines. Both agree to rounding.
 
     Returns
     -------
@@ -889,7 +901,12 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     else:
         oracle = engine.oracle
     t_build = time.perf_counter() - t0
-    auto = _Automaton(scenario, engine, scan_step or L / 128, sample_step or L / 512, rtol)
+    if integrator is None:
+        integrator = "scalar" if getattr(engine, "scalar_ode", False) else "scipy"
+    if integrator not in ("scalar", "scipy"):
+        raise ValueError(f"integrator must be 'scalar' or 'scipy', not {integrator!r}")
+    auto = _Automaton(scenario, engine, scan_step or L / 128, sample_step or L / 512, rtol,
+                      scalar_ode=integrator == "scalar")
     try:
         try:
             pieces = auto.run()
