@@ -468,18 +468,30 @@ class _WrenchMap:
                           [m * (x0 * ty - x1 * tx), m * (x0 * ky - x1 * kx)]])
             c = np.array([-m * g0, -m * g1, -m * (x0 * g1 - x1 * g0)])
             return A, c
-        a0, a1, a2, a3 = (np.asarray(v) for v in self.c_coef[p])
-        x = ((a0 * s + a1) * s + a2) * s + a3
-        d1 = (3.0 * a0 * s + 2.0 * a1) * s + a2
-        d2 = 6.0 * a0 * s + 2.0 * a1
-        sp2 = float(d1 @ d1)
-        tangent = d1 / np.sqrt(sp2)
-        curv = (d2 - (d2 @ tangent) * tangent) / sp2
-        m, g = self.m, self.g
-        col_u = np.concatenate([m * tangent, np.cross(x, m * tangent)])
-        col_b = np.concatenate([m * curv, np.cross(x, m * curv)])
-        const = np.concatenate([-m * g, np.cross(x, -m * g)])
-        return np.stack([col_u, col_b], axis=-1), const
+        # 3-D: the same formulas on plain floats (np.cross on 3-vectors costs
+        # ~30 µs each in argument handling).
+        a0, a1, a2, a3 = self.c_coef[p]
+        x = [((a0[i] * s + a1[i]) * s + a2[i]) * s + a3[i] for i in range(3)]
+        d1 = [(3.0 * a0[i] * s + 2.0 * a1[i]) * s + a2[i] for i in range(3)]
+        d2 = [6.0 * a0[i] * s + 2.0 * a1[i] for i in range(3)]
+        sp2 = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+        inv = 1.0 / math.sqrt(sp2)
+        tangent = [v * inv for v in d1]
+        dot = d2[0] * tangent[0] + d2[1] * tangent[1] + d2[2] * tangent[2]
+        curv = [(d2[i] - dot * tangent[i]) / sp2 for i in range(3)]
+        m = self.m
+        mt = [m * v for v in tangent]
+        mk = [m * v for v in curv]
+        mg = [-m * v for v in self.g2]
+
+        def cross(r, f):
+            return [r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2],
+                    r[0] * f[1] - r[1] * f[0]]
+
+        col_u = mt + cross(x, mt)
+        col_b = mk + cross(x, mk)
+        const = mg + cross(x, mg)
+        return np.array([col_u, col_b]).T, np.array(const)
 
 
 class FacesEngine2D(FacesEngine):

@@ -105,6 +105,20 @@ _CP_OFFSET = 1e-6
 _MAX_TRANSITIONS = 5000
 
 
+def _memo(fn):
+    """``fn(x)`` memoised on the float ``x`` (pure functions of one abscissa)."""
+    cache: dict[float, object] = {}
+
+    def wrapped(x):
+        key = float(x)
+        hit = cache.get(key)
+        if hit is None:
+            hit = cache[key] = fn(key)
+        return hit
+
+    return wrapped
+
+
 class _Abort(Exception):
     """Internal: the automaton cannot continue (converted to a Plan status)."""
 
@@ -165,6 +179,7 @@ class _Automaton:
         for a, c in zip(self.bps[:-1], self.bps[1:], strict=False):
             mid = 0.5 * (a + c)
             self.sets.append(np.flatnonzero([bool(s.is_valid(mid)) for s in scenario.stances]))
+        self.set_lists = [[int(k) for k in st] for st in self.sets]
         self.masks = []  # stances outside each window
         for st in self.sets:
             out = np.ones(len(scenario.stances), bool)
@@ -200,11 +215,12 @@ class _Automaton:
 
     # -- curve queries ------------------------------------------------------
     def mvc(self, xi: float, j: int) -> float:
-        st = self.sets[j]
-        if len(st) == 0:
+        st = self.set_lists[j]
+        if not st:
             return -math.inf
         _, bhi = self.eng.b_ranges(xi)
-        return min(self.cap, float(bhi[st].max()))
+        # Plain max over a handful of entries (numpy fancy indexing costs more).
+        return min(self.cap, max([float(bhi[k]) for k in st]))
 
     def min_speed(self, xi: float, j: int) -> float:
         st = self.sets[j]
@@ -522,8 +538,11 @@ class _Automaton:
         _, kind, k = mode
         x_end = self.window_end(j, sigma)
 
+        # The scan asks for the margins and the sample at the same abscissae.
+        slm = _memo(lambda x: self._slide_margins(x, j, sigma, kind, k))
+
         def margin_fn(x):
-            m = self._slide_margins(x, j, sigma, kind, k)[0]
+            m = slm(x)[0]
             extra = []
             beta = self.curve(kind, k, x, j)
             extra.append(self.cap - beta)
@@ -535,7 +554,7 @@ class _Automaton:
 
         piece = _Piece(state)
         x_stop, idx = self._scan(x0, x_end, sigma, margin_fn, piece,
-                                 lambda x: self._slide_margins(x, j, sigma, kind, k))
+                                 slm)
         b_stop = self.curve(kind, k, x_stop, j)
         if idx is None:
             return piece, x_stop, b_stop, "window", None
@@ -643,8 +662,10 @@ class _Automaton:
                 raise self.fail_no_stance(j)
             x_end = self.window_end(j, 1)
             sub = _Piece("FF")
-            x_stop, idx = self._scan(x, x_end, 1, lambda z, j=j: self.ff_margins(z, j)[0], sub,
-                                     lambda z, j=j: self.ff_margins(z, j), skip_start=True)
+            # The scan asks for the margins and the sample at the same abscissae.
+            ffm = _memo(lambda z, j=j: self.ff_margins(z, j))
+            x_stop, idx = self._scan(x, x_end, 1, lambda z, f=ffm: f(z)[0], sub, ffm,
+                                     skip_start=True)
             for i in range(len(sub.xi)):
                 piece.add(sub.xi[i], sub.b[i], sub.db[i], sub.labels[i - 1] if i else
                           (sub.labels[0] if sub.labels else ""))
