@@ -656,12 +656,14 @@ class FacesEngine2D(FacesEngine):
             lo, hi, bad = -math.inf, math.inf, False
             # Width of the slice between upper line j and lower line k:
             # alpha + beta b with alpha = c_j - c_k, beta = s_k - s_j.
+            # (Conditional expressions instead of abs/max calls: this double loop
+            # is the engine's hot spot.)
             for cj, sj in up:
                 for ck, sk in lw:
                     alpha = cj - ck
                     beta = sk - sj
-                    scale = max(1.0, abs(alpha))
-                    if abs(beta) <= 1e-15 * scale:
+                    scale = alpha if alpha > 1.0 else (-alpha if alpha < -1.0 else 1.0)
+                    if (beta if beta >= 0.0 else -beta) <= 1e-15 * scale:
                         if alpha < -tol_r * scale:
                             bad = True
                     elif beta < 0.0:
