@@ -507,7 +507,12 @@ class FacesEngine2D(FacesEngine):
     with ``c_r = g / a``, ``s_r = G_b / a``, or a pure ``b`` bound. The exact
     b-range is the pairwise-width rule of :meth:`FacesEngine._b_width` (all
     pairs of an upper and a lower line, few rows). Results agree with the
-    numpy path to rounding (sums in a different order: ~1e-16 relative).
+    numpy path to rounding (sums in a different order: ~1e-16 relative;
+    measured 0 on the built-ins), except that, like :class:`OracleEngine`,
+    stances not valid at ``xi`` (closed intervals, 1e-9 L slack) are reported
+    empty: the planner only uses the stances of the current window.
+    :meth:`u_extended_one` forms one stance's rows only (the ODE right-hand
+    side, evaluated at new abscissae).
 
     Used when the scenario is planar, no stance has equality rows (no
     lower-dimensional wrench set) and every stance has at most
@@ -527,6 +532,9 @@ class FacesEngine2D(FacesEngine):
         self.e_all = np.concatenate([so.faces.e for so in oracle.stances]).tolist()
         self.e_counts = [so.faces.E.shape[0] for so in oracle.stances]
         self.tols = [_TOL * float(v) for v in self.scale]
+        slack = 1e-9 * max(1.0, float(sc.length))
+        self.valid_iv = [[(float(lo) - slack, float(hi) + slack) for lo, hi in st.valid]
+                         for st in sc.stances]
         self.h_off = np.concatenate([[0], np.cumsum(self.counts)[:-1]]).astype(int).tolist()
         self.e_off = np.concatenate([[0], np.cumsum(self.e_counts)[:-1]]).astype(int).tolist()
         # Box rows (u <= u_box, -u <= u_box, b <= cap, -b <= 0) in the same form.
@@ -577,8 +585,12 @@ class FacesEngine2D(FacesEngine):
         prod = (self.H_all @ M).tolist()  # rows (a, G_b, H c)
         out = []
         i = 0
-        for count, void in zip(self.counts, empty, strict=True):
-            out.append(None if void else self._classify(prod[i:i + count], i))
+        for count, void, ivs in zip(self.counts, empty, self.valid_iv, strict=True):
+            # Stances not valid at xi are reported empty, as OracleEngine does (the
+            # planner only uses the stances valid on the current window; the slack
+            # keeps them when a stage abscissa rounds past a window end).
+            valid = any(lo <= xi <= hi for lo, hi in ivs)
+            out.append(None if void or not valid else self._classify(prod[i:i + count], i))
             i += count
         self._py.put(xi, out)
         return out
