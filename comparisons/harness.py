@@ -952,8 +952,12 @@ def _limitations(results: list[RunResult], settings: Settings,
     notes = [
         "Tolerances are Richardson estimates: a method still pre-asymptotic on the "
         "grids (e.g. the SOCP on hill_single at N = 25: T(25) ~ T(50) but T(100) - "
-        "T(50) = 4e-3 s) is underestimated, hence N >= 50; MI series have two grids "
-        "only (first-order rule).",
+        "T(50) = 4e-3 s) is underestimated, hence N >= 50; two-grid series (MI in "
+        "quick mode) use the first-order rule without the C/N envelope.",
+        "On coarse grids the midpoint rule lets a stance act on a whole interval whose "
+        "midpoint is valid, so node speeds can exceed the automaton's near stance-validity "
+        "edges by an O(dxi) amount that the N vs 2N change does not always capture "
+        "(random scenarios).",
         "Only stances valid on the whole path get a single-stance schedule; the others "
         "cannot carry a schedule alone (DESIGN.md: a stance outside its validity is an error).",
         "MI runs stopped by the time limit count only in the automaton <= MI check "
