@@ -636,7 +636,24 @@ class FacesEngine2D(FacesEngine):
                 if any(abs(self.e_all[j + r] - ec) > tol for r, (_, _, ec) in enumerate(eq)):
                     return EMPTY_LO, EMPTY_HI
             i, count = self.h_off[k], self.counts[k]
-            up, lw, _ = self._classify((self.H_all[i:i + count] @ M).tolist(), i)
+            # _classify and the min / max of the envelope lines, fused (same
+            # arithmetic, no intermediate lists).
+            eps, h_all = self.eps, self.h_all
+            (hi_c, hi_s), = self.box_up
+            (lo_c, lo_s), = self.box_lw
+            hi, lo = hi_c - hi_s * b, lo_c - lo_s * b
+            for r, (a, gb, hc) in enumerate((self.H_all[i:i + count] @ M).tolist(), i):
+                if a > eps:
+                    inv = 1.0 / a
+                    v = (h_all[r] - hc) * inv - (gb * inv) * b
+                    if v < hi:
+                        hi = v
+                elif a < -eps:
+                    inv = 1.0 / a
+                    v = (h_all[r] - hc) * inv - (gb * inv) * b
+                    if v > lo:
+                        lo = v
+            return lo, hi
         elif hit is False:
             lo, hi = FacesEngine.u_extended(self, xi, b)
             return float(lo[k]), float(hi[k])
