@@ -34,7 +34,11 @@ How events are found
   nonlinearly; an adaptive Runge-Kutta method with event location is both
   accurate (rtol 1e-8 on b) and needs few right-hand sides (RK45 beats DOP853
   here: ``u_max`` has kinks in ``b`` where the active half-plane changes, which
-  make high-order steps fail).
+  make high-order steps fail). With the faces engines the same RK45 runs as a
+  plain-float port (:mod:`automaton._rk45`: same tableau, step control, event
+  detection and Brent location; scipy's per-step numpy overhead on a
+  1-vector dominated the plan), agreeing with solve_ivp to rounding (step
+  sizes to ~1e-10, durations on the built-ins to <1e-8 relative).
 * **Sliding / chatter** (FF on the MVC, and AF/DB on one stance's own
   ``b_max,S`` or ``b_min,S`` curve, a Filippov sliding mode on the
   discontinuity of ``p`` in ``b``): the profile is the curve ``beta(xi)``
