@@ -133,9 +133,6 @@ class OracleEngine(Engine):
 class FacesEngine(Engine):
     """Fast exact path for the ``faces`` backend (stacked half-planes of all stances)."""
 
-    # The planner integrates AF/DB with its plain-float RK45 on this engine.
-    scalar_ode = True
-
     def __init__(self, oracle: Oracle):
         super().__init__(oracle)
         faces = [so.faces for so in oracle.stances]

@@ -34,11 +34,9 @@ How events are found
   nonlinearly; an adaptive Runge-Kutta method with event location is both
   accurate (rtol 1e-8 on b) and needs few right-hand sides (RK45 beats DOP853
   here: ``u_max`` has kinks in ``b`` where the active half-plane changes, which
-  make high-order steps fail). With the faces engines the same RK45 runs as a
-  plain-float port (:mod:`automaton._rk45`: same tableau, step control, event
-  detection and Brent location; scipy's per-step numpy overhead on a
-  1-vector dominated the plan), agreeing with solve_ivp to rounding (step
-  sizes to ~1e-10, durations on the built-ins to <1e-8 relative).
+  make high-order steps fail). scipy's integrator is used as is (its per-step
+  overhead on a 1-vector is ~30 % of a plan; re-writing the solver to save it
+  is not ours to do).
 * **Sliding / chatter** (FF on the MVC, and AF/DB on one stance's own
   ``b_max,S`` or ``b_min,S`` curve, a Filippov sliding mode on the
   discontinuity of ``p`` in ``b``): the profile is the curve ``beta(xi)``
@@ -89,7 +87,6 @@ from formulations.model import Scenario
 from formulations.oracle import Oracle
 from formulations.plan import CHATTER_SEPARATOR, Event, Failure, Plan, PlanStatus, Segment
 
-from . import _rk45
 from .engine import Engine, make_engine
 
 # Relative tolerance on the squared speed for "on the curve" decisions.
@@ -161,15 +158,13 @@ class _Piece:
 
 class _Automaton:
     def __init__(self, scenario: Scenario, engine: Engine, scan_step: float, sample_step: float,
-                 rtol: float, scalar_ode: bool = False):
+                 rtol: float):
         self.sc = scenario
         self.eng = engine
         self.L = scenario.length
         self.cap = scenario.b_cap
         self.names = [s.name for s in scenario.stances]
         self.rtol = rtol
-        # The plain-float RK45 port (automaton/_rk45.py) or scipy's solve_ivp.
-        self.scalar_ode = scalar_ode
         self.scan_step = scan_step
         self.sample_step = sample_step
         ends = {0.0, self.L}
@@ -416,12 +411,8 @@ class _Automaton:
             ev.direction = 1
         if span <= 0:
             return None, x0, b0, "window", None
-        if self.scalar_ode:
-            sol = _rk45.solve(lambda eta, y: rhs(eta, (y,))[0], span, b0, self.rtol,
-                              1e-15 * max(1.0, cap), events)
-        else:
-            sol = solve_ivp(rhs, (0.0, span), [b0], method="RK45", rtol=self.rtol,
-                            atol=1e-15 * max(1.0, cap), events=events, dense_output=True)
+        sol = solve_ivp(rhs, (0.0, span), [b0], method="RK45", rtol=self.rtol,
+                        atol=1e-15 * max(1.0, cap), events=events, dense_output=True)
         if sol.status < 0:
             raise _Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
         eta_f = float(sol.t[-1])
@@ -889,8 +880,7 @@ class _Automaton:
 
 def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: float | None = None,
                    sample_step: float | None = None, rtol: float = 1e-8,
-                   oracle: Oracle | None = None, engine: Engine | None = None,
-                   integrator: str | None = None) -> Plan:
+                   oracle: Oracle | None = None, engine: Engine | None = None) -> Plan:
     """Minimum-time speed profile by the hybrid bang-bang automaton (paper §IV, Fig. 7).
 
     Parameters
@@ -905,10 +895,6 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     oracle : reuse an already-built :class:`Oracle` (its build time is then not counted).
     engine : a custom slice engine (:class:`automaton.engine.Engine`: analytic
         polygons in tests); by default the fast path of the oracle's backend.
-    integrator : ``"scalar"`` (plain-float port of scipy's RK45 with the same
-        step control and event location, :mod:`automaton._rk45`) or ``"scipy"``
-        (``solve_ivp``); default ``"scalar"`` for the faces engines, ``"scipy"``
-        for the LP baselines and custom engines. Both agree to rounding.
 
     Returns
     -------
@@ -926,12 +912,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     else:
         oracle = engine.oracle
     t_build = time.perf_counter() - t0
-    if integrator is None:
-        integrator = "scalar" if getattr(engine, "scalar_ode", False) else "scipy"
-    if integrator not in ("scalar", "scipy"):
-        raise ValueError(f"integrator must be 'scalar' or 'scipy', not {integrator!r}")
-    auto = _Automaton(scenario, engine, scan_step or L / 128, sample_step or L / 512, rtol,
-                      scalar_ode=integrator == "scalar")
+    auto = _Automaton(scenario, engine, scan_step or L / 128, sample_step or L / 512, rtol)
     try:
         try:
             pieces = auto.run()

@@ -314,41 +314,9 @@ def test_db_slides_along_a_stance_speed_limit():
     assert plan.events[-1].reason == "final intersection"
 
 
-def test_scalar_rk45_matches_scipy():
-    """The plain-float RK45 port reproduces solve_ivp (same steps, events, dense output).
-
-    Known answer too: y' = y - t, y(0) = 2 has y = 1 + t + e^t; the event
-    y = 10 is crossed at the root of 1 + t + e^t = 10. Tolerances: 1e-9 on
-    scipy's own numbers (the two differ only by summation order, but the error
-    estimate is a cancelling sum whose rounding moves the step sizes by
-    ~1e-10 relative), 1e-8 on the exact event time (rtol of the integration).
-    """
-    from scipy.integrate import solve_ivp
-    from scipy.optimize import brentq
-
-    from automaton import _rk45
-
-    def ev(t, y):
-        return y[0] - 10.0
-
-    ev.terminal, ev.direction = True, 1
-    ref = solve_ivp(lambda t, y: [y[0] - t], (0.0, 5.0), [2.0], method="RK45", rtol=1e-8,
-                    atol=1e-15, events=[ev], dense_output=True)
-    got = _rk45.solve(lambda t, y: y - t, 5.0, 2.0, 1e-8, 1e-15, [ev])
-    assert got.status == ref.status == 1
-    assert len(got.t) == len(ref.t)
-    np.testing.assert_allclose(got.t, ref.t, rtol=1e-9, atol=0)
-    np.testing.assert_allclose(got.y, ref.y, rtol=1e-9, atol=0)
-    np.testing.assert_allclose(got.t_events[0], ref.t_events[0], rtol=1e-9)
-    grid = np.linspace(0.0, got.t[-1], 57)
-    np.testing.assert_allclose(got.sol(grid), ref.sol(grid), rtol=1e-9)
-    exact = brentq(lambda t: 1 + t + math.exp(t) - 10.0, 0.0, 5.0, xtol=1e-15)
-    assert abs(got.t_events[0][0] - exact) < 1e-8 * exact
-
-
 @pytest.mark.parametrize("name", ["complex", "gap_hop", "double_integrator_capped"])
 def test_fast_faces_path_matches_generic(name):
-    """Plain-float engine + scalar RK45 vs the numpy FacesEngine + solve_ivp.
+    """Plain-float 2-D engine vs the numpy FacesEngine, both under solve_ivp.
 
     Same maths and tolerances; the adaptive steps react to rounding-level
     differences only, so the durations agree far below the rtol 1e-8 of the
@@ -361,7 +329,7 @@ def test_fast_faces_path_matches_generic(name):
     fast = make_engine(oracle)
     assert isinstance(fast, FacesEngine2D)
     a = plan_automaton(sc, engine=fast)
-    b = plan_automaton(sc, engine=FacesEngine(oracle), integrator="scipy")
+    b = plan_automaton(sc, engine=FacesEngine(oracle))
     assert a.status == b.status == PlanStatus.SUCCESS
     assert abs(a.duration / b.duration - 1) < 1e-7
     assert [(e.source, e.target) for e in a.events] == [(e.source, e.target) for e in b.events]
