@@ -130,6 +130,23 @@ class _Abort(Exception):
         self.status = status
 
 
+@dataclass(frozen=True)
+class TraceRun:
+    """One run of the automaton as it explored the phase plane (paper Figs. 3-6).
+
+    ``state`` is AF, FF, SA or DB; ``xi`` (m) and ``speed`` (m/s) are its samples
+    in the order they were produced (DB runs backward in ``xi``); ``stance`` has
+    one label per interval. Runs appear in ``plan.extras["trace"]`` in the order
+    the automaton made them, including the forward stretches that a later DB
+    splice discarded and the SA searches along the MVC.
+    """
+
+    state: str
+    xi: np.ndarray
+    speed: np.ndarray
+    stance: tuple[str, ...]
+
+
 @dataclass
 class _Piece:
     """Samples of one profile piece (xi increasing), with state and stance labels."""
@@ -165,6 +182,7 @@ class _Automaton:
         self.cap = scenario.b_cap
         self.names = [s.name for s in scenario.stances]
         self.rtol = rtol
+        self.trace: list[TraceRun] = []
         self.scan_step = scan_step
         self.sample_step = sample_step
         ends = {0.0, self.L}
@@ -264,6 +282,14 @@ class _Automaton:
         return b + _SIDE * max(1.0, b)
 
     # -- logging ------------------------------------------------------------
+    def record(self, pieces: list[_Piece]) -> None:
+        """Append pieces to the exploration trace (for the algorithm figures)."""
+        for p in pieces:
+            if len(p.xi) > 1:
+                self.trace.append(TraceRun(p.state, np.array(p.xi),
+                                           np.sqrt(np.maximum(np.array(p.b), 0.0)),
+                                           tuple(p.labels)))
+
     def event(self, xi: float, b: float, source: str, target: str, reason: str) -> None:
         self.transitions += 1
         if self.transitions > _MAX_TRANSITIONS:
@@ -704,6 +730,7 @@ class _Automaton:
             x_stop, idx = self._scan(x, x_end, 1, margin, sub,
                                      lambda z, j=j: (None, self.mvc(z, j), 0.0, ""),
                                      skip_start=first)
+            self.record([sub])
             first = False
             if idx == 1:
                 raise _Abort(x_stop, "zero or min speed: no valid stance admits any speed "
@@ -747,6 +774,7 @@ class _Automaton:
         while True:
             if state == "AF":
                 pieces, outcome, x, b = self.extremal(x, b, 1, "AF")
+                self.record(pieces)
                 forward.extend(pieces)
                 if outcome == "end":
                     self.event(x, b, "AF", "DB", "end of path reached")
@@ -766,6 +794,7 @@ class _Automaton:
                         b = self.mvc(x, j)
             elif state == "FF":
                 piece, outcome, x, b = self.follow(x)
+                self.record([piece])
                 if len(piece.xi) > 1:
                     forward.append(piece)
                 if outcome == "end":
@@ -793,6 +822,7 @@ class _Automaton:
                 except _Abort as exc:
                     self.event(exc.xi, 0.0, "DB", "F", "zero or min speed")
                     raise
+                self.record(pieces)
                 if outcome == "intersection":
                     forward = self.splice(forward, pieces, xi_i)
                     self.event(xi_i, b_i, "DB", "FF", "intersection found")
@@ -870,6 +900,7 @@ class _Automaton:
         except _Abort as exc:
             self.event(exc.xi, 0.0, "DB", "F", "zero or min speed")
             raise
+        self.record(pieces)
         if outcome != "intersection":
             self.event(xi_i, b_i, "DB", "F", "no intersection")
             raise _Abort(xi_i, "no intersection: the final deceleration does not meet the "
@@ -927,7 +958,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
                     failure=Failure(float(exc.xi), exc.reason), events=auto.events,
                     solve_time=time.perf_counter() - t0, build_time=t_build,
                     backend=getattr(oracle, "backend", None),
-                    extras={"oracle_evaluations": engine.evaluations})
+                    extras={"oracle_evaluations": engine.evaluations, "trace": auto.trace})
     xi, b, labels, states, fns = [], [], [], [], []
     d_left, d_right = [], []  # db/dxi at both ends of each interval, from its own piece
     for p in pieces:
@@ -965,7 +996,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
                 segments=[Segment(s, float(a), float(c), lab) for s, a, c, lab in segments],
                 solve_time=time.perf_counter() - t0, build_time=t_build,
                 backend=getattr(oracle, "backend", None),
-                extras={"oracle_evaluations": engine.evaluations})
+                extras={"oracle_evaluations": engine.evaluations, "trace": auto.trace})
     return plan
 
 

@@ -3,8 +3,8 @@
 Written to ``--out`` (default ``results/figures``):
 
 * ``algorithm_1_af_complex.png`` .. ``algorithm_4_end_complex.png`` -- the
-  automaton's phases in the phase plane (Figs. 3-6), re-enacted from the
-  oracle by :func:`illustration_runs`;
+  automaton's phases in the phase plane (Figs. 3-6), drawn from the
+  automaton's own trace by :func:`illustration_from_plan`;
 * ``phase_<scenario>.png`` -- the final plan over the MVC and each stance's
   speed limit (Figs. 9, 10);
 * ``frames_gap_hop.png`` and ``gap_hop.gif`` -- the robot crossing the gap
@@ -38,13 +38,6 @@ from formulations.plan import Plan
 log = logging.getLogger(__name__)
 
 DPI = 120
-# Relative slack when testing whether the MVC is followable from one grid
-# point to the next: the MVC comes from LP/face vertices with ~1e-9 relative
-# error, and the finite-difference slope amplifies it by 1/dxi.
-_FOLLOW_TOL = 1e-6
-# Fraction of b_max at which a point "on" the MVC is queried: exactly at the
-# vertex the faces backend may report the slice as empty by rounding.
-_ON_MVC = 1.0 - 1e-9
 
 
 def _new_figure(width: float, height: float, dpi: int = DPI, **kw: Any) -> Any:
@@ -106,259 +99,47 @@ class Run:
 
 @dataclass
 class Illustration:
-    """The runs of :func:`illustration_runs` in the order the automaton produces them."""
+    """The runs of :func:`illustration_from_plan` in the order the automaton made them."""
 
     scenario: Scenario
     runs: list[Run] = field(default_factory=list)
     final_xi: np.ndarray = field(default_factory=lambda: np.zeros(0))
     final_speed: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    source: str = "oracle reconstruction"
+    source: str = "automaton trace"
 
 
-def _stance_names(scenario: Scenario, idx: np.ndarray) -> list[str]:
-    return [scenario.stances[int(i)].name if i >= 0 else "" for i in np.atleast_1d(idx)]
+def illustration_from_plan(plan: Plan) -> Illustration:
+    """The automaton's own exploration of the phase plane (paper Figs. 3-7).
 
-
-def illustration_runs(scenario: Scenario, oracle: Any, n: int = 1500) -> Illustration:
-    """Reconstruct the automaton's phases from the oracle (paper Figs. 3-7), for illustration.
-
-    A compact re-enactment of the max-speed algorithm on a dense grid of
-    ``n`` points, independent of ``automaton/``: AF integrates
-    ``db/dxi = 2 u_max(xi, b)`` forward (eq. (6), scipy ``solve_ivp`` with an
-    MVC-crossing event); FF walks along the MVC while its slope lies in
-    ``[2 u_min, 2 u_max]`` at ``b = MVC``; on forced deceleration it returns
-    to AF, on forced acceleration SA scans ahead to the critical point (the
-    first followable point again); DB integrates ``db/dxi = 2 u_min`` backward
-    from it until it meets the forward trajectory, which is then spliced. The
-    end point is the last critical point. Stances are the arg-max/arg-min of
-    eq. (6) (no chatter detection: this is a picture of the phases, the
-    automaton remains the reference).
+    ``plan.extras["trace"]`` lists every run the automaton made, in order:
+    AF and FF forward, SA searches along the MVC, DB runs backward from a
+    critical point or the end. A DB run replaces the forward trajectory
+    between its intersection and its start, so earlier AF/FF runs get
+    ``cut_at`` there (drawn as discarded from the step that splices).
     """
-    from scipy.integrate import solve_ivp
-
-    L = scenario.length
-    grid = np.linspace(0.0, L, n)
-    mvc = np.minimum(oracle.mvc(grid), scenario.b_cap)
-    dx = grid[1] - grid[0]
-
-    def mvc_at(x: float) -> float:
-        return float(np.interp(x, grid, mvc))
-
-    def rate(kind: str) -> Callable[[float, np.ndarray], np.ndarray]:
-        pick = oracle.u_max if kind == "max" else oracle.u_min
-
-        def f(x: float, y: np.ndarray) -> np.ndarray:
-            b = float(np.clip(y[0], 1e-12, mvc_at(x) * _ON_MVC))
-            u, _ = pick(x, b)
-            u = float(u[0])
-            # Outside every polygon: push hard towards failure / the curve.
-            return np.array([2.0 * u if math.isfinite(u) else (-50.0 if kind == "max" else 50.0)])
-        return f
-
-    def integrate(kind: str, x0: float, b0: float, x1: float,
-                  stop: Callable[[float], float] | None) -> tuple[np.ndarray, np.ndarray]:
-        events = []
-        if stop is not None:
-            def ev(x: float, y: np.ndarray) -> float:
-                return y[0] - stop(x)
-            ev.terminal = True
-            events.append(ev)
-
-        def zero(x: float, y: np.ndarray) -> float:
-            return y[0]
-        zero.terminal = True
-        zero.direction = -1  # only a fall to zero speed, not a start at rest
-        events.append(zero)
-        if abs(x1 - x0) < 1e-12:
-            return np.array([x0]), np.array([b0])
-        # Loose tolerances: u is only piecewise smooth (stance switches), so
-        # tight ones cost thousands of rejected steps for no visible change.
-        sol = solve_ivp(rate(kind), (x0, x1), [b0], method="RK23", max_step=4 * dx,
-                        events=events, rtol=1e-5, atol=1e-7)
-        xs, bs = sol.t, np.clip(sol.y[0], 0.0, None)
-        return xs, bs
-
-    def stances_along(kind: str, xs: np.ndarray, bs: np.ndarray) -> list[str]:
-        pick = oracle.u_max if kind == "max" else oracle.u_min
-        b = np.minimum(np.maximum(bs, 1e-12), np.interp(xs, grid, mvc) * _ON_MVC)
-        names = _stance_names(scenario, pick(xs, b)[1])
-        # A sample exactly on a polygon's vertex may read as empty by rounding;
-        # it takes its neighbour's stance.
-        for k in range(1, len(names)):
-            names[k] = names[k] or names[k - 1]
-        for k in range(len(names) - 2, -1, -1):
-            names[k] = names[k] or names[k + 1]
-        return names
-
-    # Followability of the MVC from each grid point to the next, all at once:
-    # 'ok', 'dec' (forced deceleration: u_max below the slope) or 'acc'
-    # (forced acceleration: u_min above it). Slopes are chords, so a
-    # discontinuity of the MVC (a validity end) reads as a steep chord.
-    u_lo, _ = oracle.u_min(grid[:-1], mvc[:-1] * _ON_MVC)
-    _, u_hi = oracle.u_max(grid[:-1], mvc[:-1] * _ON_MVC)
-    chord = np.diff(mvc) / (2.0 * dx)
-    tol = _FOLLOW_TOL * np.maximum(1.0, np.abs(chord)) + _FOLLOW_TOL * mvc[:-1] / dx
-    verdicts = np.where(chord > u_hi + tol, "dec", np.where(chord < u_lo - tol, "acc", "ok"))
-
-    def followable(k: int) -> str:
-        return str(verdicts[k])
-
-    ill = Illustration(scenario)
-    fwd_x, fwd_b = [np.array([0.0])], [np.array([scenario.start_speed**2])]
-
-    def forward_curve() -> tuple[np.ndarray, np.ndarray]:
-        return np.concatenate(fwd_x), np.concatenate(fwd_b)
-
-    state, x, b = "AF", 0.0, scenario.start_speed**2
-    guard = 0
-    while guard < 200:
-        guard += 1
-        if state == "AF":
-            xs, bs = integrate("max", x, b, L, lambda s: mvc_at(s) * (1.0 + 1e-7))
-            ill.runs.append(Run("AF", xs, np.sqrt(bs), stances_along("max", xs, bs)))
-            fwd_x.append(xs[1:])
-            fwd_b.append(bs[1:])
-            x, b = float(xs[-1]), float(bs[-1])
-            if b <= 0.0 and x < L - 1e-9:
-                ill.runs[-1].note = "zero speed: failure"
-                break
-            state = "END" if x >= L - 1e-9 else "FF"
-            continue
-        if state == "FF":
-            k = int(min(np.searchsorted(grid, x), n - 2))
-            ks = [k]
-            verdict = "ok"
-            while ks[-1] < n - 1:
-                verdict = followable(ks[-1])
-                if verdict != "ok":
-                    break
-                ks.append(ks[-1] + 1)
-            ks = np.array(ks)
-            xs, bs = grid[ks], mvc[ks]
-            if len(ks) > 1:
-                labels = _follow_labels(oracle, scenario, xs, bs)
-                ill.runs.append(Run("FF", xs, np.sqrt(bs), labels))
-                fwd_x.append(xs)
-                fwd_b.append(bs)
-            x, b = float(xs[-1]), float(bs[-1])
-            if ks[-1] >= n - 1:
-                state = "END"
-            elif verdict == "dec":
-                state, x = "AF", float(grid[ks[-1]])
-                # Leave the curve: one explicit step below it so AF starts under the MVC.
-                b = float(mvc[ks[-1]])
-                xs2, bs2 = integrate("max", x, b * (1 - 1e-6), min(x + dx, L), None)
-                fwd_x.append(xs2[1:])
-                fwd_b.append(bs2[1:])
-                x, b = float(xs2[-1]), float(bs2[-1])
-            else:
-                state = "SA"
-            continue
-        if state == "SA":
-            k = int(min(np.searchsorted(grid, x), n - 2))
-            k0 = k
-            while k < n - 1 and followable(k) == "acc":
-                k += 1
-            # Critical point: the first followable grid point after the forced stretch
-            # (after a downward jump of the MVC, the bottom of the jump).
-            if k >= n - 1:
-                ill.runs.append(Run("SA", grid[k0:], np.sqrt(mvc[k0:]), [""] * (n - k0),
-                                    note="end of path reached"))
-                state = "END"
-                continue
-            xc = _critical_point(oracle, grid, mvc, k)
-            bc = mvc_at(xc)
-            sa_x = np.append(grid[k0:k + 1], xc)
-            ill.runs.append(Run("SA", sa_x, np.sqrt(np.interp(sa_x, grid, mvc)),
-                                [""] * len(sa_x), note="critical point"))
-            fx, fb = forward_curve()
-            xs, bs = integrate("min", xc, bc * _ON_MVC, 0.0,
-                               lambda s, fx=fx, fb=fb: np.interp(s, fx, fb, right=np.inf))
-            # Rounding at the critical point can lift the first steps a hair over
-            # the MVC; a DB run is only admissible on or below it.
-            bs = np.minimum(bs, np.interp(xs, grid, mvc))
-            ill.runs.append(Run("DB", xs, np.sqrt(bs), stances_along("min", xs, bs)))
-            _splice(ill, fwd_x, fwd_b, xs, bs)
-            x, b, state = xc, bc, "FF"
-            continue
-        if state == "END":
-            fx, fb = forward_curve()
-            b_end = scenario.end_speed**2
-            xs, bs = integrate("min", L, b_end, 0.0,
-                               lambda s, fx=fx, fb=fb: np.interp(s, fx, fb, right=np.inf))
-            ill.runs.append(Run("DB", xs, np.sqrt(bs), stances_along("min", xs, bs),
-                                note="final DB from the end point"))
-            _splice(ill, fwd_x, fwd_b, xs, bs)
-            break
-    fx, fb = forward_curve()
-    order = np.argsort(fx, kind="stable")
-    ill.final_xi, ill.final_speed = fx[order], np.sqrt(np.maximum(fb[order], 0.0))
+    ill = Illustration(plan.scenario, source="automaton trace")
+    length = plan.scenario.length
+    for run in plan.extras.get("trace", []):
+        # One label per sample (the trace has one per interval).
+        labels = list(run.stance) + [run.stance[-1] if run.stance else ""]
+        at_end = float(np.max(run.xi)) >= length * (1 - 1e-12)
+        note = ""
+        if run.state == "SA":
+            note = "end of path" if at_end else "critical point"
+        elif run.state == "DB" and at_end:
+            note = "final DB from the end"
+        elif run.state == "DB" and ill.runs and ill.runs[-1].state == "DB" \
+                and abs(float(np.max(run.xi)) - float(np.min(ill.runs[-1].xi))) <= 1e-9 * length:
+            note = ill.runs[-1].note  # the same DB episode, continued with another stance
+        ill.runs.append(Run(run.state, np.asarray(run.xi), np.asarray(run.speed), labels,
+                            note=note))
+        if run.state == "DB":
+            lo, hi = float(np.min(run.xi)), float(np.max(run.xi))
+            for prev in ill.runs[:-1]:
+                if prev.state in ("AF", "FF") and prev.xi[-1] > lo and prev.xi[0] < hi:
+                    prev.cut_at = min(prev.cut_at, lo)
+    ill.final_xi, ill.final_speed = plan.xi, plan.speed
     return ill
-
-
-def _critical_point(oracle: Any, grid: np.ndarray, mvc: np.ndarray, k: int) -> float:
-    """Root of ``2 u_min(xi, MVC) - dMVC/dxi`` on ``[grid[k], grid[k+1]]`` (critical point).
-
-    The MVC slope is the chord's on that cell; if ``u_min`` does not cross it
-    inside the cell (a downward jump of the MVC), the cell's right end is the
-    critical point.
-    """
-    from scipy.optimize import brentq
-
-    x0, x1 = float(grid[k]), float(grid[k + 1])
-    slope = (mvc[k + 1] - mvc[k]) / (x1 - x0)
-
-    def g(x: float) -> float:
-        b = float(np.interp(x, grid, mvc)) * _ON_MVC
-        u = float(oracle.u_min(x, b)[0][0])
-        return 2.0 * u - slope if math.isfinite(u) else -1.0
-
-    g0, g1 = g(x0), g(x1)
-    if g0 > 0.0 >= g1:
-        return float(brentq(g, x0, x1, xtol=1e-12))
-    return x1
-
-
-def _follow_labels(oracle: Any, scenario: Scenario, xs: np.ndarray, bs: np.ndarray) -> list[str]:
-    """Stance following the MVC at each sample, ``"A|D"`` when only chatter can.
-
-    A stance follows where its ``[u_min,S, u_max,S]`` at ``b = MVC`` contains
-    half the curve's slope ``dMVC/dxi / 2``; otherwise the best accelerating
-    stance ``A`` and best decelerating ``D`` chatter (paper Sec. IV, FF).
-    """
-    if len(xs) < 2:
-        return [""] * len(xs)
-    half_slope = 0.5 * np.gradient(bs, xs)
-    lo, hi = oracle.stance_u_ranges(xs, bs * _ON_MVC)
-    tol = 1e-6 * np.maximum(1.0, np.abs(half_slope))
-    names = [s.name for s in scenario.stances]
-    out = []
-    for k in range(len(xs)):
-        fits = np.nonzero((lo[:, k] <= half_slope[k] + tol[k])
-                          & (hi[:, k] >= half_slope[k] - tol[k]))[0]
-        if len(fits):
-            # Keep the previous stance when it still fits (fewer switches drawn).
-            prev = out[-1] if out and out[-1] in [names[f] for f in fits] else names[fits[0]]
-            out.append(prev)
-        elif np.isfinite(hi[:, k]).any():
-            acc, dec = names[int(np.argmax(hi[:, k]))], names[int(np.argmin(lo[:, k]))]
-            # One stance spanning the slope up to the tolerance is no chatter.
-            out.append(acc if acc == dec else f"{acc}|{dec}")
-        else:
-            out.append("")
-    return out
-
-
-def _splice(ill: Illustration, fwd_x: list, fwd_b: list, xs: np.ndarray, bs: np.ndarray) -> None:
-    """Replace the forward trajectory right of the DB intersection by the reversed DB run."""
-    x_int = float(xs[-1])
-    fx, fb = np.concatenate(fwd_x), np.concatenate(fwd_b)
-    keep = fx < x_int
-    fwd_x[:] = [fx[keep], xs[::-1]]
-    fwd_b[:] = [fb[keep], bs[::-1]]
-    for run in ill.runs[:-1]:
-        if run.state in ("AF", "FF") and run.xi[-1] > x_int:
-            run.cut_at = min(run.cut_at, x_int)
 
 
 def _draw_step(ax: Any, ill: Illustration, upto: int, colors: dict, grid: tuple,
@@ -425,7 +206,7 @@ def _draw_step(ax: Any, ill: Illustration, upto: int, colors: dict, grid: tuple,
 
 
 def _duration(ill: Illustration) -> float:
-    """Traversal time of the reconstructed final profile, ``sum 2 dxi / (s_k + s_k+1)`` (s)."""
+    """Traversal time of the final profile, ``sum 2 dxi / (s_k + s_k+1)`` (s)."""
     x, s = ill.final_xi, ill.final_speed
     with np.errstate(divide="ignore"):
         return float(np.sum(2.0 * np.diff(x) / (s[:-1] + s[1:])))
@@ -457,7 +238,7 @@ def figures_algorithm(ill: Illustration, oracle: Any, *, dpi: int = DPI) -> dict
         fig = _new_figure(9.0, 4.2, dpi)
         ax = fig.add_subplot()
         _draw_step(ax, ill, cut[step], colors, grid, step)
-        ax.set_title(f"{sc.name} — {title}\n(phases re-enacted from the oracle; "
+        ax.set_title(f"{sc.name} — {title}\n(the automaton's own runs; "
                      f"final T = {_duration(ill):.4f} s)", fontsize=9)
         out[name] = fig
     return out
@@ -750,8 +531,8 @@ def scenario_figures(sc: Scenario, out: FilePath, *, illustrate: bool = False,
         written.append(_save(figure_phase_plane(plan, oracle), out / f"phase_{sc.name}.png"))
     else:
         log.warning("automaton %s on %s: no phase-plane figure", plan.status.value, sc.name)
-    if illustrate:
-        ill = illustration_runs(sc, oracle)
+    if illustrate and plan.ok:
+        ill = illustration_from_plan(plan)
         for name, fig in figures_algorithm(ill, oracle).items():
             written.append(_save(fig, out / f"{name}_{sc.name}.png"))
     if animate and plan.ok and plan.duration and math.isfinite(plan.duration):

@@ -6,6 +6,8 @@ profile) so the figure code is tested independently of the planners.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -93,45 +95,41 @@ def test_animation_has_one_frame_per_time(tmp_path):
         assert im.n_frames == len(times)
 
 
-def test_illustration_reconstruction_on_gap_hop(tmp_path):
-    sc = load_scenario("gap_hop")
-    oracle = Oracle(sc)
-    ill = figures.illustration_runs(sc, oracle, n=800)
-    states = [r.state for r in ill.runs]
-    assert states[0] == "AF" and states[-1] == "DB" and "SA" in states
-    # The final profile starts and ends at rest and never exceeds the cap.
-    assert ill.final_speed[0] == pytest.approx(0.0, abs=1e-9)
-    assert ill.final_speed[-1] == pytest.approx(0.0, abs=1e-9)
-    assert np.all(ill.final_speed <= sc.max_speed * (1 + 1e-6))
-    # Known answer from the scenario file: about 1.03 s by a fine-grid
-    # forward/backward integration of the same oracle; 2 % allows for the
-    # 800-point grid's O(dxi) error at the MVC corners.
-    order = np.argsort(ill.final_xi)
-    x, s = ill.final_xi[order], ill.final_speed[order]
-    plan = Plan(sc, "illustration", PlanStatus.SUCCESS, x, s, [""] * (len(x) - 1))
-    assert plan.duration == pytest.approx(1.03, rel=0.02)
-    # Cross-check against the automaton itself (an independent implementation
-    # of the same algorithm): the 800-point reconstruction cuts the MVC corners
-    # by O(dxi), well under 1 % of the duration.
+def test_algorithm_figures_draw_the_automatons_own_runs(tmp_path):
+    """Figs. 3-6 come from plan.extras["trace"], the automaton's exploration."""
     from automaton import plan_automaton
 
-    reference = plan_automaton(sc)
-    assert plan.duration == pytest.approx(reference.duration, rel=0.01)
-    figs = figures.figures_algorithm(ill, oracle, dpi=DPI)
+    sc = load_scenario("complex")
+    plan = plan_automaton(sc)
+    ill = figures.illustration_from_plan(plan)
+    states = [r.state for r in ill.runs]
+    # complex: AF from rest, FF on the cap, SA to a critical point, DB back,
+    # ..., and the final DB from the end (scenario description).
+    assert states[0] == "AF" and "FF" in states and "SA" in states
+    assert ill.runs[-1].state == "DB"
+    assert any(r.note == "critical point" for r in ill.runs if r.state == "SA")
+    assert any(r.note == "final DB from the end" for r in ill.runs)
+    # The splice after the first critical point discards part of a forward run.
+    assert any(math.isfinite(r.cut_at) for r in ill.runs if r.state in ("AF", "FF"))
+    # The final profile is the plan itself.
+    np.testing.assert_array_equal(ill.final_xi, plan.xi)
+    np.testing.assert_array_equal(ill.final_speed, plan.speed)
+    figs = figures.figures_algorithm(ill, Oracle(sc), dpi=DPI)
     assert set(figs) == {name for _, name, _ in figures.ILLUSTRATION_STEPS}
     for name, fig in figs.items():
         assert _png_size(fig, tmp_path / f"{name}.png") == _expected(fig)
 
 
-def test_illustration_reconstruction_known_trapezoid():
-    # double_integrator_capped: u = +-2 m/s^2, s_max = 1 m/s, L = 1 m, so the
-    # trapezoid takes L / s_max + s_max / a = 1.5 s. The reconstruction's
-    # integrator (RK23, rtol 1e-5) and the grid's MVC corner give ~1e-5 s;
-    # 1e-3 relative leaves room without hiding a wrong phase.
-    sc = load_scenario("double_integrator_capped")
-    ill = figures.illustration_runs(sc, Oracle(sc), n=400)
+def test_trace_of_the_known_trapezoid():
+    # double_integrator_capped: AF to the cap, FF along it, DB from the end;
+    # the runs are the plan's own pieces, so the final time is the known 1.5 s.
+    from automaton import plan_automaton
+
+    plan = plan_automaton(load_scenario("double_integrator_capped"))
+    ill = figures.illustration_from_plan(plan)
     assert [r.state for r in ill.runs] == ["AF", "FF", "DB"]
-    assert figures._duration(ill) == pytest.approx(1.5, rel=1e-3)
+    # 1e-6: the automaton's duration accuracy on this known answer.
+    assert figures._duration(ill) == pytest.approx(1.5, rel=1e-6)
 
 
 def test_comparison_figures_render(tmp_path):
