@@ -28,6 +28,15 @@ REQUIRED_CHECKS = {
     "toppra": "automaton_le_toppra",
 }
 RANDOM_SEED, RANDOM_COUNT = 0, 10
+# Known, explained verdicts of an upper-bound method on a traversable scenario.
+# An infeasible upper-bound method is consistent with the chain (T = +inf), so
+# these are asserted to stay infeasible rather than skipped: if the method
+# starts to succeed, the gate must be tightened again.
+EXPECTED_INFEASIBLE = {
+    # The LIPM admits exactly one profile (u is fixed by xi); toppra's gridpoint
+    # collocation is forward Euler in b, which ends off the required end speed.
+    ("lipm", "toppra"): "gridpoint collocation cannot reach the LIPM's exact end speed",
+}
 
 
 def _describe(checks) -> str:
@@ -51,6 +60,13 @@ def _gate(results, checks, required=REQUIRED_CHECKS) -> None:
             continue
         names = {c.name for c in checks if c.scenario == scen}
         for method, check in required.items():
+            if (scen, method) in EXPECTED_INFEASIBLE:
+                runs = [r for r in rows if r.spec.method == method]
+                assert runs and all(r.status == "infeasible" for r in runs), (
+                    f"{scen}: {method} was expected infeasible "
+                    f"({EXPECTED_INFEASIBLE[scen, method]}): "
+                    + "; ".join(f"{r.spec.label}: {r.status}" for r in runs))
+                continue
             ok = [r for r in rows if r.spec.method == method and r.ok]
             assert ok, f"{scen}: no successful {method} run: " + "; ".join(
                 f"{r.spec.label}: {r.status} {r.notes}" for r in rows if r.spec.method == method)
