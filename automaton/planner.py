@@ -264,7 +264,17 @@ class _Automaton:
                 return 0.0
         a = max(xi - _FD_STEP, self.bps[j])
         c = min(xi + _FD_STEP, self.bps[j + 1])
-        return (self.curve(kind, k, c, j) - self.curve(kind, k, a, j)) / (c - a)
+        f_a, f_c = self.curve(kind, k, a, j), self.curve(kind, k, c, j)
+        # A polygon can become empty inside its validity window (the curve drops to
+        # -inf): take the one-sided difference on the side where the curve exists.
+        if not math.isfinite(f_c) or not math.isfinite(f_a):
+            f_x = self.curve(kind, k, xi, j)
+            if math.isfinite(f_x) and math.isfinite(f_a) and a < xi:
+                return (f_x - f_a) / (xi - a)
+            if math.isfinite(f_x) and math.isfinite(f_c) and c > xi:
+                return (f_c - f_x) / (c - xi)
+            return 0.0
+        return (f_c - f_a) / (c - a)
 
     def slices(self, xi: float, b: float, j: int):
         """Per-stance exact slices restricted to window ``j``'s stances."""
@@ -501,7 +511,20 @@ class _Automaton:
         if "e_bot" in fired_names:
             return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "min")
         # Best-stance change (internal transition).
-        return piece, xi_f, b_f, "mode", ("stance", self.pick_mode(xi_f, b_f, j, sigma), -1)
+        new = self.pick_mode(xi_f, b_f, j, sigma)
+        if new == k:
+            # The better stance's range was entered across its own b_max / b_min
+            # curve and the event point lies on it to within rounding (its exact
+            # slice there is empty): decide just past the crossing, on the side the
+            # profile is moving to.
+            lo_k, hi_k = (eng.u_extended_one(xi_f, b_f, k) if one is not None else
+                          tuple(float(v[k]) for v in eng.u_extended(xi_f, b_f)))
+            p_k = hi_k if sigma > 0 else -lo_k
+            b_p = self.above(b_f) if p_k > 0 else self.below(b_f)
+            probe = self.pick_mode(xi_f, b_p, j, sigma)
+            if probe >= 0:
+                new = probe
+        return piece, xi_f, b_f, "mode", ("stance", new, -1)
 
     def _leave(self, xi, b, j, sigma, k, kind):
         """Stance ``k``'s own curve reached: cross it, slide along it, or stop."""
@@ -608,11 +631,17 @@ class _Automaton:
             _, beta, d_beta, label = sample_fn(x)[:4]
             samples.append((x, beta, d_beta, label))
 
+        # Left end of the next root bracket.
+        x_left = float(xs[0])
         if skip_start and span > 0:
-            # The start is a root of a margin (a tangency): decide just past it.
+            # The start is a root of a margin (a tangency): decide just past it,
+            # and bracket the next root from there (the margin is zero to within
+            # rounding at the start itself).
             x_probe = x0 + sigma * min(1e-9 * max(1.0, self.L), 0.5 * span)
             m_prev = margin_fn(x_probe)
             record(xs[0])
+            if m_prev.min() > 0:
+                x_left = x_probe
             if m_prev.min() <= 0:
                 self._fill(piece, samples, sigma)
                 return float(xs[0]), int(np.argmin(m_prev))
@@ -625,15 +654,25 @@ class _Automaton:
         for x in xs[1:]:
             m = margin_fn(x)
             if m.min() <= 0:
-                x_prev = samples[-1][0]
+                x_prev = x_left
                 root = x_prev
                 if margin_fn(x_prev).min() > 0:
                     root = brentq(lambda z: float(margin_fn(z).min()), x_prev, x,
                                   xtol=1e-13, rtol=1e-15)
                 record(root)
                 self._fill(piece, samples, sigma)
-                return float(root), int(np.argmin(margin_fn(x)))
+                # The margin that fails is the one failing just past the root
+                # (another may fail later in the same step and be the lowest at its
+                # end); brentq's root is within ~1e-13 of the sign change, on
+                # either side of it when the margin jumps.
+                m_root = margin_fn(root)
+                if m_root.min() > 0:
+                    z = root + sigma * 1e-12 * max(1.0, abs(root))
+                    m_z = margin_fn(z) if (z - x) * sigma < 0 else m
+                    m_root = m_z if m_z.min() <= 0 else m
+                return float(root), int(np.argmin(m_root))
             record(x)
+            x_left = float(x)
         self._fill(piece, samples, sigma)
         return float(xs[-1]), None
 
@@ -665,6 +704,9 @@ class _Automaton:
         need = 0.5 * d_beta
         tol = _M_TOL * (1 + abs(need))
         margins = np.array([hi[ok].max() - need + tol, need - lo[ok].min() + tol])
+        # inf - inf (an unbounded slice against an infinite slope): undecided, count
+        # it as failing so the scan stops there rather than feeding NaN to brentq.
+        margins = np.where(np.isnan(margins), -1.0, margins)
         holds = np.flatnonzero(ok & (lo <= need + tol) & (hi >= need - tol))
         if len(holds):
             label = self.names[int(holds[np.argmax(hi[holds])])]
@@ -771,6 +813,7 @@ class _Automaton:
             m, *_ = self.ff_margins(0.0, j0)
             state = "SA" if m[1] < 0 else "FF"
         sa_skip = False
+        last_cp = None
         while True:
             if state == "AF":
                 pieces, outcome, x, b = self.extremal(x, b, 1, "AF")
@@ -807,13 +850,18 @@ class _Automaton:
                     self.event(x, b, "FF", "SA", "forced acceleration")
                     state = "SA"
             elif state == "SA":
-                found = self.search(x, skip_first=sa_skip)
+                # A search starting at the critical point just handled (FF off it
+                # was forced to accelerate again: a tangency of the margin) looks
+                # past it, or it would find the same point forever.
+                again = last_cp is not None and abs(x - last_cp) <= 1e-12 * max(1.0, self.L)
+                found = self.search(x, skip_first=sa_skip or again)
                 sa_skip = False
                 if found is None:
                     self.event(self.L, b_end, "SA", "DB", "end of path reached")
                     state = "DB_END"
                     continue
                 xc, bc, jc = found
+                last_cp = xc
                 self.event(xc, bc, "SA", "DB", "critical point located")
                 b0 = bc * (1 - _CP_OFFSET) if bc > 0 else bc
                 ref = self.reference(forward)
@@ -882,19 +930,22 @@ class _Automaton:
 
     def finish(self, forward, b_end):
         ref = self.reference(forward)
-        reached = ref is not None and ref[2] >= self.L * (1 - 1e-12)
-        b_f = float(ref[0](self.L)) if reached else math.nan
+        if ref is None:
+            raise _Abort(self.L, "forward trajectory is empty", PlanStatus.SOLVER_ERROR)
+        # SA reaching the end (a forced-acceleration stretch up to the end: the
+        # end point is the final critical point) leaves the forward trajectory
+        # short of L: the final DB then has to meet it before its last sample.
+        reached = ref[2] >= self.L * (1 - 1e-12)
         tol = 1e-9 * max(1.0, self.cap)
-        if not math.isfinite(b_f):
-            raise _Abort(self.L, "forward trajectory did not reach the end",
-                         PlanStatus.SOLVER_ERROR)
-        if b_end > b_f + tol:
-            self.event(self.L, b_end, "DB", "F", "no intersection")
-            raise _Abort(self.L, f"end speed {math.sqrt(b_end):.6g} m/s is not reachable "
-                         f"(at most {math.sqrt(max(b_f, 0)):.6g} m/s)")
-        if b_end >= b_f - tol:
-            self.event(self.L, b_end, "DB", "S", "final intersection")
-            return forward
+        if reached:
+            b_f = float(ref[0](self.L))
+            if b_end > b_f + tol:
+                self.event(self.L, b_end, "DB", "F", "no intersection")
+                raise _Abort(self.L, f"end speed {math.sqrt(b_end):.6g} m/s is not reachable "
+                             f"(at most {math.sqrt(max(b_f, 0)):.6g} m/s)")
+            if b_end >= b_f - tol:
+                self.event(self.L, b_end, "DB", "S", "final intersection")
+                return forward
         try:
             pieces, outcome, xi_i, b_i = self.extremal(self.L, b_end, -1, "DB", ref)
         except _Abort as exc:
