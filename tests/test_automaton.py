@@ -333,3 +333,100 @@ def test_fast_faces_path_matches_generic(name):
     assert a.status == b.status == PlanStatus.SUCCESS
     assert abs(a.duration / b.duration - 1) < 1e-7
     assert [(e.source, e.target) for e in a.events] == [(e.source, e.target) for e in b.events]
+
+
+# -- robustness on the seeded random scenarios (comparisons.random_scenarios) --------
+# Each index below once ended in status solver_error (or an exception); the kinds are
+# named after the old failure. Whether a case is traversable is decided independently
+# by the grid relaxation of the mixed-integer formulation (every stance schedule at
+# once): infeasible at N = 100 and 200 for the untraversable ones.
+
+
+@pytest.fixture(scope="module")
+def random_dicts():
+    from comparisons.random_scenarios import random_scenario_dicts
+
+    return random_scenario_dicts(200, 0)
+
+
+@pytest.mark.parametrize("index", [50, 101, 126])
+def test_sa_to_the_end_then_final_db_is_planned(random_dicts, index):
+    """SA reaches the path end (forced acceleration up to L): the end point is the
+    final critical point, the forward trajectory stops short of L, and the final DB
+    must meet it (was: "forward trajectory did not reach the end").
+
+    Bounds: the relaxation's duration at N and 2N rises towards the automaton's
+    (its O(1/N) discretisation error; a lower bound of the sampled problem) and the
+    automaton's profile passes the independent feasibility check (so it is an
+    admissible, hence upper-bound, profile). The relaxation gap at 2N is below
+    2e-3 relative and at most 0.75 of the gap at N (about first order: measured
+    0.06-0.68).
+    """
+    from formulations.mixed_integer import solve_relaxation
+    from formulations.scenario_io import scenario_from_dict
+
+    sc = scenario_from_dict(random_dicts[index])
+    plan = plan_automaton(sc)
+    assert plan.status is PlanStatus.SUCCESS, plan.failure
+    reasons = [e.reason for e in plan.events]
+    assert ("SA", "DB", "end of path reached") in [(e.source, e.target, e.reason)
+                                                   for e in plan.events]
+    assert reasons[-1] == "final intersection"
+    assert plan.xi[-1] == pytest.approx(sc.length)
+    assert plan.speed[-1] == pytest.approx(sc.end_speed, abs=1e-6)
+    report = plan.check()
+    force_tol = FORCE_REL * sc.mass * max(float(np.linalg.norm(sc.gravity)), 1.0)
+    assert report.ok(force_tol, speed_tol=1e-9), report
+    gaps = []
+    for grid in (100, 200):
+        relax = solve_relaxation(sc, grid=grid)
+        assert relax.status is PlanStatus.SUCCESS
+        # 1e-9: a lower bound, up to the conic solver's accuracy.
+        assert relax.duration <= plan.duration * (1 + 1e-9)
+        gaps.append(plan.duration - relax.duration)
+    assert gaps[1] <= 0.75 * gaps[0], gaps
+    assert gaps[1] < 2e-3 * plan.duration, gaps
+    assert plan.extras["trace"] and plan.extras["trace"][-1].state == "DB"
+
+
+@pytest.mark.parametrize(("index", "kind"), [
+    (16, "end"),  # u_min > 0 at L: even full braking accelerates, cannot stop at L
+    (72, "end"),  # was "stalled": AF entered a stance's range across its b_max curve
+    (47, "empty"),  # was NaN in brentq: the only valid polygon empties mid-window
+    (177, "empty"),
+    (151, "gap"),  # was "too many transitions": SA looping on a tangent critical point
+])
+def test_untraversable_random_scenarios_are_infeasible(random_dicts, index, kind):
+    from formulations.mixed_integer import solve_relaxation
+    from formulations.scenario_io import scenario_from_dict
+
+    sc = scenario_from_dict(random_dicts[index])
+    plan = plan_automaton(sc)
+    assert plan.status is PlanStatus.INFEASIBLE, plan.failure
+    assert plan.duration is None and plan.events[-1].target == "F"
+    assert isinstance(plan.extras["trace"], list)
+    # Independent check: no stance schedule is feasible on the relaxation's grid.
+    assert solve_relaxation(sc, grid=100).status is PlanStatus.INFEASIBLE
+    oracle = Oracle(sc)
+    x = plan.failure.xi
+    if kind == "end":
+        # The final DB from (L, end speed) reaches zero speed before meeting the
+        # forward run: the failure lies near the end, and at L the slowest
+        # admissible acceleration is positive at every admissible speed.
+        assert sc.length - 0.05 * sc.length <= x <= sc.length
+        b = np.linspace(0.0, float(oracle.mvc(np.array([sc.length]))[0]), 7)
+        u_lo, _ = oracle.u_min(np.full(b.shape, sc.length), b)
+        assert np.all(u_lo > 0)
+    elif kind == "empty":
+        # The polygon of every valid stance empties just past the failure xi
+        # (MVC -inf there, finite just before): located by root finding to ~1e-9 m.
+        mvc = oracle.mvc(np.array([x - 1e-6, x + 1e-6]))
+        assert np.isfinite(mvc[0]) and mvc[1] == -np.inf
+    else:
+        # Inside a stretch covered by no stance's validity interval.
+        assert not sc.valid_mask(np.array([x])).any()
+        ends = sorted(v for s in sc.stances for iv in s.valid for v in iv)
+        a = max(v for v in ends if v <= x)
+        c = min(v for v in ends if v >= x)
+        assert not sc.valid_mask(np.linspace(a, c, 9)[1:-1]).any()
+        assert plan.failure.reason.startswith("no valid stance")
