@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import os
-import platform
 import sys
 import time
 from collections.abc import Sequence
@@ -33,32 +32,14 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
+from comparisons.environment import cpu_model, format_versions, package_versions  # noqa: E402
+
 SINGLE_STANCE = ("double_integrator", "double_integrator_capped", "arc_single", "hill_single",
                  "lipm")
 
 
-def cpu_model() -> str:
-    """CPU model name (Linux ``/proc/cpuinfo``; otherwise ``platform``)."""
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown"
-
-
 def versions() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = [f"python={platform.python_version()}"]
-    for pkg in ("numpy", "scipy", "highspy", "toppra"):
-        try:
-            out.append(f"{pkg}={version(pkg)}")
-        except PackageNotFoundError:
-            out.append(f"{pkg}=?")
-    return " ".join(out)
+    return format_versions(package_versions(("numpy", "scipy", "highspy", "toppra")))
 
 
 def _cpu_time(fn, repeat: int):

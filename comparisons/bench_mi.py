@@ -26,9 +26,9 @@ import multiprocessing as mp
 import platform
 import time
 import warnings
-from importlib import metadata
 from pathlib import Path
 
+from comparisons.environment import cpu_model, package_versions
 from formulations.mixed_integer import SOLVERS, available_solvers, solve_mi, solve_relaxation
 from formulations.scenario_io import load_scenario
 
@@ -45,23 +45,9 @@ FIELDS = ["part", "scenario", "solver", "formulation", "grid", "switch_cost", "g
           "build_time", "solve_time", "wall_time", "solver_status"]
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def _versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
-    for pkg in ("numpy", "scipy", "cvxpy", "clarabel", "pyscipopt", "highspy", "casadi"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "missing"
+    out = package_versions(("numpy", "scipy", "cvxpy", "clarabel", "pyscipopt", "highspy",
+                            "casadi"))
     try:
         import pyscipopt
 
@@ -253,7 +239,7 @@ def write_report(rows: list, tgt: dict, relax: list, settings: dict, out_dir: Pa
     v = _versions()
     md = ["# Mixed-integer stance selection benchmark", "",
           f"- date: {_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}",
-          f"- CPU: {_cpu()} ({platform.machine()}); wall-clock seconds (model build + solve)",
+          f"- CPU: {cpu_model()} ({platform.machine()}); wall-clock seconds (model build + solve)",
           "- versions: " + ", ".join(f"{k} {val}" for k, val in v.items()),
           "- settings: " + ", ".join(f"{k} = {val}" for k, val in settings.items()),
           "- command: `python -m comparisons.bench_mi`", ""]

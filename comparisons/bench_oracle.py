@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import os
-import platform
 import sys
 import time
 from collections.abc import Sequence
@@ -39,35 +38,14 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
+from comparisons.environment import cpu_model, format_versions, package_versions  # noqa: E402
+
 BACKENDS = ("lp-cold", "lp-warm", "faces", "faces-vec")
 QUERIES = ("u_range", "b_range", "polygon")
 
 
-def cpu_model() -> str:
-    """CPU model name (Linux ``/proc/cpuinfo``; otherwise ``platform``)."""
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown"
-
-
 def versions() -> str:
-    import highspy
-    import numpy
-    import scipy
-
-    try:
-        from importlib.metadata import version
-
-        hv = version("highspy")
-    except Exception:  # pragma: no cover - metadata missing
-        hv = getattr(highspy, "__version__", "?")
-    return (f"python={platform.python_version()} numpy={numpy.__version__} "
-            f"scipy={scipy.__version__} highspy={hv}")
+    return format_versions(package_versions(("numpy", "scipy", "highspy")))
 
 
 def query_counts(n: int) -> dict[tuple[str, str], int]:

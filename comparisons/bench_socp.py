@@ -24,12 +24,13 @@ import argparse
 import csv
 import datetime as dt
 import os
-import platform
 import sys
 import time
 from collections.abc import Sequence
 
 import numpy as np
+
+from comparisons.environment import cpu_model, package_versions
 
 DEFAULT_GRIDS = (50, 100, 200, 500, 1000, 2000)
 DEFAULT_SCENARIOS = ("gap_hop", "arc_single")
@@ -38,21 +39,7 @@ FIT_FROM = 200  # smallest N in the scaling fit
 
 
 def versions() -> dict[str, str]:
-    from importlib.metadata import version
-
-    import casadi
-    import clarabel
-    import cvxpy
-
-    return {"python": platform.python_version(), "numpy": np.__version__,
-            "cvxpy": cvxpy.__version__, "clarabel": clarabel.__version__,
-            "casadi": casadi.__version__, "toppra": version("toppra")}
-
-
-def cpu() -> str:
-    from comparisons.bench_oracle import cpu_model
-
-    return cpu_model()
+    return package_versions(("numpy", "cvxpy", "clarabel", "casadi", "toppra"))
 
 
 def run(grids: Sequence[int] = DEFAULT_GRIDS, scenarios: Sequence[str] = DEFAULT_SCENARIOS,
@@ -121,7 +108,7 @@ def markdown(rows: list[dict], grids: Sequence[int], repeats: int, command: str)
         "# Fixed-schedule formulations: build and solve time vs grid size",
         "",
         f"- date: {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}",
-        f"- CPU: {cpu()} ({os.cpu_count()} logical cores)",
+        f"- CPU: {cpu_model()} ({os.cpu_count()} logical cores)",
         "- versions: " + ", ".join(f"{k} {v}" for k, v in vers.items()),
         f"- command: `{command}`",
         f"- settings: schedule `auto` (gap_hop: from the automaton, chatter alternated), "

@@ -49,7 +49,6 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime as _dt
-import importlib.metadata
 import math
 import platform
 import signal
@@ -65,6 +64,8 @@ from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
+
+from comparisons.environment import cpu_model, package_versions
 
 # -- tolerances (see module docstring for the reasons) -------------------------
 SOLVER_REL_TOL = 1e-6
@@ -717,31 +718,14 @@ _METHOD_PACKAGES = {
 }
 
 
-def package_versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
-    for name in ["mctopp", *_PACKAGES]:
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            out[name] = "missing"
-    return out
+def harness_versions() -> dict[str, str]:
+    return package_versions(["mctopp", *_PACKAGES])
 
 
 def _row_versions(spec: RunSpec, versions: dict[str, str]) -> str:
     key = (spec.method, spec.backend if spec.method in ("socp", "mi") else None)
     names = _METHOD_PACKAGES.get(key, ["mctopp"])
     return " ".join(f"{n}={versions.get(n, '?')}" for n in names)
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 # -- output ------------------------------------------------------------------------
@@ -1009,7 +993,7 @@ def main(args: argparse.Namespace) -> int:
 
     out = FilePath(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    versions = package_versions()
+    versions = harness_versions()
     jobs = max(1, int(getattr(args, "jobs", 1) or 1))
     command = "mctopp compare " + " ".join(_argv_of(args))
     status = 0

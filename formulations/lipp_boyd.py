@@ -97,7 +97,10 @@ def stance_dynamics_constraints(
             out.append(cp.sum(cp.multiply(dyn.arm[:, k, :], phi), axis=1) == 0)
         scale = force_scale
         if not np.isscalar(scale):
-            scale = cp.reshape(scale, (-1, 1), order="C") if isinstance(scale, cp.Expression) else np.reshape(scale, (-1, 1))
+            if isinstance(scale, cp.Expression):
+                scale = cp.reshape(scale, (-1, 1), order="C")
+            else:
+                scale = np.reshape(scale, (-1, 1))
         out.append(phi @ dyn.incidence.T <= scale)
         out.append(phi >= 0)
     return out

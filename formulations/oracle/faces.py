@@ -328,7 +328,8 @@ def _b_range_halfplanes(G: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.nd
         direct = g / gb
     hi_zero = np.where(zero & (gb > 0), direct, np.inf).min(axis=1)
     lo_zero = np.where(zero & (gb < 0), direct, -np.inf).max(axis=1)
-    infeasible_zero = np.any(zero & (gb == 0) & (g < -_FEAS_TOL * np.maximum(1.0, np.abs(g))), axis=1)
+    violated = g < -_FEAS_TOL * np.maximum(1.0, np.abs(g))
+    infeasible_zero = np.any(zero & (gb == 0) & violated, axis=1)
     # Upper bound of u from row j: (g_j - gb_j b) / a_j, lower from row k likewise.
     # h_jk(b) = alpha_jk + beta_jk * b >= 0.
     chunk = max(1, _PAIR_CHUNK // max(1, k * k))
@@ -459,7 +460,7 @@ def _clip_box(G: np.ndarray, g: np.ndarray, u_box: float, b_cap: float) -> np.nd
     """Vertices of ``{G z <= g}`` by clipping the bounding box one row at a time."""
     poly = np.array([[-u_box, 0.0], [u_box, 0.0], [u_box, b_cap], [-u_box, b_cap]])
     tol = _FEAS_TOL * np.maximum(1.0, np.abs(g))
-    for row, rhs, eps in zip(G, g, tol):
+    for row, rhs, eps in zip(G, g, tol, strict=True):
         if len(poly) == 0:
             break
         side = poly @ row - rhs
@@ -468,7 +469,7 @@ def _clip_box(G: np.ndarray, g: np.ndarray, u_box: float, b_cap: float) -> np.nd
             continue
         out = []
         nxt = np.roll(np.arange(len(poly)), -1)
-        for i, j in zip(range(len(poly)), nxt):
+        for i, j in zip(range(len(poly)), nxt, strict=True):
             if inside[i]:
                 out.append(poly[i])
             if inside[i] != inside[j]:
