@@ -28,6 +28,7 @@ from functools import cache
 
 import numpy as np
 import pytest
+from conftest import lipm_flight_text
 
 from formulations import builtin_names, load_scenario
 from formulations.discretize import Grid, uniform_grid
@@ -161,41 +162,18 @@ def test_single_stance_schedules_on_gap_hop_rejected():
         solve_socp(sc, "auto", 100, backend="mosek")
 
 
-_LIPM_FLIGHT = """
-name = "lipm_flight"
-mass = 30.0
-gravity = [0.0, -9.81]
-max_speed = 2.0
-start_speed = 1.2
-end_speed = {end}
-[path]
-points = [[-0.3, 1.0], [0.3, 1.0]]
-[[contacts]]
-name = "foot"
-position = [0.0, 0.0]
-normal = [0.0, 1.0]
-friction = 1.0
-max_force = 1000.0
-[[stances]]
-name = "single_support"
-contacts = ["foot"]
-[[stances]]
-name = "flight"
-contacts = []
-"""
-
 
 @pytest.mark.parametrize("backend", ["cvxpy", "casadi"])
 def test_infeasible_schedules(backend):
     # Energy b - (g/h)(xi - p)^2 is conserved on the pendulum: end speed 1.0 != 1.2 is
     # unreachable although every polygon is non-empty (the solver must say so).
-    sc = parse_scenario(_LIPM_FLIGHT.format(end=1.0))
+    sc = parse_scenario(lipm_flight_text(end_speed=1.0))
     plan = solve_socp(sc, "single:single_support", 100, backend)
     assert plan.status is PlanStatus.INFEASIBLE, plan.extras
     assert plan.failure is not None and plan.duration is None
     assert plan.extras["solver_status"] in ("PrimalInfeasible", "Infeasible_Problem_Detected")
     # Flight on a horizontal path cannot carry gravity: the polygon is empty.
-    sc = parse_scenario(_LIPM_FLIGHT.format(end=1.2))
+    sc = parse_scenario(lipm_flight_text(end_speed=1.2))
     grid = uniform_grid(sc, 100)
     names = ["single_support"] * 50 + ["flight"] * 10 + ["single_support"] * 40
     plan = solve_socp(sc, names, grid, backend)
@@ -237,7 +215,7 @@ def test_cli_plan_socp_json():
 def test_untraversable_path_gives_infeasible_plan():
     # With both stances the automaton proves the pendulum cannot end at 1.0 m/s, so
     # an automaton-derived schedule is an infeasible verdict, not an error.
-    sc = parse_scenario(_LIPM_FLIGHT.format(end=1.0))
+    sc = parse_scenario(lipm_flight_text(end_speed=1.0))
     for plan in (solve_socp(sc, "auto", 50), solve_toppra(sc, "auto-after", 50)):
         assert plan.status is PlanStatus.INFEASIBLE, plan.extras
         assert plan.extras["solver_status"] == "automaton: infeasible"

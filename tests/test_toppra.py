@@ -26,6 +26,7 @@ from functools import cache
 
 import numpy as np
 import pytest
+from conftest import lipm_flight_text
 
 from formulations import load_scenario
 from formulations.discretize import uniform_grid
@@ -133,32 +134,9 @@ def test_gridpoint_stance_rule():
     assert np.allclose(norms[norms > 0], 1.0)  # rows normalised to unit (u, b) norm
 
 
-_LIPM = """
-name = "lipm_flight"
-mass = 30.0
-gravity = [0.0, -9.81]
-max_speed = 2.0
-start_speed = 1.2
-end_speed = 1.2
-[path]
-points = [[-0.3, 1.0], [0.3, 1.0]]
-[[contacts]]
-name = "foot"
-position = [0.0, 0.0]
-normal = [0.0, 1.0]
-friction = 1.0
-max_force = 1000.0
-[[stances]]
-name = "single_support"
-contacts = ["foot"]
-[[stances]]
-name = "flight"
-contacts = []
-"""
-
 
 def test_infeasible_schedule():
-    sc = parse_scenario(_LIPM)
+    sc = parse_scenario(lipm_flight_text(end_speed=1.2))
     grid = uniform_grid(sc, 100)
     names = ["single_support"] * 50 + ["flight"] * 10 + ["single_support"] * 40
     plan = solve_toppra(sc, names, grid)
@@ -166,7 +144,7 @@ def test_infeasible_schedule():
     assert plan.extras["solver_status"] == "presolve: empty polygon"
     assert plan.failure.xi == pytest.approx(grid.xi[50]) and "'flight'" in plan.failure.reason
     # Non-empty polygons but an unreachable end speed (pendulum energy): toppra itself says so.
-    sc = parse_scenario(_LIPM.replace("end_speed = 1.2", "end_speed = 1.0"))
+    sc = parse_scenario(lipm_flight_text(end_speed=1.0))
     plan = solve_toppra(sc, "single:single_support", 100)
     assert plan.status is PlanStatus.INFEASIBLE
     assert plan.extras["solver_status"] == "FailUncontrollable" and plan.failure is not None

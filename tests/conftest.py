@@ -1,0 +1,34 @@
+"""Shared test fixtures."""
+
+from __future__ import annotations
+
+
+def lipm_flight_text(end_speed: float) -> str:
+    """The built-in LIPM with an extra (contact-free) flight stance, as TOML text.
+
+    The flight stance admits nothing on this horizontal path (no force can
+    hold the mass up), so a schedule using it is infeasible; the pendulum's
+    conserved energy fixes the reachable end speed at 1.2 m/s.
+    """
+    return f"""
+name = "lipm_flight"
+mass = 30.0
+gravity = [0.0, -9.81]
+max_speed = 2.0
+start_speed = 1.2
+end_speed = {end_speed}
+[path]
+points = [[-0.3, 1.0], [0.3, 1.0]]
+[[contacts]]
+name = "foot"
+position = [0.0, 0.0]
+normal = [0.0, 1.0]
+friction = 1.0
+max_force = 1000.0
+[[stances]]
+name = "single_support"
+contacts = ["foot"]
+[[stances]]
+name = "flight"
+contacts = []
+"""
