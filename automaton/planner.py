@@ -53,6 +53,17 @@ How events are found
   after a forced-acceleration stretch (Brent on the scan), or the bottom of
   an MVC jump at a window end.
 
+Robustness rules (each once a ``solver_error`` on seeded random scenarios):
+an SA that reaches the path end makes the end the final critical point, so
+the forward trajectory may stop short of ``L`` and the final DB must meet it
+before its last sample; an SA that starts at the critical point just handled
+searches past it (a tangent margin would return the same point forever); a
+scan's root is bracketed from its probe point and classified by the margin
+failing just past it (not at the step end); a polygon that empties inside
+its validity window (curve ``-inf``) gets one-sided slopes; a best-stance
+event on another stance's own speed limit (its exact slice empty by
+rounding) picks the stance on the side the profile moves to.
+
 Chatter labels are ``"A|B"``: in FF the stance with the largest ``u_max``
 (accelerates relative to the MVC) and the one with the smallest ``u_min``
 (decelerates) when no single stance holds the curve; in a sliding mode the
