@@ -658,10 +658,13 @@ def analyse(results: list[RunResult], b_cap: float) -> list[Check]:
         tol = tol_r + auto_tol
         add(name, lhs, rhs, r.spec.grid, lv, rv, tol, lv <= rv + tol)
 
-    # pointwise s_automaton(xi) >= s_other(xi)
+    # pointwise s_automaton(xi) >= s_other(xi) for every *feasible* method. Not for
+    # the relaxation: with z in [0, 1] it mixes stances at different (u, b), i.e. it
+    # convexifies in b too, which the automaton's chatter (convex in u at fixed b,
+    # DESIGN.md §2(a)) does not; only its duration is a bound (T_relax <= T_automaton).
     if ref.xi is not None:
         for r in others:
-            if not r.ok or r.xi is None:
+            if not r.ok or r.xi is None or r.spec.method == "relaxation":
                 continue
             excess = r.speed - _b_interp(ref.xi, ref.speed, r.xi)
             k = int(np.argmax(excess))
@@ -818,7 +821,7 @@ def write_markdown(path: FilePath, results: list[RunResult], checks: list[Check]
         "mi_le_socp": "T_MI(N) <= T_SOCP(sigma, N) (same grid)",
         "mi_le_toppra": "T_MI(N) <= T_toppra(sigma, N) + tol",
         "mi_le_mi_switch_cost": "T_MI(N, 0) <= T_MI(N, lambda)",
-        "speed_pointwise": "s_other(xi_k) <= s_automaton(xi_k) + speed tol",
+        "speed_pointwise": "s_other(xi_k) <= s_automaton(xi_k) + speed tol (not the relaxation)",
         "mi_converges": "|T_MI(N_max) - T_auto| <= |T_MI(N_min) - T_auto| + tol",
         "infeasible_consistent": "automaton infeasible => method infeasible",
         "automaton_backends_agree": "oracle backends give the same verdict",
