@@ -612,11 +612,16 @@ def analyse(results: list[RunResult], b_cap: float) -> list[Check]:
             "; ".join(f"{r.spec.backend}: {r.status}" for r in auto_runs))
 
     if ref.status == "infeasible":
-        # untraversable: every method must say so. A schedule cannot be derived
-        # from an infeasible automaton plan, so those runs are not counted.
+        # untraversable: every feasible method must say so. A schedule cannot be
+        # derived from an infeasible automaton plan, so those runs are not counted.
+        # The relaxation is exempt: it takes (u, b) in the convex hull of the
+        # stances' polygons, across b too, so it can bridge speed ranges that no
+        # stance (nor chatter at fixed b) admits.
         for r in others:
             if (r.spec.schedule or "").startswith("auto") and r.status == "solver_error" \
                     and "ScheduleError" in r.notes:
+                continue
+            if r.spec.method == "relaxation":
                 continue
             holds = r.status == "infeasible"
             add("infeasible_consistent", "automaton", r.spec.label, r.spec.grid, None, None, None,
@@ -823,7 +828,7 @@ def write_markdown(path: FilePath, results: list[RunResult], checks: list[Check]
         "mi_le_mi_switch_cost": "T_MI(N, 0) <= T_MI(N, lambda)",
         "speed_pointwise": "s_other(xi_k) <= s_automaton(xi_k) + speed tol (not the relaxation)",
         "mi_converges": "|T_MI(N_max) - T_auto| <= |T_MI(N_min) - T_auto| + tol",
-        "infeasible_consistent": "automaton infeasible => method infeasible",
+        "infeasible_consistent": "automaton infeasible => method infeasible (not the relaxation)",
         "automaton_backends_agree": "oracle backends give the same verdict",
         "automaton_available": "the automaton produced a plan or an infeasibility verdict",
     }

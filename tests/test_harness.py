@@ -100,13 +100,15 @@ def test_richardson_tolerances_and_a_violation_named():
 def test_infeasible_automaton_requires_infeasible_others():
     results = [
         RunResult("toy", RunSpec("automaton", backend="faces"), "infeasible"),
-        RunResult("toy", RunSpec("relaxation", grid=10), "infeasible"),
+        RunResult("toy", RunSpec("mi", backend="scip", grid=10), "infeasible"),
         RunResult("toy", RunSpec("socp", backend="cvxpy", schedule="single:A", grid=10),
                   "success", duration=2.0),
+        # a relaxation may bridge speed ranges no stance admits: not checked
+        RunResult("toy", RunSpec("relaxation", grid=10), "success", duration=1.0),
     ]
     checks = analyse(results, b_cap=1.0)
     verdict = {c.rhs: c.holds for c in checks if c.name == "infeasible_consistent"}
-    assert verdict == {"relaxation/N=10": True, "socp/cvxpy/single:A/N=10": False}
+    assert verdict == {"mi/scip/N=10": True, "socp/cvxpy/single:A/N=10": False}
 
 
 def test_random_generator_is_seeded_and_valid():
