@@ -27,10 +27,10 @@ Both cache the per-``xi`` data (root finding revisits the same abscissae).
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
 
 import numpy as np
 
+from formulations.model import ScalarWrenchMap
 from formulations.oracle import EMPTY_HI, EMPTY_LO, Oracle
 from formulations.oracle.faces import _interval_on_line
 
@@ -164,7 +164,7 @@ class FacesEngine(Engine):
         self.has_eq = np.array([f.E.shape[0] > 0 for f in faces], bool)
         self._data = _Cache()
         self._bdata = _Cache()
-        self.wmap = _WrenchMap(self.scenario)
+        self.wmap = ScalarWrenchMap(self.scenario)
         self.G_buf = np.zeros((n, K, 2))
         self.g_buf = np.ones((n, K))
         self.G_buf[:, -4:] = box_H
@@ -385,112 +385,6 @@ class FacesEngine(Engine):
         return self._slices(xi, b)
 
 
-class _WrenchMap:
-    """Scalar fast path of :meth:`Scenario.wrench_map` (same maths, no array overhead).
-
-    Evaluates the arc-length spline's piecewise polynomials directly (Horner
-    on the coefficient arrays): ``t(xi)``, ``c(t)``, ``c'(t)``, ``c''(t)``, then
-    ``x' = c'/|c'|``, ``x'' = (c'' - (c''.x') x') / |c'|^2`` as in
-    :class:`formulations.model.Path`.
-    """
-
-    def __init__(self, scenario):
-        path = scenario.path
-        self.L = path.length
-        tx = path._t_of_xi
-        self.tx_x, self.tx_c = tx.x, tx.c  # (4, m)
-        cu = path._curve
-        self.c_x, self.c_c = cu.x, cu.c  # (4, n-1, dim)
-        self.m = scenario.mass
-        self.g = np.asarray(scenario.gravity, float)
-        self.g2 = tuple(float(v) for v in self.g)
-        self.dim = scenario.dim
-        # Plain-Python copies: scalar evaluation without numpy overhead.
-        # (.tolist() converts in C: the t(xi) spline has 256 pieces per path piece.)
-        self.tx_list = self.tx_x.tolist()
-        self.tx_coef = self.tx_c.T.tolist()
-        self.c_list = self.c_x.tolist()
-        self.c_coef = [tuple(tuple(w) for w in piece)
-                       for piece in np.transpose(self.c_c, (1, 0, 2)).tolist()]
-        self.n_tx, self.n_c = len(self.tx_list), len(self.c_list)
-
-    def floats2d(self, xi: float) -> tuple[float, ...]:
-        """2-D only: ``A`` (row-major, 6 floats) then ``c`` (3 floats), plain floats."""
-        xi = min(max(float(xi), 0.0), self.L)
-        i = min(max(bisect_right(self.tx_list, xi) - 1, 0), self.n_tx - 2)
-        d = xi - self.tx_list[i]
-        c0, c1, c2, c3 = self.tx_coef[i]
-        t = ((c0 * d + c1) * d + c2) * d + c3
-        p = min(max(bisect_right(self.c_list, t) - 1, 0), self.n_c - 2)
-        s = t - self.c_list[p]
-        (a0x, a0y), (a1x, a1y), (a2x, a2y), (a3x, a3y) = self.c_coef[p]
-        x0 = ((a0x * s + a1x) * s + a2x) * s + a3x
-        x1 = ((a0y * s + a1y) * s + a2y) * s + a3y
-        d1x = (3.0 * a0x * s + 2.0 * a1x) * s + a2x
-        d1y = (3.0 * a0y * s + 2.0 * a1y) * s + a2y
-        d2x = 6.0 * a0x * s + 2.0 * a1x
-        d2y = 6.0 * a0y * s + 2.0 * a1y
-        sp2 = d1x * d1x + d1y * d1y
-        inv = 1.0 / math.sqrt(sp2)
-        tx, ty = d1x * inv, d1y * inv
-        dot = d2x * tx + d2y * ty
-        kx, ky = (d2x - dot * tx) / sp2, (d2y - dot * ty) / sp2
-        m, (g0, g1) = self.m, self.g2
-        return (m * tx, m * kx, m * ty, m * ky, m * (x0 * ty - x1 * tx), m * (x0 * ky - x1 * kx),
-                -m * g0, -m * g1, -m * (x0 * g1 - x1 * g0))
-
-    def __call__(self, xi: float):
-        xi = min(max(float(xi), 0.0), self.L)
-        i = min(max(bisect_right(self.tx_list, xi) - 1, 0), self.n_tx - 2)
-        d = xi - self.tx_list[i]
-        c0, c1, c2, c3 = self.tx_coef[i]
-        t = ((c0 * d + c1) * d + c2) * d + c3
-        p = min(max(bisect_right(self.c_list, t) - 1, 0), self.n_c - 2)
-        s = t - self.c_list[p]
-        if self.dim == 2:
-            (a0x, a0y), (a1x, a1y), (a2x, a2y), (a3x, a3y) = self.c_coef[p]
-            x0 = ((a0x * s + a1x) * s + a2x) * s + a3x
-            x1 = ((a0y * s + a1y) * s + a2y) * s + a3y
-            d1x = (3.0 * a0x * s + 2.0 * a1x) * s + a2x
-            d1y = (3.0 * a0y * s + 2.0 * a1y) * s + a2y
-            d2x = 6.0 * a0x * s + 2.0 * a1x
-            d2y = 6.0 * a0y * s + 2.0 * a1y
-            sp2 = d1x * d1x + d1y * d1y
-            inv = 1.0 / math.sqrt(sp2)
-            tx, ty = d1x * inv, d1y * inv
-            dot = d2x * tx + d2y * ty
-            kx, ky = (d2x - dot * tx) / sp2, (d2y - dot * ty) / sp2
-            m, (g0, g1) = self.m, self.g2
-            A = np.array([[m * tx, m * kx], [m * ty, m * ky],
-                          [m * (x0 * ty - x1 * tx), m * (x0 * ky - x1 * kx)]])
-            c = np.array([-m * g0, -m * g1, -m * (x0 * g1 - x1 * g0)])
-            return A, c
-        # 3-D: the same formulas on plain floats (np.cross on 3-vectors costs
-        # ~30 µs each in argument handling).
-        a0, a1, a2, a3 = self.c_coef[p]
-        x = [((a0[i] * s + a1[i]) * s + a2[i]) * s + a3[i] for i in range(3)]
-        d1 = [(3.0 * a0[i] * s + 2.0 * a1[i]) * s + a2[i] for i in range(3)]
-        d2 = [6.0 * a0[i] * s + 2.0 * a1[i] for i in range(3)]
-        sp2 = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
-        inv = 1.0 / math.sqrt(sp2)
-        tangent = [v * inv for v in d1]
-        dot = d2[0] * tangent[0] + d2[1] * tangent[1] + d2[2] * tangent[2]
-        curv = [(d2[i] - dot * tangent[i]) / sp2 for i in range(3)]
-        m = self.m
-        mt = [m * v for v in tangent]
-        mk = [m * v for v in curv]
-        mg = [-m * v for v in self.g2]
-
-        def cross(r, f):
-            return [r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2],
-                    r[0] * f[1] - r[1] * f[0]]
-
-        col_u = mt + cross(x, mt)
-        col_b = mk + cross(x, mk)
-        const = mg + cross(x, mg)
-        return np.array([col_u, col_b]).T, np.array(const)
-
-
 class FacesEngine2D(FacesEngine):
     """Plain-float version of :class:`FacesEngine` for planar scenarios.
 
@@ -498,7 +392,7 @@ class FacesEngine2D(FacesEngine):
     half-planes ``G (u, b) <= g`` of every stance are a few dozen rows, where
     numpy's per-call overhead (~1 µs per operation, dozens of operations per
     query) dominates; plain Python floats on these small lists are several
-    times faster. Per ``xi``: ``A(xi), c(xi)`` (:meth:`_WrenchMap.floats2d`),
+    times faster. Per ``xi``: ``A(xi), c(xi)`` (``ScalarWrenchMap.floats2d`` of the model),
     then per row ``G = (H A)``, ``g = h - H c`` and its envelope line
     ``u <= c_r - s_r b`` (``a > eps``) or ``u >= c_r - s_r b`` (``a < -eps``)
     with ``c_r = g / a``, ``s_r = G_b / a``, or a pure ``b`` bound. The exact

@@ -13,6 +13,8 @@ Units: metres, seconds, kilograms, newtons. ``xi`` is arc length in metres.
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_right
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -268,3 +270,89 @@ class Scenario:
         """
         total_force = sum(c.max_force for c in self.contacts)
         return total_force / self.mass + float(np.linalg.norm(self.gravity)) + 1.0
+
+
+class ScalarWrenchMap:
+    """Scalar fast path of :meth:`Scenario.wrench_map`: the same maths on plain floats.
+
+    The automaton queries one ``xi`` at a time, thousands of times per plan,
+    where numpy's per-call overhead on 2- and 3-vectors dominates. This
+    evaluates the arc-length spline's piecewise polynomials directly (Horner
+    on the coefficient arrays of :class:`Path`): ``t(xi)``, ``c(t)``, ``c'(t)``,
+    ``c''(t)``, then ``x' = c'/|c'|``, ``x'' = (c'' - (c''.x') x') / |c'|^2`` and
+    the wrench map ``A (u, b) + c`` of eqs. (4), (5). Tested against
+    :meth:`Scenario.wrench_map` to rounding.
+    """
+
+    def __init__(self, scenario: Scenario):
+        path = scenario.path
+        self.L = path.length
+        tx = path._t_of_xi
+        cu = path._curve
+        self.m = scenario.mass
+        self.g2 = tuple(float(v) for v in scenario.gravity)
+        self.dim = scenario.dim
+        # Plain-Python copies (.tolist() converts in C: the t(xi) spline has
+        # _INVERSE_SAMPLES_PER_PIECE pieces per path piece).
+        self.tx_list = tx.x.tolist()
+        self.tx_coef = tx.c.T.tolist()
+        self.c_list = cu.x.tolist()
+        self.c_coef = [tuple(tuple(w) for w in piece)
+                       for piece in np.transpose(cu.c, (1, 0, 2)).tolist()]
+        self.n_tx, self.n_c = len(self.tx_list), len(self.c_list)
+
+    def _piece(self, xi: float) -> tuple[tuple, float]:
+        """Coefficients of the spline piece at ``xi`` and the local parameter."""
+        xi = min(max(float(xi), 0.0), self.L)
+        i = min(max(bisect_right(self.tx_list, xi) - 1, 0), self.n_tx - 2)
+        d = xi - self.tx_list[i]
+        c0, c1, c2, c3 = self.tx_coef[i]
+        t = ((c0 * d + c1) * d + c2) * d + c3
+        p = min(max(bisect_right(self.c_list, t) - 1, 0), self.n_c - 2)
+        return self.c_coef[p], t - self.c_list[p]
+
+    def floats2d(self, xi: float) -> tuple[float, ...]:
+        """2-D only: ``A`` (row-major, 6 floats) then ``c`` (3 floats), plain floats."""
+        ((a0x, a0y), (a1x, a1y), (a2x, a2y), (a3x, a3y)), s = self._piece(xi)
+        x0 = ((a0x * s + a1x) * s + a2x) * s + a3x
+        x1 = ((a0y * s + a1y) * s + a2y) * s + a3y
+        d1x = (3.0 * a0x * s + 2.0 * a1x) * s + a2x
+        d1y = (3.0 * a0y * s + 2.0 * a1y) * s + a2y
+        d2x = 6.0 * a0x * s + 2.0 * a1x
+        d2y = 6.0 * a0y * s + 2.0 * a1y
+        sp2 = d1x * d1x + d1y * d1y
+        inv = 1.0 / math.sqrt(sp2)
+        tx, ty = d1x * inv, d1y * inv
+        dot = d2x * tx + d2y * ty
+        kx, ky = (d2x - dot * tx) / sp2, (d2y - dot * ty) / sp2
+        m, (g0, g1) = self.m, self.g2
+        return (m * tx, m * kx, m * ty, m * ky, m * (x0 * ty - x1 * tx), m * (x0 * ky - x1 * kx),
+                -m * g0, -m * g1, -m * (x0 * g1 - x1 * g0))
+
+    def __call__(self, xi: float) -> tuple[np.ndarray, np.ndarray]:
+        """``A (w, 2)`` and ``c (w,)`` at one ``xi``, as :meth:`Scenario.wrench_map`."""
+        if self.dim == 2:
+            a00, a01, a10, a11, a20, a21, c0, c1, c2 = self.floats2d(xi)
+            return np.array([[a00, a01], [a10, a11], [a20, a21]]), np.array([c0, c1, c2])
+        (a0, a1, a2, a3), s = self._piece(xi)
+        x = [((a0[i] * s + a1[i]) * s + a2[i]) * s + a3[i] for i in range(3)]
+        d1 = [(3.0 * a0[i] * s + 2.0 * a1[i]) * s + a2[i] for i in range(3)]
+        d2 = [6.0 * a0[i] * s + 2.0 * a1[i] for i in range(3)]
+        sp2 = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+        inv = 1.0 / math.sqrt(sp2)
+        tangent = [v * inv for v in d1]
+        dot = d2[0] * tangent[0] + d2[1] * tangent[1] + d2[2] * tangent[2]
+        curv = [(d2[i] - dot * tangent[i]) / sp2 for i in range(3)]
+        m = self.m
+        mt = [m * v for v in tangent]
+        mk = [m * v for v in curv]
+        mg = [-m * v for v in self.g2]
+
+        def cross(r, f):
+            return [r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2],
+                    r[0] * f[1] - r[1] * f[0]]
+
+        col_u = mt + cross(x, mt)
+        col_b = mk + cross(x, mk)
+        const = mg + cross(x, mg)
+        return np.array([col_u, col_b]).T, np.array(const)

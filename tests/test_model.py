@@ -207,3 +207,21 @@ def test_wrench_map_is_the_required_contact_wrench(name):
     force = sc.mass * (x1 * u[:, None] + x2 * b[:, None] - sc.gravity)
     np.testing.assert_allclose(w, np.concatenate([force, moment(x, force)], axis=-1),
                                rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", builtin_names())
+def test_scalar_wrench_map_matches_vectorised(name):
+    """The automaton's scalar fast path is the model's wrench map, to rounding."""
+    from formulations.model import ScalarWrenchMap
+
+    sc = load_scenario(name)
+    fast = ScalarWrenchMap(sc)
+    xi = np.linspace(0.0, sc.length, 97)
+    A, c = sc.wrench_map(xi)
+    for k, x in enumerate(xi):
+        A_k, c_k = fast(float(x))
+        # 1e-12 relative of the largest entry: the same formulas, evaluated in a
+        # different order (Horner on plain floats vs PPoly).
+        scale = max(1.0, float(np.abs(A[k]).max()), float(np.abs(c[k]).max()))
+        np.testing.assert_allclose(A_k, A[k], atol=1e-12 * scale, err_msg=f"A at xi={x}")
+        np.testing.assert_allclose(c_k, c[k], atol=1e-12 * scale, err_msg=f"c at xi={x}")
