@@ -7,10 +7,12 @@ input (one line on stderr, no traceback), 1 on an internal error.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 from formulations.errors import MctoppError
 
@@ -73,6 +75,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@contextlib.contextmanager
+def _solver_output_to_stderr() -> Iterator[None]:
+    """Send everything written to file descriptor 1 to stderr meanwhile.
+
+    Native solvers print banners and logs straight to the process's stdout
+    (HiGHS' copyright line on its first model, IPOPT's and Bonmin's headers),
+    below Python's ``sys.stdout``. stdout carries only the command's result,
+    so ``mctopp plan --json | jq`` always reads one JSON object.
+    """
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     from formulations import builtin_names, load_scenario
 
@@ -99,7 +121,8 @@ def _cmd_polygon(args: argparse.Namespace) -> int:
     stance = sc.stance(args.stance)
     if not 0.0 <= args.xi <= sc.length:
         raise ScenarioError("--xi", f"{args.xi} lies outside the path [0, {sc.length:.6g}]")
-    vertices = make_stance_oracle(sc, stance, args.backend).polygon(args.xi)
+    with _solver_output_to_stderr():
+        vertices = make_stance_oracle(sc, stance, args.backend).polygon(args.xi)
     if args.json:
         print(json.dumps({"vertices": vertices.tolist()}))
     else:
@@ -116,9 +139,10 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from formulations import load_scenario
 
     sc = load_scenario(args.scenario)
-    plan = run_method(sc, args.method, backend=args.backend, schedule=args.schedule,
-                      grid=args.grid, solver=args.solver, switch_cost=args.switch_cost,
-                      min_dwell=args.min_dwell, time_limit=args.time_limit)
+    with _solver_output_to_stderr():
+        plan = run_method(sc, args.method, backend=args.backend, schedule=args.schedule,
+                          grid=args.grid, solver=args.solver, switch_cost=args.switch_cost,
+                          min_dwell=args.min_dwell, time_limit=args.time_limit)
     print(plan.to_json() if args.json else plan.summary())
     return EXIT_OK
 

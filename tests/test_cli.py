@@ -176,3 +176,17 @@ def test_polygon_bad_input_exit_2(capsys, argv, start):
     code, out, err = _run(capsys, *argv)
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and err.startswith(start)
+
+
+def test_plan_json_stdout_is_one_object_despite_solver_banners():
+    """HiGHS prints a banner on its first model straight to fd 1; --json must stay clean.
+
+    A fresh process (the banner appears once per process) with the LP oracle.
+    """
+    proc = subprocess.run(
+        [sys.executable, "-m", "comparisons.cli", "plan", "lipm", "--backend", "lp-warm",
+         "--json"], capture_output=True, text=True, check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    plan = json.loads(proc.stdout)  # raises if anything but the one object is on stdout
+    assert plan["status"] == "success" and plan["method"] == "automaton"
