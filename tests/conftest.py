@@ -2,6 +2,25 @@
 
 from __future__ import annotations
 
+from functools import cache
+
+from formulations import load_scenario
+
+
+@cache
+def automaton_plan(name: str, fine: bool = False):
+    """The automaton's plan of a built-in scenario, computed once per test session.
+
+    ``fine=True`` refines the scan and sample steps to (L/512, L/1024): the
+    change between the two estimates the automaton's own event-location error.
+    """
+    from automaton import plan_automaton
+
+    sc = load_scenario(name)
+    if not fine:
+        return plan_automaton(sc)
+    return plan_automaton(sc, scan_step=sc.length / 512, sample_step=sc.length / 1024)
+
 
 def lipm_flight_text(end_speed: float) -> str:
     """The built-in LIPM with an extra (contact-free) flight stance, as TOML text.

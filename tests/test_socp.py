@@ -24,10 +24,10 @@ from __future__ import annotations
 import io
 import json
 from contextlib import redirect_stdout
-from functools import cache
 
 import numpy as np
 import pytest
+from conftest import automaton_plan as _automaton
 from conftest import lipm_flight_text
 
 from formulations import builtin_names, load_scenario
@@ -44,16 +44,6 @@ BACKEND_RTOL = 1e-6
 # Solver precision in a duration: tolerances 1e-9..1e-10 on b, amplified by the
 # 1/(2 sqrt b) of the speed next to the rest points (measured <= 2.4e-9 rel).
 SOLVER_RTOL = 1e-8
-
-
-@cache
-def _automaton(name: str, fine: bool = False):
-    from automaton import plan_automaton
-
-    sc = load_scenario(name)
-    if not fine:
-        return plan_automaton(sc)
-    return plan_automaton(sc, scan_step=sc.length / 512, sample_step=sc.length / 1024)
 
 
 def _chain_schedule(sc, grid):

@@ -22,10 +22,10 @@ from __future__ import annotations
 import io
 import json
 from contextlib import redirect_stdout
-from functools import cache
 
 import numpy as np
 import pytest
+from conftest import automaton_plan as _automaton
 from conftest import lipm_flight_text
 
 from formulations import load_scenario
@@ -35,16 +35,6 @@ from formulations.scenario_io import parse_scenario
 from formulations.schedules import schedule_from_entries
 from formulations.socp import solve_socp
 from formulations.toppra_adapter import gridpoint_stances, polygon_rows, solve_toppra
-
-
-@cache
-def _automaton(name: str, fine: bool = False):
-    from automaton import plan_automaton
-
-    sc = load_scenario(name)
-    if not fine:
-        return plan_automaton(sc)
-    return plan_automaton(sc, scan_step=sc.length / 512, sample_step=sc.length / 1024)
 
 
 @pytest.mark.parametrize(("name", "exact"), [("double_integrator", np.sqrt(2.0)),
