@@ -242,12 +242,12 @@ def full_settings(grids: Sequence[int] | None = None) -> Settings:
 
 def random_settings(grids: Sequence[int] | None = None) -> Settings:
     """For random scenarios: automaton, SOCP/toppra on the automaton schedule, relaxation,
-    and the HiGHS MI on the two coarsest grids: the one feasible method that still runs when
+    and the HiGHS MI on the same grids: the one feasible method that still runs when
     the automaton finds a path untraversable (no schedule can be derived then), so the
     verdict "infeasible" is cross-checked on every such scenario."""
     g = _grid_sequence(grids, default=50, count=3)
     return Settings(
-        name="random", grids=g, mi_grids=g[:2], oracle_backends=["faces"],
+        name="random", grids=g, mi_grids=g, oracle_backends=["faces"],
         socp_backends=["cvxpy"], schedules=["auto"], single_stances=False, run_timeout=60.0,
         mi_solvers=["highs"], mi_time_limit=30.0,
     )
