@@ -58,23 +58,25 @@ class _StanceLP:
         self.col_u, self.col_b = self.n, self.n + 1
         # Moments of the generators about the origin: constant in xi.
         self.W = moment(self.P, self.B.T) if self.n else np.zeros((0, self.n_moment))
-        self.xi: float | None = None
+        # Rows read "-B phi + (m x' u + m x'' b) = m g" (5) and "W phi - x x m(x' u + x'' b)
+        # = -x x m g" (4 about the origin): the wrench map's coefficients with this sign.
+        self.row_sign = np.concatenate([np.ones(dim), -np.ones(self.n_moment)])
+        self._update_xi: float | None = None
 
     def lp(self, xi: float) -> highspy.HighsLp:
         """The full LP at ``xi`` (objective zero, b in [0, s_max^2])."""
         sc = self.scenario
-        x, x1, x2 = (v[0] for v in sc.path.evaluate(np.array([xi])))
         n, d, nm = self.n, self.dim, self.n_moment
         n_rows = d + nm + len(self.stance.contacts)
         dense = np.zeros((n_rows, n + 2))
         dense[:d, :n] = -self.B
-        for row, col, value in self.xi_coefficients(xi):
+        coefficients, rhs = self.xi_update(xi)
+        for row, col, value in coefficients:
             dense[row, col] = value
         if n:
             dense[d:d + nm, :n] = self.W.T
         for i in range(len(self.stance.contacts)):
             dense[d + nm + i, :n] = (self.owner == i).astype(float)
-        rhs = self.moment_rhs(xi)
         free = np.full(n_rows - d - nm, -_INF)
         lower = np.concatenate([sc.mass * sc.gravity, rhs, free])
         upper = np.concatenate([sc.mass * sc.gravity, rhs, np.ones(n_rows - d - nm)])
@@ -94,35 +96,20 @@ class _StanceLP:
         lp.a_matrix_.value_ = cols[mask]
         return lp
 
-    def _path(self, xi: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``x, x', x''`` at ``xi``, cached for the last ``xi`` (two calls per update)."""
-        if self.xi != xi:
-            self.xi = xi
-            self._x = tuple(v[0] for v in self.scenario.path.evaluate(np.array([xi])))
-        return self._x
-
-    def xi_coefficients(self, xi: float) -> list[tuple[int, int, float]]:
-        """The (row, col, value) entries that change with ``xi``: the u, b columns."""
-        m = self.scenario.mass
-        x, x1, x2 = self._path(xi)
-        d, nm = self.dim, self.n_moment
-        col_u = np.concatenate([m * x1, -moment(x, m * x1).ravel()])
-        col_b = np.concatenate([m * x2, -moment(x, m * x2).ravel()])
-        return ([(r, self.col_u, float(col_u[r])) for r in range(d + nm)]
-                + [(r, self.col_b, float(col_b[r])) for r in range(d + nm)])
-
     def xi_update(self, xi: float) -> tuple[list[tuple[int, int, float]], list[float]]:
-        """Coefficients and moment right-hand sides at ``xi``, computed once per
-        ``xi`` and shared by the warm models of every query kind."""
-        if getattr(self, "_update_xi", None) != xi:
-            self._update = (self.xi_coefficients(xi), [float(v) for v in self.moment_rhs(xi)])
+        """What changes with ``xi``: the (row, col, value) entries of the u and b
+        columns and the right-hand sides of the moment rows, both from the model's
+        :meth:`~formulations.model.Scenario.wrench_map`. Computed once per ``xi``
+        and shared by the warm models of every query kind."""
+        if self._update_xi != xi:
+            A, c = (v[0] for v in self.scenario.wrench_map(np.array([xi])))
+            a = self.row_sign[:, None] * A
+            rows = range(len(a))
+            coefficients = ([(r, self.col_u, float(a[r, 0])) for r in rows]
+                            + [(r, self.col_b, float(a[r, 1])) for r in rows])
+            self._update = (coefficients, [float(v) for v in c[self.dim:]])
             self._update_xi = xi
         return self._update
-
-    def moment_rhs(self, xi: float) -> np.ndarray:
-        """Right-hand side ``-m x x g`` of the moment rows (4) at ``xi``."""
-        x = self._path(xi)[0]
-        return -moment(x, self.scenario.mass * self.scenario.gravity).ravel()
 
 
 def _new_highs() -> highspy.Highs:
