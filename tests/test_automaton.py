@@ -262,6 +262,17 @@ class _TwoBoxes:
         return np.where(inside, lo, np.inf), np.where(inside, hi, -np.inf)
 
 
+def _two_stance_line(first: str, second: str):
+    """A 2 m straight path (s_max = 2 m/s) with two named stances; the hand-written
+    polygons of the test engine, not these contacts, decide what each admits."""
+    text = _builtin_text("double_integrator").split("[[stances]]")[0]
+    text = text.replace("max_speed = 3.0", "max_speed = 2.0")
+    text = text.replace("[[0.0, 0.0], [1.0, 0.0]]", "[[0.0, 0.0], [2.0, 0.0]]")
+    for name in (first, second):
+        text += f'[[stances]]\nname = "{name}"\ncontacts = ["pusher", "puller"]\n'
+    return parse_scenario(text)
+
+
 def test_af_slides_along_a_stance_speed_limit():
     # 'fast' accelerates up to its own limit b = 1 where only 'slow' (which can
     # only decelerate) admits higher speeds: the maximal profile slides along
@@ -269,13 +280,7 @@ def test_af_slides_along_a_stance_speed_limit():
     # below the MVC (4), until the final braking at u = -1. Known answer on
     # L = 2 m: accelerate 0.25 m at 2 (0.5 s), hold speed 1 for 1.25 m (1.25 s),
     # brake 0.5 m at 1 (1 s): T = 2.75 s.
-    text = _builtin_text("double_integrator").split("[[stances]]")[0]
-    text = text.replace("max_speed = 3.0", "max_speed = 2.0")
-    text = text.replace("[[0.0, 0.0], [1.0, 0.0]]", "[[0.0, 0.0], [2.0, 0.0]]")
-    text += ('[[stances]]\nname = "fast"\ncontacts = ["pusher", "puller"]\n'
-             '[[stances]]\nname = "slow"\ncontacts = ["pusher", "puller"]\n')
-    sc = parse_scenario(text)
-    plan = plan_automaton(sc, engine=_TwoBoxes())
+    plan = plan_automaton(_two_stance_line("fast", "slow"), engine=_TwoBoxes())
     assert plan.status is PlanStatus.SUCCESS
     assert plan.duration == pytest.approx(2.75, rel=1e-6)
     sliding = [s for s in plan.segments if s.state == "AF" and s.stance == "fast|slow"]
@@ -299,12 +304,7 @@ def test_db_slides_along_a_stance_speed_limit():
     # back along b_max,brake = 1 (chatter brake|coast) until it meets the forward
     # AF (u = 1) at xi = 0.5. T = 1 s (accelerate 0.5 m) + 1.25 s (hold speed 1)
     # + 0.5 s (brake 0.25 m) = 2.75 s.
-    text = _builtin_text("double_integrator").split("[[stances]]")[0]
-    text = text.replace("max_speed = 3.0", "max_speed = 2.0")
-    text = text.replace("[[0.0, 0.0], [1.0, 0.0]]", "[[0.0, 0.0], [2.0, 0.0]]")
-    text += ('[[stances]]\nname = "brake"\ncontacts = ["pusher", "puller"]\n'
-             '[[stances]]\nname = "coast"\ncontacts = ["pusher", "puller"]\n')
-    plan = plan_automaton(parse_scenario(text), engine=_BrakeCoast())
+    plan = plan_automaton(_two_stance_line("brake", "coast"), engine=_BrakeCoast())
     assert plan.status is PlanStatus.SUCCESS
     assert plan.duration == pytest.approx(2.75, rel=1e-6)
     sliding = [s for s in plan.segments if s.state == "DB" and s.stance == "brake|coast"]
