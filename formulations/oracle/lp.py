@@ -29,7 +29,7 @@ import highspy
 import numpy as np
 
 from ..errors import SolverError
-from ..model import Scenario, Stance, moment
+from ..model import ScalarWrenchMap, Scenario, Stance, moment
 from .base import EMPTY_HI, EMPTY_LO, StanceOracle, order_ccw
 
 _INF = highspy.kHighsInf
@@ -61,6 +61,10 @@ class _StanceLP:
         # Rows read "-B phi + (m x' u + m x'' b) = m g" (5) and "W phi - x x m(x' u + x'' b)
         # = -x x m g" (4 about the origin): the wrench map's coefficients with this sign.
         self.row_sign = np.concatenate([np.ones(dim), -np.ones(self.n_moment)])
+        self._signs = self.row_sign.tolist()
+        # One xi at a time: the plain-float wrench map skips numpy's per-call
+        # overhead on 2- and 3-vectors (same maths as Scenario.wrench_map).
+        self._wrench = ScalarWrenchMap(scenario)
         self._update_xi: float | None = None
 
     def lp(self, xi: float) -> highspy.HighsLp:
@@ -102,12 +106,12 @@ class _StanceLP:
         :meth:`~formulations.model.Scenario.wrench_map`. Computed once per ``xi``
         and shared by the warm models of every query kind."""
         if self._update_xi != xi:
-            A, c = (v[0] for v in self.scenario.wrench_map(np.array([xi])))
-            a = self.row_sign[:, None] * A
-            rows = range(len(a))
-            coefficients = ([(r, self.col_u, float(a[r, 0])) for r in rows]
-                            + [(r, self.col_b, float(a[r, 1])) for r in rows])
-            self._update = (coefficients, [float(v) for v in c[self.dim:]])
+            A, c = self._wrench(xi)
+            a = A.tolist()
+            cu, cb, signs = self.col_u, self.col_b, self._signs
+            coefficients = ([(r, cu, signs[r] * a[r][0]) for r in range(len(a))]
+                            + [(r, cb, signs[r] * a[r][1]) for r in range(len(a))])
+            self._update = (coefficients, c.tolist()[self.dim:])
             self._update_xi = xi
         return self._update
 
@@ -143,42 +147,55 @@ class LPStanceOracle(StanceOracle):
         self.undecided_retries = 0  # re-solves of LPs HiGHS left undecided
 
     # -- one LP ---------------------------------------------------------------
-    def _prepare(self, xi: float, kind: tuple = ()) -> highspy.Highs:
+    def _prepare(self, xi: float, kind: tuple, cost: tuple[float, float],
+                 b_bounds: tuple[float, float]) -> highspy.Highs:
+        """The HiGHS model for this query: fresh (cold), or the live model of
+        ``kind`` (warm) with only what differs from its previous query changed."""
         if not self.warm:
             h = _new_highs()
             h.passModel(self.model.lp(xi))
-            return h
-        entry = self._models.get(kind)
-        if entry is None:
-            h = _new_highs()
-            h.passModel(self.model.lp(xi))
-            self._models[kind] = [h, xi]
-            return h
-        h, last = entry
-        if xi != last:
-            coefficients, rhs = self.model.xi_update(xi)
-            for row, col, value in coefficients:
-                h.changeCoeff(row, col, value)
-            d = self.model.dim
-            for k, value in enumerate(rhs):
-                h.changeRowBounds(d + k, value, value)
-            entry[1] = xi
+        else:
+            entry = self._models.get(kind)
+            if entry is None:
+                h = _new_highs()
+                h.passModel(self.model.lp(xi))
+                self._models[kind] = entry = [h, xi, None, None]
+            h = entry[0]
+            if xi != entry[1]:
+                coefficients, rhs = self.model.xi_update(xi)
+                for row, col, value in coefficients:
+                    h.changeCoeff(row, col, value)
+                d = self.model.dim
+                for k, value in enumerate(rhs):
+                    h.changeRowBounds(d + k, value, value)
+                entry[1] = xi
+            # Re-setting an unchanged cost or bound still makes HiGHS re-check
+            # the basis; consecutive queries of one kind mostly share them.
+            if cost == entry[2] and b_bounds == entry[3]:
+                return h
+            entry[2], entry[3] = cost, b_bounds
+        m = self.model
+        h.changeColCost(m.col_u, cost[0])
+        h.changeColCost(m.col_b, cost[1])
+        h.changeColBounds(m.col_b, *b_bounds)
         return h
 
     def solve(
         self, xi: float, cost_u: float, cost_b: float, b_fixed: float | None = None
     ) -> np.ndarray | None:
         """Minimise ``cost_u u + cost_b b`` at ``xi``; the optimal ``z`` or None if infeasible."""
+        z = self._run(xi, cost_u, cost_b, b_fixed)
+        return None if z is None else np.asarray(z)
+
+    def _run(self, xi: float, cost_u: float, cost_b: float,
+             b_fixed: float | None) -> list[float] | None:
+        """:meth:`solve` returning the solution as a plain list (no numpy per query)."""
+        cost_u, cost_b = float(cost_u), float(cost_b)
         axis = (cost_u == 0.0) != (cost_b == 0.0)
-        kind = (np.sign(cost_u), np.sign(cost_b), b_fixed is None) if axis else ("support",)
-        h = self._prepare(float(xi), kind)
-        m = self.model
-        h.changeColCost(m.col_u, cost_u)
-        h.changeColCost(m.col_b, cost_b)
-        if b_fixed is None:
-            h.changeColBounds(m.col_b, 0.0, self.scenario.b_cap)
-        else:
-            h.changeColBounds(m.col_b, b_fixed, b_fixed)
+        kind = ((cost_u > 0.0) - (cost_u < 0.0), (cost_b > 0.0) - (cost_b < 0.0),
+                b_fixed is None) if axis else ("support",)
+        b_bounds = (0.0, self.scenario.b_cap) if b_fixed is None else (b_fixed, b_fixed)
+        h = self._prepare(float(xi), kind, (cost_u, cost_b), b_bounds)
         start = time.process_time()
         h.run()
         status = h.getModelStatus()
@@ -187,7 +204,7 @@ class LPStanceOracle(StanceOracle):
         self.run_seconds += time.process_time() - start
         self.lp_count += 1
         if status == highspy.HighsModelStatus.kOptimal:
-            return np.asarray(h.getSolution().col_value)
+            return h.getSolution().col_value
         if status == highspy.HighsModelStatus.kInfeasible:
             return None
         raise SolverError(
@@ -220,37 +237,40 @@ class LPStanceOracle(StanceOracle):
     def u_range(self, xi, b):
         xi_arr, b_arr = np.broadcast_arrays(np.atleast_1d(np.asarray(xi, float)),
                                             np.atleast_1d(np.asarray(b, float)))
-        lo = np.full(xi_arr.shape, EMPTY_LO)
-        hi = np.full(xi_arr.shape, EMPTY_HI)
-        for idx in np.ndindex(xi_arr.shape):
-            bq = float(b_arr[idx])
-            if bq < 0.0 or bq > self.scenario.b_cap:
-                continue
-            top = self.solve(xi_arr[idx], -1.0, 0.0, b_fixed=bq)
-            if top is None:
-                continue
-            bottom = self.solve(xi_arr[idx], 1.0, 0.0, b_fixed=bq)
-            hi[idx] = top[self.model.col_u]
-            lo[idx] = bottom[self.model.col_u] if bottom is not None else hi[idx]
-            hi[idx] = max(hi[idx], lo[idx])  # a point slice may come out inverted by rounding
-        return lo, hi
+        pairs = [self._u_range_one(x, bq) for x, bq in zip(xi_arr.ravel().tolist(),
+                                                           b_arr.ravel().tolist(), strict=True)]
+        lo, hi = np.array(pairs, dtype=float).reshape(-1, 2).T
+        return lo.reshape(xi_arr.shape), hi.reshape(xi_arr.shape)
+
+    def _u_range_one(self, xi: float, b: float) -> tuple[float, float]:
+        if b < 0.0 or b > self.scenario.b_cap:
+            return EMPTY_LO, EMPTY_HI
+        top = self._run(xi, -1.0, 0.0, b)
+        if top is None:
+            return EMPTY_LO, EMPTY_HI
+        bottom = self._run(xi, 1.0, 0.0, b)
+        col = self.model.col_u
+        hi = top[col]
+        lo = bottom[col] if bottom is not None else hi
+        return lo, max(hi, lo)  # a point slice may come out inverted by rounding
 
     def b_range(self, xi):
         xi_arr = np.atleast_1d(np.asarray(xi, float))
-        lo = np.full(xi_arr.shape, EMPTY_LO)
-        hi = np.full(xi_arr.shape, EMPTY_HI)
-        for idx in np.ndindex(xi_arr.shape):
-            top = self.solve(xi_arr[idx], 0.0, -1.0)
-            if top is None:
-                continue
-            bottom = self.solve(xi_arr[idx], 0.0, 1.0)
-            # HiGHS may leave b outside its bounds [0, s_max^2] by its feasibility
-            # tolerance; clip so u_range(xi, b_max) (which rejects b outside) agrees.
-            cap = self.scenario.b_cap
-            hi[idx] = min(max(top[self.model.col_b], 0.0), cap)
-            low = bottom[self.model.col_b] if bottom is not None else hi[idx]
-            lo[idx] = min(max(low, 0.0), cap)
-        return lo, hi
+        pairs = [self._b_range_one(x) for x in xi_arr.ravel().tolist()]
+        lo, hi = np.array(pairs, dtype=float).reshape(-1, 2).T
+        return lo.reshape(xi_arr.shape), hi.reshape(xi_arr.shape)
+
+    def _b_range_one(self, xi: float) -> tuple[float, float]:
+        top = self._run(xi, 0.0, -1.0, None)
+        if top is None:
+            return EMPTY_LO, EMPTY_HI
+        bottom = self._run(xi, 0.0, 1.0, None)
+        # HiGHS may leave b outside its bounds [0, s_max^2] by its feasibility
+        # tolerance; clip so u_range(xi, b_max) (which rejects b outside) agrees.
+        cap, col = self.scenario.b_cap, self.model.col_b
+        hi = min(max(top[col], 0.0), cap)
+        low = bottom[col] if bottom is not None else hi
+        return min(max(low, 0.0), cap), hi
 
     def polygon(self, xi):
         """Support-function expansion: exact after finitely many LPs.
