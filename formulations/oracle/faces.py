@@ -36,6 +36,8 @@ _HULL_RANK_TOL = 1e-10
 _FEAS_TOL = 1e-9
 # Pairs of half-planes processed at once in the exact vectorised b-range.
 _PAIR_CHUNK = 4_000_000
+# The box rows |u| <= u_box, 0 <= b <= s_max^2 appended to every polygon.
+_BOX_G = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
 
 def contact_wrench_vertices(stance: Stance, dim: int) -> np.ndarray:
@@ -126,16 +128,19 @@ class FacesOracle(StanceOracle):
         """
         A, c = self.scenario.wrench_map(xi)
         f = self.faces
-        A = np.ascontiguousarray(A)
-        G = np.matmul(f.H, A)  # (K, w) @ (N, w, 2); ~10x faster than einsum here
-        g = f.h[None, :] - c @ f.H.T
+        n, k = len(xi), f.H.shape[0]
+        # One gemm (2N, w) @ (w, K) into a (N, 2, K) buffer whose u- and b-
+        # coefficient planes are contiguous: numpy's stacked matmul of (K, w)
+        # against (N, w, 2) is ~4x slower for the K ~ 120 facets of a 3-D stance.
+        planes = np.empty((n, 2, k + 4))
+        planes[:, :, :k] = (np.swapaxes(A, 1, 2).reshape(-1, A.shape[1]) @ f.H.T).reshape(n, 2, k)
+        planes[:, :, k:] = _BOX_G.T
+        G = np.swapaxes(planes, 1, 2)  # (N, K + 4, 2) view
+        g = np.empty((n, k + 4))
+        g[:, :k] = f.h[None, :] - c @ f.H.T
+        g[:, k:] = (self.u_box, self.u_box, self.b_cap, 0.0)
         M = np.matmul(f.E, A)
         r = f.e[None, :] - c @ f.E.T
-        box_G = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-        box_g = np.array([self.u_box, self.u_box, self.b_cap, 0.0])
-        n = len(xi)
-        G = np.concatenate([G, np.broadcast_to(box_G, (n, 4, 2))], axis=1)
-        g = np.concatenate([g, np.broadcast_to(box_g, (n, 4))], axis=1)
         return G, g, M, r
 
     def _equality_set(self, M: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, ...]:
