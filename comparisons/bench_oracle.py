@@ -109,6 +109,25 @@ def time_stance(scenario, stance, backend: str, query: str, count: int) -> dict:
             "run_s": getattr(oracle, "run_seconds", 0.0) - run0}
 
 
+def highs_floor(scenario, stance, repeats: int = 300) -> float:
+    """Seconds of one HiGHS ``run()`` on a live model that is already optimal
+    (nothing changed since the last solve): the fixed cost of a warm LP that
+    no Python-side saving can remove."""
+    from formulations.oracle import make_stance_oracle
+
+    oracle = make_stance_oracle(scenario, stance, "lp-warm")
+    lo, hi = stance.valid[0]
+    oracle.u_range(0.5 * (lo + hi), 0.0)
+    models = list(oracle._models.values())
+    if not models:
+        return float("nan")
+    highs = models[0][0]
+    start = time.process_time()
+    for _ in range(repeats):
+        highs.run()
+    return (time.process_time() - start) / repeats
+
+
 def run(n: int = 1000, scenarios: Sequence[str] | None = None, log=print) -> list[dict]:
     """All measurements as long-format rows."""
     from formulations import builtin_names, load_scenario
@@ -146,6 +165,9 @@ def run(n: int = 1000, scenarios: Sequence[str] | None = None, log=print) -> lis
                     len(sc.stances) * float(np.median(builds)))
             if lp_n:
                 add(name, backend, "lp_run", lp_n, lp_s)  # HiGHS run() per LP
+        floors = [highs_floor(sc, st) for st in sc.stances if st.contacts]
+        if floors:
+            add(name, "lp-warm", "run_floor", len(floors), float(np.sum(floors)))
     return rows
 
 
@@ -197,6 +219,7 @@ def markdown(rows: list[dict], n: int, command: str) -> str:
                      + ("-" if np.isnan(vec) else f"{warm / vec:.1f}") + f" | {warm / scal:.1f} |")
     cold_run = _per_query(rows, "lp-cold", "lp_run")
     warm_run = _per_query(rows, "lp-warm", "lp_run")
+    floor = _per_query(rows, "lp-warm", "run_floor")
     lines += [
         "",
         "## Diagnostics",
@@ -205,6 +228,17 @@ def markdown(rows: list[dict], n: int, command: str) -> str:
         f"{warm_run:.1f} us (ratio {cold_run / warm_run:.1f}); the rest of an LP query is "
         "Python: building the model (cold), evaluating the path and updating the xi-dependent "
         "coefficients (warm).",
+        f"- HiGHS' floor: `run()` on a live model that is already optimal (nothing to do) "
+        f"takes {floor:.1f} us. A non-empty `u_range` or `b_range` query solves two LPs, "
+        "so even with no Python overhead and no simplex pivot at all, lp-cold / lp-warm "
+        "could not exceed about "
+        + ", ".join(f"{q} {_per_query(rows, 'lp-cold', q) / (2 * floor):.1f}"
+                    for q in ("u_range", "b_range"))
+        + " with these lp-cold times; and since lp-cold / faces = (lp-cold / lp-warm) x "
+        "(lp-warm / faces), both targets together need faces at "
+        + ", ".join(f"{q} <= {_per_query(rows, 'lp-cold', q) / 2000:.2f} us"
+                    for q in ("u_range", "b_range"))
+        + " per query.",
         "- one-time construction per stance (us, pooled): "
         + ", ".join(f"{b} {_per_query(rows, b, 'build'):.0f}" for b in ("lp-warm", "faces"))
         + " (faces: Minkowski sum and qhull of the contact wrench polytope; excluded from "
