@@ -87,6 +87,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from itertools import groupby
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -178,6 +179,20 @@ class _Piece:
         self.xi.append(xi)
         self.b.append(b)
         self.db.append(db)
+
+    def extend(self, xs: np.ndarray, bs: np.ndarray, ds: np.ndarray, label: str) -> None:
+        """:meth:`add` of every sample in order, all with ``label`` (bulk when no merges)."""
+        xl = xs.tolist()
+        if len(xl) > 1 and not self.xi:
+            gaps = np.abs(np.diff(xs)) > 1e-15 * np.maximum(1.0, np.abs(xs[1:]))
+            if gaps.all():
+                self.xi.extend(xl)
+                self.b.extend(bs.tolist())
+                self.db.extend(ds.tolist())
+                self.labels.extend([label] * (len(xl) - 1))
+                return
+        for x, b, d in zip(xl, bs.tolist(), ds.tolist(), strict=True):
+            self.add(x, b, d, label)
 
     def reversed(self) -> _Piece:
         return _Piece(self.state, self.xi[::-1], self.b[::-1], self.db[::-1], self.labels[::-1],
@@ -466,15 +481,31 @@ class _Automaton:
         b_f = float(sol.y[0, -1])
         fired = [i for i, te in enumerate(sol.t_events)
                  if len(te) and abs(te[0] - eta_f) <= 1e-12 * max(1, span)]
-        # Samples: solver steps plus a fill so the spacing stays below sample_step.
+        # Samples: solver steps plus a fill so the spacing stays below sample_step
+        # (the points of np.linspace(a, c, n + 1)[1:-1] per step, a + i (c - a) / n,
+        # formed for all steps at once).
         steps = sol.t
-        fill = []
-        for a, c in zip(steps[:-1], steps[1:], strict=False):
-            n = int(math.ceil((c - a) / self.sample_step))
-            if n > 1:
-                fill.append(np.linspace(a, c, n + 1)[1:-1])
-        etas = np.sort(np.concatenate([steps] + fill)) if fill else steps
-        bs = sol.sol(etas)[0]
+        widths = np.diff(steps)
+        counts = np.ceil(widths / self.sample_step).astype(int)
+        many = counts > 1
+        if many.any():
+            reps = counts[many] - 1
+            rows = np.repeat(np.flatnonzero(many), reps)
+            ramp = np.arange(rows.size) - np.repeat(np.cumsum(reps) - reps, reps) + 1
+            fill = steps[rows] + ramp * (widths[rows] / counts[rows])
+            etas = np.sort(np.concatenate([steps, fill]))
+        else:
+            etas = steps
+        h = 1e-7 * max(1.0, span)
+
+        def sample(etas):
+            # b and the central difference of the dense output, in one evaluation.
+            e_hi, e_lo = np.clip(etas + h, 0, span), np.clip(etas - h, 0, span)
+            m = len(etas)
+            v = sol.sol(np.concatenate([etas, e_hi, e_lo]))[0]
+            return v[:m], (v[m:2 * m] - v[2 * m:]) / (e_hi - e_lo)
+
+        bs, d_eta = sample(etas)
         # Grade the samples where b changes by a large factor within an interval
         # (near rest at a path end: b ~ distance): the piecewise-constant-u time law
         # of Plan.times() is accurate when b varies by <= 5% per interval, so
@@ -495,17 +526,12 @@ class _Automaton:
                 levels = levels[levels < hi_b[i]]
                 extra.append(etas[i] + (levels - b_a) / (b_c - b_a) * (etas[i + 1] - etas[i]))
             etas = np.unique(np.clip(np.concatenate([etas] + extra), 0.0, span))
-            bs = sol.sol(etas)[0]
+            bs, d_eta = sample(etas)
         bs[0], bs[-1] = b0, b_f
-        h = 1e-7 * max(1.0, span)
-        e_hi, e_lo = np.clip(etas + h, 0, span), np.clip(etas - h, 0, span)
-        d_eta = (sol.sol(e_hi)[0] - sol.sol(e_lo)[0]) / (e_hi - e_lo)
         piece = _Piece(state)
         dense = sol.sol
         piece.fn = lambda x: dense(np.clip(sigma * (np.asarray(x) - x0), 0.0, span))[0]
-        label = self.names[k]
-        for e_, b_, d_ in zip(etas, bs, d_eta, strict=False):
-            piece.add(xi_of(e_), max(float(b_), 0.0), sigma * float(d_), label)
+        piece.extend(x0 + sigma * etas, np.maximum(bs, 0.0), sigma * d_eta, self.names[k])
         xi_f = xi_of(eta_f)
         if not fired:
             return piece, (x_end if sol.status == 0 else xi_f), b_f, "window", None
@@ -1021,38 +1047,15 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
                     solve_time=time.perf_counter() - t0, build_time=t_build,
                     backend=getattr(oracle, "backend", None),
                     extras={"oracle_evaluations": engine.evaluations, "trace": auto.trace})
-    xi, b, labels, states, fns = [], [], [], [], []
-    d_left, d_right = [], []  # db/dxi at both ends of each interval, from its own piece
-    for p in pieces:
-        for i in range(len(p.xi)):
-            if xi and p.xi[i] <= xi[-1] + 1e-14 * max(1.0, L):
-                if i == 0:  # piece junction: the lower of the two (a splice point)
-                    b[-1] = min(b[-1], p.b[i])
-                continue
-            if xi:
-                # An interval inside one piece (its left sample may have been merged
-                # with the previous piece's last one) uses that piece's exact b(xi);
-                # a gap between pieces (a splice) keeps the chord rule.
-                fns.append(p.fn if i > 0 else False)
-                d_left.append(p.db[i - 1] if i > 0 else 0.0)
-                d_right.append(p.db[i])
-                if i > 0:
-                    labels.append(p.labels[i - 1])
-                else:
-                    labels.append(p.labels[0] if p.labels else (labels[-1] if labels else ""))
-                states.append(p.state)
-            xi.append(p.xi[i])
-            b.append(p.b[i])
-    xi_a = np.array(xi)
-    duration = _duration(xi_a, np.maximum(np.array(b), 0.0), np.array(d_left),
-                         np.array(d_right), fns)
-    speed = np.sqrt(np.maximum(np.array(b), 0.0))
+    xi_a, b_a, d_left, d_right, fid, fn_list, labels, states = _assemble(pieces, L)
+    duration = _duration(xi_a, np.maximum(b_a, 0.0), d_left, d_right, fid, fn_list)
+    speed = np.sqrt(np.maximum(b_a, 0.0))
     segments = []
-    for k, (lab, st) in enumerate(zip(labels, states, strict=False)):
-        if segments and segments[-1][0] == st and segments[-1][3] == lab:
-            segments[-1][2] = xi_a[k + 1]
-        else:
-            segments.append([st, xi_a[k], xi_a[k + 1], lab])
+    k = 0
+    for (st, lab), run in groupby(zip(states, labels, strict=True)):
+        n = sum(1 for _ in run)
+        segments.append((st, xi_a[k], xi_a[k + n], lab))
+        k += n
     plan = Plan(scenario=scenario, method="automaton", status=PlanStatus.SUCCESS, xi=xi_a,
                 speed=speed, stance=labels, events=auto.events, duration=duration,
                 segments=[Segment(s, float(a), float(c), lab) for s, a, c, lab in segments],
@@ -1062,17 +1065,98 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     return plan
 
 
+def _assemble(pieces: list[_Piece], L: float):
+    """Concatenate the profile pieces into one sample sequence (xi increasing).
+
+    A sample within ``1e-14 max(1, L)`` of the last kept one is dropped (a
+    piece junction keeps the lower ``b`` of the two: a splice point). Per
+    interval: ``db/dxi`` at both ends from its own piece, the stance label, the
+    state and how its duration is integrated (``fid``: ``-1`` chord rule for a
+    gap between pieces, ``-2`` cubic Hermite of a curve piece, else the index
+    of the piece's exact ``b(xi)`` in ``fn_list``; pieces sharing one ``b(xi)``
+    share the index). Returns arrays ``xi, b, d_left, d_right, fid``, then
+    ``fn_list, labels, states``.
+    """
+    tol = 1e-14 * max(1.0, L)
+    xi, b, labels, states, fid = [], [], [], [], []
+    d_left, d_right = [], []
+    fn_list: list = []
+    fn_index: dict[int, int] = {}
+    for p in pieces:
+        if p.fn is None:
+            f = -2
+        else:
+            f = fn_index.get(id(p.fn))
+            if f is None:
+                f = fn_index[id(p.fn)] = len(fn_list)
+                fn_list.append(p.fn)
+        px = p.xi
+        m = len(px)
+        i0 = 0
+        if xi:
+            last = xi[-1] + tol
+            while i0 < m and px[i0] <= last:
+                i0 += 1
+            if i0 > 0:  # piece junction: the lower of the two (a splice point)
+                b[-1] = min(b[-1], p.b[0])
+        if i0 < m and (m - i0 < 2 or bool(np.all(np.diff(px[i0:]) > tol))):
+            # Bulk: every sample from i0 on is kept (xi increases by more than tol).
+            if xi:
+                # Intervals ending at samples i0..m-1 (i = 0: a gap between pieces).
+                if i0 == 0:
+                    fid.append(-1)
+                    d_left.append(0.0)
+                    d_right.append(p.db[0])
+                    labels.append(p.labels[0] if p.labels else (labels[-1] if labels else ""))
+                    states.append(p.state)
+                    start = 1
+                else:
+                    start = i0
+            else:
+                start = 1
+            n = m - start
+            if n > 0:
+                fid.extend([f] * n)
+                d_left.extend(p.db[start - 1:m - 1])
+                d_right.extend(p.db[start:m])
+                labels.extend(p.labels[start - 1:m - 1])
+                states.extend([p.state] * n)
+            xi.extend(px[i0:])
+            b.extend(p.b[i0:])
+            continue
+        for i in range(i0, m):
+            if xi and px[i] <= xi[-1] + tol:
+                continue
+            if xi:
+                # An interval inside one piece (its left sample may have been merged
+                # with the previous piece's last one) uses that piece's exact b(xi);
+                # a gap between pieces (a splice) keeps the chord rule.
+                fid.append(f if i > 0 else -1)
+                d_left.append(p.db[i - 1] if i > 0 else 0.0)
+                d_right.append(p.db[i])
+                if i > 0:
+                    labels.append(p.labels[i - 1])
+                else:
+                    labels.append(p.labels[0] if p.labels else (labels[-1] if labels else ""))
+                states.append(p.state)
+            xi.append(px[i])
+            b.append(p.b[i])
+    return (np.array(xi), np.array(b), np.array(d_left), np.array(d_right),
+            np.array(fid, dtype=int), fn_list, labels, states)
+
+
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
 
 def _duration(xi: np.ndarray, b: np.ndarray, d_left: np.ndarray, d_right: np.ndarray,
-              fns: list) -> float:
+              fid: np.ndarray, fn_list: list) -> float:
     """``T = int dxi / sqrt(b)`` over the samples, more accurately than the chord rule.
 
     Per interval: 5-point Gauss-Legendre on the exact ``b(xi)`` of an integrated
-    (AF/DB) piece, or on the cubic Hermite interpolant of ``(b, db/dxi)`` of a
-    curve piece (FF, sliding); an interval touching ``b = 0`` (rest), or where
-    ``b`` varies by more than 5%, or a gap between pieces, keeps the constant-``u`` rule
+    (AF/DB) piece (``fid >= 0``: ``fn_list[fid]``), or on the cubic Hermite
+    interpolant of ``(b, db/dxi)`` of a curve piece (FF, sliding; ``fid = -2``);
+    an interval touching ``b = 0`` (rest), or where ``b`` varies by more than
+    5%, or a gap between pieces (``fid = -1``), keeps the constant-``u`` rule
     ``2 dxi / (s_k + s_{k+1})`` (exact for linear ``b``, the behaviour at rest;
     the samples are graded there).
     """
@@ -1081,7 +1165,7 @@ def _duration(xi: np.ndarray, b: np.ndarray, d_left: np.ndarray, d_right: np.nda
     with np.errstate(divide="ignore"):
         chord = 2.0 * h / (s[:-1] + s[1:])
     lo_b, hi_b = np.minimum(b[:-1], b[1:]), np.maximum(b[:-1], b[1:])
-    smooth = (lo_b > 0) & (hi_b <= 1.05 * lo_b) & (h > 0)
+    smooth = (lo_b > 0) & (hi_b <= 1.05 * lo_b) & (h > 0) & (fid != -1)
     nodes = 0.5 * (_GL_X + 1.0)  # on [0, 1]
     T = np.where(smooth, 0.0, chord)
     idx = np.flatnonzero(smooth)
@@ -1093,15 +1177,9 @@ def _duration(xi: np.ndarray, b: np.ndarray, d_left: np.ndarray, d_right: np.nda
         h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
         bb = (h00 * b[idx, None] + h10 * (h[idx] * d_left[idx])[:, None]
               + h01 * b[idx + 1, None] + h11 * (h[idx] * d_right[idx])[:, None])
-        keep = np.array([fns[k] is not False for k in idx], bool)
-        T[idx[~keep]] = chord[idx[~keep]]
-        idx, x_nodes, bb = idx[keep], x_nodes[keep], bb[keep]
-        groups: dict[int, list[int]] = {}
-        for r, k in enumerate(idx):
-            if fns[k] is not None and fns[k] is not False:
-                groups.setdefault(id(fns[k]), []).append(r)
-        for rows in groups.values():
-            fn = fns[idx[rows[0]]]
-            bb[rows] = np.asarray(fn(x_nodes[rows].ravel())).reshape(len(rows), -1)
+        f_idx = fid[idx]
+        for g in np.unique(f_idx[f_idx >= 0]).tolist():
+            rows = np.flatnonzero(f_idx == g)
+            bb[rows] = np.asarray(fn_list[g](x_nodes[rows].ravel())).reshape(len(rows), -1)
         T[idx] = 0.5 * h[idx] * np.sum(_GL_W[None, :] / np.sqrt(np.maximum(bb, 1e-300)), axis=1)
     return float(np.sum(T))
