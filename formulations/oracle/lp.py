@@ -28,6 +28,7 @@ import time
 import highspy
 import numpy as np
 
+from ..discretize import interval_dynamics
 from ..errors import SolverError
 from ..model import ScalarWrenchMap, Scenario, Stance, moment
 from .base import EMPTY_HI, EMPTY_LO, StanceOracle, order_ccw
@@ -330,56 +331,53 @@ def admissible_residual(
     ``(max |r|, phi_per_generator)`` where the forces are the sum over stances
     (N = newtons for force rows, N m for moment rows).
     """
-    x, x1, x2 = (v[0] for v in scenario.path.evaluate(np.array([xi])))
     d = scenario.dim
     nm = 1 if d == 2 else 3
-    m = scenario.mass
-    blocks = [_StanceLP(scenario, s) for s in stances]
+    dyns = [interval_dynamics(scenario, s, np.array([xi])) for s in stances]
     # Columns per stance: phi (n_s), v_s, theta_s; then residual slacks (+,-).
-    sizes = [blk.n + 2 for blk in blocks]
-    n_eq = len(blocks) * (d + nm)
+    sizes = [dyn.n_generators + 2 for dyn in dyns]
+    n_eq = len(dyns) * (d + nm)
     n_col = sum(sizes) + 2 * n_eq
     rows: list[tuple[np.ndarray, float, float]] = []
     offset = 0
     eq_index = 0
-    for blk, size in zip(blocks, sizes, strict=True):
-        n = blk.n
+    for dyn, size in zip(dyns, sizes, strict=True):
+        n = dyn.n_generators
         iv, it = offset + n, offset + n + 1
         for r in range(d):  # m x' v + m x'' b theta - B phi - m g theta + s+ - s- = 0
             row = np.zeros(n_col)
-            row[offset:offset + n] = -blk.B[r]
-            row[iv] = m * x1[r]
-            row[it] = m * x2[r] * b - m * scenario.gravity[r]
+            row[offset:offset + n] = -dyn.B[r]
+            row[iv] = dyn.tangent[0, r]
+            row[it] = dyn.normal[0, r] * b - dyn.rhs[r]
             row[sum(sizes) + 2 * eq_index] = 1.0
             row[sum(sizes) + 2 * eq_index + 1] = -1.0
             rows.append((row, 0.0, 0.0))
             eq_index += 1
-        arm = moment(blk.P - x, blk.B.T) if n else np.zeros((0, nm))
-        for k in range(nm):
+        for k in range(nm):  # moment about the CoM: arm phi + s+ - s- = 0
             row = np.zeros(n_col)
-            row[offset:offset + n] = arm[:, k]
+            row[offset:offset + n] = dyn.arm[0, k]
             row[sum(sizes) + 2 * eq_index] = 1.0
             row[sum(sizes) + 2 * eq_index + 1] = -1.0
             rows.append((row, 0.0, 0.0))
             eq_index += 1
-        for i in range(len(blk.stance.contacts)):  # sum phi_i - theta <= 0
+        for i in range(len(dyn.incidence)):  # sum phi_i - theta <= 0
             row = np.zeros(n_col)
-            row[offset:offset + n] = (blk.owner == i).astype(float)
+            row[offset:offset + n] = dyn.incidence[i]
             row[it] = -1.0
             rows.append((row, -_INF, 0.0))
         offset += size
     row = np.zeros(n_col)  # sum v_s = u
-    row[[sum(sizes[:k]) + blocks[k].n for k in range(len(blocks))]] = 1.0
+    row[[sum(sizes[:k]) + dyns[k].n_generators for k in range(len(dyns))]] = 1.0
     rows.append((row, u, u))
     row = np.zeros(n_col)  # sum theta_s = 1
-    row[[sum(sizes[:k]) + blocks[k].n + 1 for k in range(len(blocks))]] = 1.0
+    row[[sum(sizes[:k]) + dyns[k].n_generators + 1 for k in range(len(dyns))]] = 1.0
     rows.append((row, 1.0, 1.0))
 
     h = _new_highs()
     lower = np.zeros(n_col)
     upper = np.full(n_col, _INF)
-    for k in range(len(blocks)):
-        lower[sum(sizes[:k]) + blocks[k].n] = -_INF  # v_s free
+    for k in range(len(dyns)):
+        lower[sum(sizes[:k]) + dyns[k].n_generators] = -_INF  # v_s free
     cost = np.zeros(n_col)
     cost[sum(sizes):] = 1.0
     h.addVars(n_col, lower, upper)
@@ -394,5 +392,5 @@ def admissible_residual(
     sol = np.asarray(h.getSolution().col_value)
     slack = sol[sum(sizes):]
     residual = float(np.max(np.abs(slack[0::2] - slack[1::2]))) if n_eq else 0.0
-    phis = [sol[sum(sizes[:k]):sum(sizes[:k]) + blocks[k].n] for k in range(len(blocks))]
+    phis = [sol[sum(sizes[:k]):sum(sizes[:k]) + dyns[k].n_generators] for k in range(len(dyns))]
     return residual, np.concatenate(phis) if phis else None
