@@ -404,3 +404,48 @@ def test_b_range_outside_validity_is_consistent():
         assert_same_interval(faces.b_range(x), lp.b_range(x), f"xi={x}")
         lo, hi = faces.b_range(x)
         assert (lo[0] == np.inf and hi[0] == -np.inf) or 0.0 <= lo[0] <= hi[0] <= sc.b_cap
+
+
+def _random_stance_2d(rng):
+    """2 to 4 random contacts (wall, floor, slanted) around a random curved 2-D path."""
+    contacts = []
+    for _ in range(rng.integers(2, 5)):
+        angle = rng.uniform(-0.9 * np.pi, -0.1 * np.pi)  # normals point up-ish, either side
+        normal = [-np.cos(angle), -np.sin(angle)]
+        contacts.append(([rng.uniform(-0.5, 1.7), rng.uniform(-0.2, 0.4)], normal,
+                         rng.uniform(0.0, 1.0), rng.uniform(100.0, 600.0)))
+    points = [[0.3 * k, 0.8 + rng.uniform(-0.15, 0.15)] for k in range(5)]
+    return _scenario(2, contacts, points)
+
+
+def test_slice_b_range_matches_the_lp():
+    """2-D b_range and polygon from the edges of W_S (the plane section) against
+    the LP (lp-warm), on random stances and along every 2-D built-in: the same
+    empty sets and the same b (vertices) to REL_TOL. Random contacts often leave only the
+    ballistic point (no force can pass through the CoM): the slice form must
+    keep that single point, as the LP does (the half-plane form's width search
+    lost some of them)."""
+    from formulations.oracle.faces import FacesOracle
+
+    rng = np.random.default_rng(0)
+    cases = [_random_stance_2d(rng) for _ in range(16)]
+    cases += [load_scenario(n) for n in builtin_names() if load_scenario(n).dim == 2]
+    sliced = points = 0
+    for sc in cases:
+        xi = np.linspace(0.0, sc.length, 151)
+        for st in sc.stances:
+            oracle = FacesOracle(sc, st)
+            if oracle.faces.edges is None:  # lower-dimensional W_S: half-planes only
+                continue
+            lo, hi = oracle.b_range(xi)
+            lo_l, hi_l = make_stance_oracle(sc, st, "lp-warm").b_range(xi)
+            nonempty = lo_l <= hi_l
+            np.testing.assert_array_equal(lo <= hi, nonempty)
+            for a, b in ((lo, lo_l), (hi, hi_l)):
+                assert _rel_err(a[nonempty], b[nonempty]) <= REL_TOL
+            sliced += int(nonempty.sum())
+            points += int(np.sum(nonempty & (hi_l - lo_l <= 1e-9 * np.maximum(1.0, hi_l))))
+            lp = make_stance_oracle(sc, st, "lp-warm")
+            for x in xi[::10]:  # the whole polygon, also from the section
+                assert_same_polygon(oracle.polygon(x), lp.polygon(x), f"{st.name} xi={x}")
+    assert sliced > 1000 and points > 10  # both kinds of polygon were exercised

@@ -36,6 +36,9 @@ _HULL_RANK_TOL = 1e-10
 _FEAS_TOL = 1e-9
 # Pairs of half-planes processed at once in the exact vectorised b-range.
 _PAIR_CHUNK = 4_000_000
+# Largest section coordinate (relative to s_max^2 and the u box) kept in the
+# slice form: rounding then costs at most 1e6 eps ~ 1e-10 of the answer.
+_SECTION_RANGE = 1e6
 # The box rows |u| <= u_box, 0 <= b <= s_max^2 appended to every polygon.
 _BOX_G = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
@@ -106,6 +109,15 @@ class WrenchFaces:
         self.e = self.E @ w0
         self.rank = rank
         self.scale = max(1.0, float(np.max(np.abs(points))))
+        # 2-D scenarios, full-dimensional W_S (a 3-D polytope): its vertices and
+        # the edges of qhull's triangulated facets, for the slice form of b_range
+        # (a facet diagonal only adds points inside the slice, never outside).
+        self.vertices = points if (points.shape[1] == 3 and rank == 3) else None
+        self.edges = None
+        if self.vertices is not None:
+            tri = np.sort(hull.simplices, axis=1)
+            pairs = np.concatenate([tri[:, [0, 1]], tri[:, [0, 2]], tri[:, [1, 2]]])
+            self.edges = np.unique(pairs, axis=0)
 
 
 class FacesOracle(StanceOracle):
@@ -229,6 +241,79 @@ class FacesOracle(StanceOracle):
         xi_arr = np.atleast_1d(np.asarray(xi, float))
         shape = xi_arr.shape
         xi_arr = xi_arr.ravel()
+        if self.faces.edges is None:
+            lo, hi = self._b_range_from_halfplanes(xi_arr)
+        else:
+            lo, hi, flat = self._b_range_slice(xi_arr)
+            if flat.any():
+                lo[flat], hi[flat] = self._b_range_from_halfplanes(xi_arr[flat])
+        return lo.reshape(shape), hi.reshape(shape)
+
+    def _section(self, xi: np.ndarray, with_u: bool = False) -> tuple[np.ndarray, ...]:
+        """Vertices of a 2-D scenario's polygon from the edges of ``W_S``.
+
+        The polygon is the preimage of the plane section ``{A z + c} ∩ W_S`` of
+        the 3-D polytope ``W_S``; the section's vertices are where the plane
+        crosses edges of ``W_S``. With the plane normal ``n = A_u x A_b`` a
+        vertex ``v`` lies at signed distance ``s = n . (v - c) / |n|`` and has
+        plane coordinates ``zeta = A^+ (v - c)`` (its orthogonal projection);
+        an edge with ``s_i s_j < 0`` crosses at ``t = s_i / (s_i - s_j)``,
+        where ``z = zeta_i + t (zeta_j - zeta_i)`` (linear along the edge).
+        Vertices within the feasibility tolerance of the plane count as on
+        it: the zero-force vertex always is on a curved path (the ballistic
+        point, which may be all that is admissible). Two gemms and O(edges)
+        work per ``xi``. Returns ``(crossing (N, E), z_edge (N, E, 1 or 2),
+        on (N, V), zeta (N, V, 1 or 2), flat (N,))`` with the ``b`` coordinate
+        last; ``flat`` marks the ``xi`` where ``A`` has rank < 2 or nearly so
+        (a straight path has ``x'' = 0``: ``b`` does not enter the dynamics
+        there), which are left to the half-plane form.
+        """
+        f = self.faces
+        A, c = self.scenario.wrench_map(xi)
+        au, ab = A[:, :, 0], A[:, :, 1]
+        normal = np.cross(au, ab)
+
+        def dot(p, q):  # row-wise dot of (N, 3) arrays (einsum is slower here)
+            return p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1] + p[:, 2] * q[:, 2]
+
+        guu, gub, gbb = dot(au, au), dot(au, ab), dot(ab, ab)
+        det = guu * gbb - gub * gub
+        flat = det <= 1e-12 * guu * gbb
+        det = np.where(flat, 1.0, det)
+        pinv_rows = [(guu[:, None] * ab - gub[:, None] * au) / det[:, None]]  # b row of A^+
+        if with_u:
+            pinv_rows.insert(0, (gbb[:, None] * au - gub[:, None] * ab) / det[:, None])
+        dist = normal @ f.vertices.T - dot(normal, c)[:, None]  # times |n|
+        on = np.abs(dist) <= (_FEAS_TOL * f.scale) * np.sqrt(dot(normal, normal))[:, None]
+        dist[on] = 0.0  # on the plane: counted as a vertex, not as an edge crossing
+        i, j = f.edges[:, 0], f.edges[:, 1]
+        di, dj = dist[:, i], dist[:, j]
+        crossing = di * dj < 0.0
+        t = (di / np.where(crossing, di - dj, 1.0))[:, :, None]
+        zeta = np.stack([row @ f.vertices.T - dot(row, c)[:, None] for row in pinv_rows], axis=-1)
+        # Nearly straight (x'' -> 0, e.g. at a natural spline's ends): the
+        # section's b coordinates grow like 1/|x''| and the crossings lose
+        # their digits to cancellation; past 1e6 s_max^2 the half-planes take over.
+        flat |= np.abs(zeta).max(axis=(1, 2)) > _SECTION_RANGE * max(1.0, self.b_cap, self.u_box)
+        z_edge = zeta[:, i] + t * (zeta[:, j] - zeta[:, i])
+        return crossing, z_edge, on, zeta, flat
+
+    def _b_range_slice(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``b_min, b_max`` from :meth:`_section`, cut to ``[0, s_max^2]`` (the ``u``
+        box never touches a polygon, see ``Scenario.u_bound``), and ``flat``."""
+        crossing, z_edge, on, zeta, flat = self._section(xi)
+        b_edge, zeta_b = z_edge[:, :, 0], zeta[:, :, 0]
+        hi = np.maximum(np.where(crossing, b_edge, -np.inf).max(axis=1),
+                        np.where(on, zeta_b, -np.inf).max(axis=1))
+        lo = np.minimum(np.where(crossing, b_edge, np.inf).min(axis=1),
+                        np.where(on, zeta_b, np.inf).min(axis=1))
+        lo, hi = np.maximum(lo, 0.0), np.minimum(hi, self.b_cap)
+        empty = ~(lo <= hi + _FEAS_TOL * np.maximum(1.0, np.abs(hi)))
+        hi = np.maximum(hi, lo)
+        return np.where(empty, EMPTY_LO, lo), np.where(empty, EMPTY_HI, hi), flat
+
+    def _b_range_from_halfplanes(self, xi_arr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``b_min, b_max`` from the half-planes (any dimension, any rank of ``W_S``)."""
         G, g, M, r = self.halfplanes(xi_arr)
         rank, z0, d, ok = self._equality_set(M, r)
         n = len(xi_arr)
@@ -260,9 +345,16 @@ class FacesOracle(StanceOracle):
         nonempty = lo <= hi
         lo = np.where(nonempty, np.clip(lo, 0.0, self.b_cap), lo)
         hi = np.where(nonempty, np.clip(hi, 0.0, self.b_cap), hi)
-        return lo.reshape(shape), hi.reshape(shape)
+        return lo, hi
 
     def polygon(self, xi):
+        if self.faces.edges is not None:
+            crossing, z_edge, on, zeta, flat = self._section(np.atleast_1d(float(xi)), True)
+            if not flat[0]:
+                corners = np.vstack([z_edge[0, crossing[0]], zeta[0, on[0]]])
+                b_rows = np.array([[0.0, 1.0], [0.0, -1.0]])
+                return order_ccw(_clip_rows(order_ccw(corners), b_rows,
+                                            np.array([self.b_cap, 0.0])))
         G, g, M, r = self.halfplanes(np.atleast_1d(float(xi)))
         G, g = G[0], g[0]
         rank, z0, d, ok = self._equality_set(M, r)
@@ -463,7 +555,12 @@ def _b_range_newton(
 
 def _clip_box(G: np.ndarray, g: np.ndarray, u_box: float, b_cap: float) -> np.ndarray:
     """Vertices of ``{G z <= g}`` by clipping the bounding box one row at a time."""
-    poly = np.array([[-u_box, 0.0], [u_box, 0.0], [u_box, b_cap], [-u_box, b_cap]])
+    box = np.array([[-u_box, 0.0], [u_box, 0.0], [u_box, b_cap], [-u_box, b_cap]])
+    return _clip_rows(box, G, g)
+
+
+def _clip_rows(poly: np.ndarray, G: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Clip a convex polygon (CCW vertices) by the half-planes ``G z <= g``."""
     tol = _FEAS_TOL * np.maximum(1.0, np.abs(g))
     for row, rhs, eps in zip(G, g, tol, strict=True):
         if len(poly) == 0:

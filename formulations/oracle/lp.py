@@ -270,8 +270,10 @@ class LPStanceOracle(StanceOracle):
         # tolerance; clip so u_range(xi, b_max) (which rejects b outside) agrees.
         cap, col = self.scenario.b_cap, self.model.col_b
         hi = min(max(top[col], 0.0), cap)
-        low = bottom[col] if bottom is not None else hi
-        return min(max(low, 0.0), cap), hi
+        low = min(max(bottom[col], 0.0), cap) if bottom is not None else hi
+        # Both are attained b; on a polygon shrunk to a point they can come out
+        # inverted by rounding (1 ulp), which must not read as empty.
+        return min(low, hi), max(low, hi)
 
     def polygon(self, xi):
         """Support-function expansion: exact after finitely many LPs.
