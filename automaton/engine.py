@@ -174,6 +174,10 @@ class FacesEngine(Engine):
         self.kind0 = np.zeros(n, int)
         self.pair_i, self.pair_j = np.triu_indices(K, 1)
         self.a_eps = 1e-12 * sc.mass * (1.0 + float(np.abs(sc.path.points).max()))
+        self.H_c = [np.ascontiguousarray(f.H) for f in faces]
+        self.h_c = [np.asarray(f.h, float) for f in faces]
+        self.u_box = float(u_box)
+        self._one = _Cache()
 
     # ------------------------------------------------------------------
     def _xi_data(self, xi: float):
@@ -383,6 +387,47 @@ class FacesEngine(Engine):
         # The envelope lines of the polygon's half-planes, continued beyond its
         # b-range; callers only use a stance near where its polygon exists.
         return self._slices(xi, b)
+
+    # -- one stance (the ODE right-hand side) -----------------------------------
+    def _stance_data(self, xi: float, k: int):
+        """Stance ``k``'s envelope lines at ``xi`` (its face rows only, one product).
+
+        ``(up_c, up_s, lw_c, lw_s)``: the rows ``G = H_k [A | c]`` bounding ``u``
+        above (``u <= c - s b``) and below, without the box rows (their lines are
+        ``u <= u_box``, ``u >= -u_box``); ``None`` when stance ``k`` has equality
+        rows (the per-``xi`` kinds of :meth:`_xi_data` decide those). Cached:
+        RK45's last two stages share one abscissa.
+        """
+        if self.has_eq[k]:
+            return None
+        key = (xi, k)
+        hit = self._one.get(key)
+        if hit is None:
+            self.evaluations += 1
+            A, c = self.wmap(xi)
+            P = self.H_c[k] @ np.column_stack((A, c))
+            a, gb = P[:, 0], P[:, 1]
+            g = self.h_c[k] - P[:, 2]
+            pos = a > self.a_eps
+            neg = a < -self.a_eps
+            inv_a = np.divide(1.0, a, out=np.zeros_like(a), where=pos | neg)
+            ga, gba = g * inv_a, gb * inv_a
+            hit = (ga[pos], gba[pos], ga[neg], gba[neg])
+            self._one.put(key, hit)
+        return hit
+
+    def u_extended_one(self, xi, b, k):
+        """Stance ``k``'s entry of :meth:`u_extended` from its own rows (new abscissae)."""
+        hit = self._data.get(xi)
+        one = self._stance_data(xi, k) if hit is None else None
+        if one is None:
+            lo, hi = self.u_extended(xi, b)
+            return float(lo[k]), float(hi[k])
+        up_c, up_s, lw_c, lw_s = one
+        # The box rows' lines u <= u_box - 0 b and u >= -u_box - (-0) b, exactly.
+        hi = (up_c - up_s * b).min() if up_c.size else math.inf
+        lo = (lw_c - lw_s * b).max() if lw_c.size else -math.inf
+        return max(float(lo), -self.u_box), min(float(hi), self.u_box)
 
 
 class FacesEngine2D(FacesEngine):
