@@ -43,17 +43,23 @@ _SECTION_RANGE = 1e6
 _BOX_G = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
 
-def contact_wrench_vertices(stance: Stance, dim: int) -> np.ndarray:
-    """Vertices generating ``W_S`` (Minkowski sum of per-contact simplices)."""
+def contact_wrench_vertices(stance: Stance, dim: int, reduce_last: bool = True) -> np.ndarray:
+    """Points generating ``W_S`` (Minkowski sum of per-contact simplices).
+
+    Each partial sum is reduced to its hull vertices, which keeps the sums
+    small; ``reduce_last=False`` skips the last reduction for a caller that
+    computes the final hull itself (qhull in 6-D is most of a 3-D build).
+    """
     wrench_dim = 3 if dim == 2 else 6
     total = np.zeros((1, wrench_dim))
-    for contact in stance.contacts:
+    for k, contact in enumerate(stance.contacts):
         forces = contact.generators.T  # (n, dim)
         torques = moment(np.broadcast_to(contact.position, forces.shape), forces)
         simplex = np.vstack([np.zeros(wrench_dim), np.hstack([forces, torques])])
         total = (total[:, None, :] + simplex[None, :, :]).reshape(-1, wrench_dim)
-        total = _reduce_to_hull_vertices(total)
-    return total
+        if reduce_last or k < len(stance.contacts) - 1:
+            total = _reduce_to_hull_vertices(total)
+    return np.unique(np.round(total, 12), axis=0)
 
 
 def _reduce_to_hull_vertices(points: np.ndarray) -> np.ndarray:
@@ -84,7 +90,7 @@ class WrenchFaces:
     """``W_S`` as ``{w : H w <= h, E w = e}`` (computed once per stance)."""
 
     def __init__(self, stance: Stance, dim: int):
-        points = contact_wrench_vertices(stance, dim)
+        points = contact_wrench_vertices(stance, dim, reduce_last=False)
         w0, basis, complement = _affine_hull(points)
         rank = basis.shape[1]
         local = (points - w0) @ basis
@@ -93,6 +99,12 @@ class WrenchFaces:
                 hull = ConvexHull(local)
             except QhullError as exc:  # pragma: no cover - rank was checked
                 raise SolverError(f"qhull failed on stance {stance.name!r}: {exc}") from exc
+            # Keep only the hull's vertices (the last partial sum was not reduced).
+            keep = np.sort(hull.vertices)
+            renumber = np.full(len(points), -1)
+            renumber[keep] = np.arange(len(keep))
+            points, local = points[keep], local[keep]
+            simplices = renumber[hull.simplices]
             normals, offsets = hull.equations[:, :-1], hull.equations[:, -1]
             # qhull triangulates facets: merge duplicated hyperplanes.
             eq = np.unique(np.round(np.column_stack([normals, offsets]), 10), axis=0)
@@ -115,7 +127,7 @@ class WrenchFaces:
         self.vertices = points if (points.shape[1] == 3 and rank == 3) else None
         self.edges = None
         if self.vertices is not None:
-            tri = np.sort(hull.simplices, axis=1)
+            tri = np.sort(simplices, axis=1)
             pairs = np.concatenate([tri[:, [0, 1]], tri[:, [0, 2]], tri[:, [1, 2]]])
             self.edges = np.unique(pairs, axis=0)
 
