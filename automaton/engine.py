@@ -480,6 +480,15 @@ class FacesEngine2D(FacesEngine):
         self.eps = float(self.a_eps)
         self._py = _Cache()
         self._pyb = _Cache()
+        # Scatter of the stacked rows into a padded (stance, row) layout for the
+        # many-xi queries of the scans (padding rows 0 u + 0 b <= 1).
+        self.pad_k = np.repeat(np.arange(self.n), self.counts)
+        self.pad_r = np.concatenate([np.arange(c) for c in self.counts]).astype(int)
+        self.pad_rows = max(self.counts)
+        self.h_arr = np.array(self.h_all)
+        self.box_a = np.array([1.0, -1.0, 0.0, 0.0])
+        self.box_gb = np.array([0.0, 0.0, 1.0, -1.0])
+        self.box_g = np.array([u_box, u_box, float(sc.b_cap), 0.0])
 
     @staticmethod
     def eligible(oracle: Oracle) -> bool:
@@ -691,6 +700,81 @@ class FacesEngine2D(FacesEngine):
         if res is None:
             return FacesEngine.u_extended(self, xi, b)
         return np.array(res[0]), np.array(res[1])
+
+    # -- many abscissae at once (the scans along the MVC) -------------------------
+    def _many(self, xs: np.ndarray):
+        """Per-``xi`` rows of every stance, padded: ``(a, G_b, g)`` of shape ``(N, n, K)``.
+
+        ``None`` when a stance's equality rows are non-trivial at some ``xi``.
+
+        The same floats as :meth:`_lines` (``floats2d`` per ``xi``, one 3 x 3
+        product per ``xi`` in a stacked matmul), so the queries below agree with
+        the one-``xi`` path to rounding; ``valid`` (``(N, n)``) is the validity
+        rule of :meth:`_lines`.
+        """
+        f = np.array([self.wmap.floats2d(x) for x in xs.tolist()])  # (N, 9)
+        M = f[:, [0, 1, 6, 2, 3, 7, 4, 5, 8]].reshape(-1, 3, 3)
+        P = np.matmul(self.H_all[None], M)  # (N, R, 3): rows (a, G_b, H c)
+        N, K = len(xs), self.pad_rows
+        a = np.zeros((N, self.n, K + 4))
+        gb = np.zeros((N, self.n, K + 4))
+        g = np.ones((N, self.n, K + 4))
+        a[:, self.pad_k, self.pad_r] = P[:, :, 0]
+        gb[:, self.pad_k, self.pad_r] = P[:, :, 1]
+        g[:, self.pad_k, self.pad_r] = self.h_arr - P[:, :, 2]
+        a[:, :, K:], gb[:, :, K:], g[:, :, K:] = self.box_a, self.box_gb, self.box_g
+        valid = np.zeros((N, self.n), bool)
+        for k, ivs in enumerate(self.valid_iv):
+            for lo, hi in ivs:
+                valid[:, k] |= (xs >= lo) & (xs <= hi)
+        if self.E_all.shape[0]:
+            # Equalities as in _empty_by_equality: all trivial, or None (numpy path);
+            # a trivially infeasible one empties its stance.
+            eq = np.matmul(self.E_all[None], M)  # (N, rows, 3)
+            tol = np.repeat(self.tols, self.e_counts)
+            if np.any((np.abs(eq[:, :, 0]) > tol) | (np.abs(eq[:, :, 1]) > tol)):
+                return None
+            infeasible = np.abs(np.array(self.e_all) - eq[:, :, 2]) > tol
+            for k, (j, ne) in enumerate(zip(self.e_off, self.e_counts, strict=True)):
+                if ne:
+                    valid[:, k] &= ~infeasible[:, j:j + ne].any(axis=1)
+        return a, gb, g, valid
+
+    def many_b_ranges(self, xs: np.ndarray):
+        """:meth:`b_ranges` at every ``xi`` of ``xs``: ``(N, n)`` arrays, or ``None``
+        when an equality row is non-trivial somewhere (then only the one-``xi``
+        path applies).
+
+        The pairwise-width rule of :meth:`_b_width` on the rows of
+        :meth:`_many`, per (``xi``, stance), then the clipping at ``b >= 0``.
+        """
+        many = self._many(xs)
+        if many is None:
+            return None
+        a, gb, g, valid = many
+        shape = a.shape
+        pos, neg = a > self.eps, a < -self.eps
+        inv_a = np.divide(1.0, a, out=np.zeros_like(a), where=pos | neg)
+        flat = (-1, shape[2])
+        G = np.stack((a, gb), axis=-1).reshape(-1, shape[2], 2)
+        blo, bhi = self._b_width(G, g.reshape(flat), pos.reshape(flat), neg.reshape(flat),
+                                 inv_a.reshape(flat))
+        blo = np.maximum(blo, 0.0).reshape(shape[:2])
+        bhi = bhi.reshape(shape[:2])
+        empty = (blo > bhi) | ~valid
+        blo[empty], bhi[empty] = EMPTY_LO, EMPTY_HI
+        return blo, bhi, (a, gb, g, pos, neg, inv_a, valid)
+
+    def many_u_ranges(self, rows, blo: np.ndarray, bhi: np.ndarray, b: np.ndarray):
+        """:meth:`u_ranges` at ``(xi_i, b_i)`` from the rows of :meth:`many_b_ranges`."""
+        a, gb, g, pos, neg, inv_a, valid = rows
+        bb = b[:, None, None]
+        line = g * inv_a - (gb * inv_a) * bb
+        hi = np.where(pos, line, np.inf).min(axis=2)
+        lo = np.where(neg, line, -np.inf).max(axis=2)
+        tol = (_TOL * np.maximum(1.0, np.abs(b)))[:, None]
+        inside = (b[:, None] >= blo - tol) & (b[:, None] <= bhi + tol) & valid
+        return (np.where(inside, lo, EMPTY_LO), np.where(inside, np.maximum(hi, lo), EMPTY_HI))
 
     def u_ranges(self, xi, b):
         res = self._slices_py(xi, b)

@@ -129,6 +129,7 @@ def _memo(fn):
             hit = cache[key] = fn(key)
         return hit
 
+    wrapped.cache = cache  # filled ahead by the scans' batched evaluations
     return wrapped
 
 
@@ -231,6 +232,7 @@ class _Automaton:
         self.events: list[Event] = []
         self.b_floor = 1e-14 * max(1.0, self.cap)
         self.transitions = 0
+        self._no_many = False  # the engine declined many-xi queries (equality rows)
 
     # -- windows ------------------------------------------------------------
     def window(self, xi: float, sigma: int) -> int:
@@ -652,15 +654,28 @@ class _Automaton:
             return piece, x_stop, b_stop, "fail", "zero or min speed"
         return piece, x_stop, b_stop, "mode", ("stance", jo, -1)
 
-    def _scan(self, x0, x_end, sigma, margin_fn, piece, sample_fn, skip_start=False):
+    def _scan(self, x0, x_end, sigma, margin_fn, piece, sample_fn, skip_start=False,
+              prefetch=None):
         """Walk from ``x0`` towards ``x_end`` until a margin of ``margin_fn`` drops to <= 0.
 
         Samples ``piece`` with ``sample_fn(x) -> (margins, beta, d_beta, label, ...)``.
         Returns ``(x_stop, index of the margin that failed or None at x_end)``.
+        ``prefetch(xs)``, if given, evaluates the scan's grid points ahead in
+        batches (8, 16, ... 64 points: a scan that stops early wastes little);
+        root finding between them stays one point at a time.
         """
         span = abs(x_end - x0)
         n = max(1, int(math.ceil(span / self.scan_step)))
         xs = x0 + sigma * np.linspace(0.0, span, n + 1)
+        ahead = [0, 8]  # grid points prefetched, next batch size
+
+        def ensure(i):
+            if prefetch is not None and i >= ahead[0]:
+                stop = min(len(xs), ahead[0] + ahead[1])
+                prefetch(xs[ahead[0]:stop])
+                ahead[0], ahead[1] = stop, min(2 * ahead[1], 64)
+
+        ensure(0)
         m_prev = margin_fn(xs[0])
         samples = []
 
@@ -688,7 +703,9 @@ class _Automaton:
             return float(xs[0]), int(np.argmin(m_prev))
         else:
             record(xs[0])
-        for x in xs[1:]:
+        for i in range(1, len(xs)):
+            ensure(i)
+            x = xs[i]
             m = margin_fn(x)
             if m.min() <= 0:
                 x_prev = x_left
@@ -752,6 +769,70 @@ class _Automaton:
                                                    self.names[int(np.argmin(lo))]}))
         return margins, beta, d_beta, label
 
+    def _ff_many(self, xs: np.ndarray, j: int):
+        """``(ff_margins(x, j), min_speed(x, j))`` at every ``x`` of ``xs``, batched.
+
+        The same rules as :meth:`ff_margins`, :meth:`mvc`, :meth:`slope` and
+        :meth:`min_speed` on the engine's many-``xi`` queries (``many_b_ranges``,
+        ``many_u_ranges``: the one-``xi`` floats, bit for bit on the built-ins);
+        points off the common case (curve not finite or not positive, a one-sided
+        slope, no slice just below the curve) go through the one-point methods.
+        ``None`` when the engine has no many-``xi`` queries.
+        """
+        many = getattr(self.eng, "many_b_ranges", None)
+        st = self.set_lists[j]
+        if many is None or self._no_many or not st or len(xs) == 0:
+            return None
+        N = len(xs)
+        a = np.maximum(xs - _FD_STEP, self.bps[j])
+        c = np.minimum(xs + _FD_STEP, self.bps[j + 1])
+        res = many(np.concatenate([xs, a, c]))
+        if res is None:
+            self._no_many = True
+            return None
+        blo, bhi, rows = res
+        mv = np.minimum(self.cap, bhi[:, st].max(axis=1))
+        beta, f_a, f_c = mv[:N], mv[N:2 * N], mv[2 * N:]
+        capb = self.cap * (1 - _B_TOL)
+        at_cap = (beta >= capb) & (f_a >= capb) & (f_c >= capb)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d_beta = np.where(at_cap, 0.0, (f_c - f_a) / (c - a))
+        one_point = (~np.isfinite(beta) | (beta <= 0)
+                     | (~at_cap & ~(np.isfinite(f_a) & np.isfinite(f_c))))
+        b_below = beta - _SIDE * np.maximum(1.0, beta)
+        lo, hi = self.eng.many_u_ranges(tuple(v[:N] for v in rows), blo[:N], bhi[:N],
+                                        np.where(one_point, 0.0, b_below))
+        out = self.masks[j]
+        lo[:, out], hi[:, out] = np.inf, -np.inf
+        ok = np.isfinite(hi)
+        one_point |= ~ok.any(axis=1)
+        need = 0.5 * d_beta
+        tol = _M_TOL * (1 + np.abs(need))
+        with np.errstate(invalid="ignore"):
+            m0 = np.where(ok, hi, -np.inf).max(axis=1) - need + tol
+            m1 = need - np.where(ok, lo, np.inf).min(axis=1) + tol
+            holds = ok & (lo <= (need + tol)[:, None]) & (hi >= (need - tol)[:, None])
+        margins = np.where(np.isnan(np.stack((m0, m1), axis=1)), -1.0,
+                           np.stack((m0, m1), axis=1))
+        best_hold = np.where(holds, hi, -np.inf).argmax(axis=1)
+        any_hold = holds.any(axis=1)
+        i_hi, i_lo = hi.argmax(axis=1), lo.argmin(axis=1)
+        b_st = blo[:N][:, st]
+        ok_b = b_st <= bhi[:N][:, st]
+        ms = np.where(ok_b, b_st, np.inf).min(axis=1)
+        names = self.names
+        results = []
+        for i, x in enumerate(xs.tolist()):
+            if one_point[i]:
+                results.append((self.ff_margins(x, j), self.min_speed(x, j)))
+                continue
+            if any_hold[i]:
+                label = names[int(best_hold[i])]
+            else:
+                label = CHATTER_SEPARATOR.join(sorted({names[int(i_hi[i])], names[int(i_lo[i])]}))
+            results.append(((margins[i], float(beta[i]), float(d_beta[i]), label), float(ms[i])))
+        return results
+
     def follow(self, x0: float):
         """FF from ``(x0, MVC(x0))``; returns ``(piece, outcome, xi, b)``."""
         piece = _Piece("FF")
@@ -764,8 +845,13 @@ class _Automaton:
             sub = _Piece("FF")
             # The scan asks for the margins and the sample at the same abscissae.
             ffm = _memo(lambda z, j=j: self.ff_margins(z, j))
+
+            def prefetch(xs, j=j, cache=ffm.cache):
+                for z, (ff, _) in zip(xs.tolist(), self._ff_many(xs, j) or (), strict=False):
+                    cache.setdefault(z, ff)
+
             x_stop, idx = self._scan(x, x_end, 1, lambda z, f=ffm: f(z)[0], sub, ffm,
-                                     skip_start=True)
+                                     skip_start=True, prefetch=prefetch)
             for i in range(len(sub.xi)):
                 piece.add(sub.xi[i], sub.b[i], sub.db[i], sub.labels[i - 1] if i else
                           (sub.labels[0] if sub.labels else ""))
@@ -805,10 +891,21 @@ class _Automaton:
                 m, *_ = self.ff_margins(z, j)
                 return np.array([-m[1], 1.0])  # forced acceleration while m[1] < 0
 
+            # The scan asks for the margins and the sample (the MVC) at the same abscissae.
+            sam = _memo(lambda z, j=j, f=margin: (f(z, j), self.mvc(z, j)))
+
+            def prefetch(xs, j=j, cache=sam.cache):
+                for z, (ff, ms) in zip(xs.tolist(), self._ff_many(xs, j) or (), strict=False):
+                    m, beta = ff[0], ff[1]
+                    if not math.isfinite(beta) or beta <= ms * (1 - 1e-9) - 1e-12 or beta <= 0:
+                        cache.setdefault(z, (np.array([1.0, -1.0]), beta))
+                    else:
+                        cache.setdefault(z, (np.array([-m[1], 1.0]), beta))
+
             sub = _Piece("SA")
-            x_stop, idx = self._scan(x, x_end, 1, margin, sub,
-                                     lambda z, j=j: (None, self.mvc(z, j), 0.0, ""),
-                                     skip_start=first)
+            x_stop, idx = self._scan(x, x_end, 1, lambda z, f=sam: f(z)[0], sub,
+                                     lambda z, f=sam: (None, f(z)[1], 0.0, ""),
+                                     skip_start=first, prefetch=prefetch)
             self.record([sub])
             first = False
             if idx == 1:
