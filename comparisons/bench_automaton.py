@@ -51,6 +51,128 @@ def _cpu_time(fn, repeat: int):
     return best, result
 
 
+# Categories of the time breakdown, in report order, with what each counts.
+BREAKDOWN = {
+    "build": "Oracle and slice-engine construction (faces: qhull of each stance's wrench set)",
+    "ivp": "solve_ivp itself minus rhs and events (RK45 stages, error control, dense output, "
+           "event bracketing)",
+    "rhs": "ODE right-hand side (our u_max / u_min, called by solve_ivp)",
+    "events": "event functions (our code, called by solve_ivp at each step and in its root finder)",
+    "sampling": "after each solve_ivp: dense-output sampling, grading near rest, slopes, pieces",
+    "scan grid": "scans along sliding curves (FF on the MVC, SA, chatter): the grid points",
+    "scan brent": "the same scans: Brent root finding of the sign change (one point at a time)",
+    "duration": "time integral T = int dxi / sqrt(b) over the samples (dense output at "
+                "Gauss nodes)",
+    "other": "the rest: automaton logic, splicing, reference interpolants, plan assembly",
+}
+
+
+class _Breakdown:
+    """``time.process_time`` counters around the automaton's stages (one plan at a time).
+
+    Wraps module attributes of :mod:`automaton.planner` while active; the
+    counters nest (``rhs`` and ``events`` run inside ``solve_ivp``, which runs
+    inside ``_integrate``; ``brentq`` inside ``_scan``) and are reported
+    exclusive. Each counter costs two clock reads (~0.5 us), so the
+    instrumented total is a little larger than a plain run; the shares are what
+    the report uses. Also counts right-hand-side calls and RK45 steps
+    (accepted: ``len(sol.t) - 1``; attempted: ``(nfev - 2) / 6``, RK45 with
+    FSAL spends 6 evaluations per attempt and 2 on the initial step).
+    """
+
+    def __init__(self):
+        self.t = dict.fromkeys(("build", "rhs", "events", "solve_ivp", "integrate", "scans",
+                                "brent", "duration", "total"), 0.0)
+        self.n = dict.fromkeys(("nfev", "steps", "attempts", "ivp_runs"), 0)
+
+    def timed(self, key, fn):
+        t = self.t
+        clock = time.process_time
+
+        def wrapped(*args, **kwargs):
+            t0 = clock()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                t[key] += clock() - t0
+
+        return wrapped
+
+    def __enter__(self):
+        from automaton import planner
+
+        self.saved = {name: getattr(planner, name) for name in
+                      ("Oracle", "make_engine", "solve_ivp", "_duration", "brentq")}
+        self.saved_methods = {name: getattr(planner._Automaton, name)
+                              for name in ("_integrate", "_scan")}
+        planner.Oracle = self.timed("build", self.saved["Oracle"])
+        planner.make_engine = self.timed("build", self.saved["make_engine"])
+        planner._duration = self.timed("duration", self.saved["_duration"])
+        planner.brentq = self.timed("brent", self.saved["brentq"])
+        ivp = self.saved["solve_ivp"]
+
+        def solve_ivp(fun, t_span, y0, *, events=(), **kwargs):
+            wrapped = []
+            for ev in events:
+                w = self.timed("events", ev)
+                w.terminal, w.direction = ev.terminal, ev.direction
+                wrapped.append(w)
+            sol = ivp(self.timed("rhs", fun), t_span, y0, events=wrapped, **kwargs)
+            self.n["ivp_runs"] += 1
+            self.n["nfev"] += sol.nfev
+            self.n["steps"] += len(sol.t) - 1
+            self.n["attempts"] += (sol.nfev - 2) // 6
+            return sol
+
+        planner.solve_ivp = self.timed("solve_ivp", solve_ivp)
+        planner._Automaton._integrate = self.timed("integrate", self.saved_methods["_integrate"])
+        planner._Automaton._scan = self.timed("scans", self.saved_methods["_scan"])
+        return self
+
+    def __exit__(self, *exc):
+        from automaton import planner
+
+        for name, value in self.saved.items():
+            setattr(planner, name, value)
+        for name, value in self.saved_methods.items():
+            setattr(planner._Automaton, name, value)
+
+    def shares(self) -> dict[str, float]:
+        """Exclusive seconds per :data:`BREAKDOWN` category (sums to ``total``)."""
+        t = self.t
+        out = {
+            "build": t["build"],
+            "ivp": t["solve_ivp"] - t["rhs"] - t["events"],
+            "rhs": t["rhs"],
+            "events": t["events"],
+            "sampling": t["integrate"] - t["solve_ivp"],
+            "scan grid": t["scans"] - t["brent"],
+            "scan brent": t["brent"],
+            "duration": t["duration"],
+        }
+        out["other"] = t["total"] - sum(out.values())
+        return out
+
+
+def breakdown(scenario, backend: str = "faces", repeat: int = 3):
+    """Where one plan's CPU time goes.
+
+    Returns ``(seconds per category, instrumented total, counts)``; the run with
+    the smallest instrumented total of ``repeat`` is kept.
+    """
+    from automaton import plan_automaton
+
+    best = None
+    for _ in range(repeat):
+        with _Breakdown() as bd:
+            t0 = time.process_time()
+            plan_automaton(scenario, backend=backend)
+            bd.t["total"] = time.process_time() - t0
+        if best is None or bd.t["total"] < best.t["total"]:
+            best = bd
+    return best.shares(), best.t["total"], dict(best.n)
+
+
 def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float = 1e-4,
         max_grid: int = 51200, log=print) -> list[dict]:
     from automaton import plan_automaton
@@ -85,6 +207,14 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
                 f"T = {plan.duration}  ({plan.status.value})")
             if backend == "faces":
                 ref = plan
+        # Separate pass (instrumented, so not the timed runs above).
+        shares, total, counts = breakdown(sc, "faces", repeat)
+        for key, value in shares.items():
+            add(name, "automaton", "faces", "", f"share_{key.replace(' ', '_')}_s", value)
+        add(name, "automaton", "faces", "", "instrumented_time_s", total)
+        for key, value in counts.items():
+            add(name, "automaton", "faces", "", key, value)
+        log(f"{name:26s} breakdown " + "  ".join(f"{k} {v * 1e3:.2f}" for k, v in shares.items()))
         if name not in SINGLE_STANCE or ref is None or not ref.ok:
             continue
         stance = sc.stances[0].name
@@ -161,7 +291,67 @@ def markdown(rows: list[dict], command: str, accuracy: float) -> str:
         vals = [_value(rows, sc, "automaton", b, "duration_s") for b in backends]
         lines.append(f"| {sc} | " + " | ".join(f"{v:.9f}" if v is not None else "" for v in vals)
                      + " |")
+    lines += _breakdown_markdown(rows, scenarios)
     return "\n".join(lines) + "\n"
+
+
+def _breakdown_markdown(rows: list[dict], scenarios: list[str]) -> list[str]:
+    """The "where the time goes" section (faces backend) and the bounds it implies."""
+    keys = list(BREAKDOWN)
+    have = [sc for sc in scenarios
+            if _value(rows, sc, "automaton", "faces", "instrumented_time_s") is not None]
+    if not have:
+        return []
+    out = [
+        "", "## Where the time goes (faces backend)", "",
+        "A separate instrumented pass (`time.process_time` counters around each stage,",
+        "exclusive; best of repeats): ms and share of the instrumented total.", "",
+        "| scenario | total (ms) | " + " | ".join(keys) + " |",
+        "|---|" + "---:|" * (len(keys) + 1),
+    ]
+    for sc in have:
+        total = _value(rows, sc, "automaton", "faces", "instrumented_time_s")
+        cells = []
+        for key in keys:
+            v = _value(rows, sc, "automaton", "faces", f"share_{key.replace(' ', '_')}_s") or 0.0
+            cells.append(f"{v * 1e3:.2f} ({100 * v / total:.0f}%)")
+        out.append(f"| {sc} | {total * 1e3:.2f} | " + " | ".join(cells) + " |")
+    out += [
+        "", "RK45 work (all AF/DB integrations of one plan):", "",
+        "| scenario | solve_ivp runs | steps accepted | step attempts | rhs calls "
+        "| us per rhs call | us of solve_ivp internals per attempt |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for sc in have:
+        n = {k: _value(rows, sc, "automaton", "faces", k) or 0 for k in
+             ("ivp_runs", "steps", "attempts", "nfev")}
+        rhs = _value(rows, sc, "automaton", "faces", "share_rhs_s") or 0.0
+        ivp = _value(rows, sc, "automaton", "faces", "share_ivp_s") or 0.0
+        per_rhs = f"{rhs / n['nfev'] * 1e6:.1f}" if n["nfev"] else ""
+        per_att = f"{ivp / n['attempts'] * 1e6:.1f}" if n["attempts"] else ""
+        out.append(f"| {sc} | {n['ivp_runs']:.0f} | {n['steps']:.0f} | {n['attempts']:.0f} "
+                   f"| {n['nfev']:.0f} | {per_rhs} | {per_att} |")
+    out += [
+        "", "What the issue's targets would need: solve_ivp's own time (`ivp`, scipy's RK45",
+        "stepping with our right-hand side and events taken out) stays as long as solve_ivp",
+        "is the integrator, so it bounds the faces time from below. Targets: toppra / faces",
+        ">= 5 at equal accuracy (single-stance scenarios) and lp-cold / faces >= 300:", "",
+        "| scenario | faces (ms) | ivp alone (ms) | faces budget for 5x toppra (ms) "
+        "| faces budget for 300x lp-cold (ms) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for sc in have:
+        faces = _value(rows, sc, "automaton", "faces", "time_s")
+        cold = _value(rows, sc, "automaton", "lp-cold", "time_s")
+        ivp = _value(rows, sc, "automaton", "faces", "share_ivp_s") or 0.0
+        t_acc = [r for r in rows if r["scenario"] == sc and r["metric"] == "time_at_accuracy_s"]
+        budget_tp = f"{t_acc[-1]['value'] / 5 * 1e3:.2f}" if t_acc else "-"
+        budget_cold = f"{cold / 300 * 1e3:.2f}" if cold else "-"
+        out.append(f"| {sc} | {faces * 1e3:.2f} | {ivp * 1e3:.2f} | {budget_tp} "
+                   f"| {budget_cold} |" if faces else f"| {sc} | | {ivp * 1e3:.2f} | | |")
+    out += ["", "Categories:", ""]
+    out += [f"- {key}: {text}" for key, text in BREAKDOWN.items()]
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
