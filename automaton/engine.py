@@ -174,6 +174,9 @@ class FacesEngine(Engine):
         self.kind0 = np.zeros(n, int)
         self.pair_i, self.pair_j = np.triu_indices(K, 1)
         self.a_eps = 1e-12 * sc.mass * (1.0 + float(np.abs(sc.path.points).max()))
+        slack = 1e-9 * max(1.0, float(sc.length))
+        self.valid_iv = [[(float(lo) - slack, float(hi) + slack) for lo, hi in st.valid]
+                         for st in sc.stances]
         self.H_c = [np.ascontiguousarray(f.H) for f in faces]
         self.h_c = [np.asarray(f.h, float) for f in faces]
         self.u_box = float(u_box)
@@ -235,7 +238,18 @@ class FacesEngine(Engine):
         if hit is not None:
             return hit
         G, g, pos, neg, inv_a, kind, line, special = self._xi_data(xi)[:8]
-        if self.kmax <= _PAIR_ROWS:
+        # Only the stances valid at xi (closed intervals, 1e-9 L slack, as
+        # FacesEngine2D and OracleEngine do; the planner only uses the current
+        # window's stances): the others are reported empty.
+        valid = [k for k in range(self.n) if any(lo <= xi <= hi for lo, hi in self.valid_iv[k])]
+        if len(valid) < self.n:
+            blo, bhi = np.full(self.n, EMPTY_LO), np.full(self.n, EMPTY_HI)
+            if valid:
+                rows = (G[valid], g[valid], pos[valid], neg[valid], inv_a[valid])
+                blo[valid], bhi[valid] = (self._b_width(*rows) if self.kmax <= _PAIR_ROWS
+                                          else self._b_newton(*rows))
+            special = [k for k in special if k in valid]
+        elif self.kmax <= _PAIR_ROWS:
             blo, bhi = self._b_width(G, g, pos, neg, inv_a)
         else:
             blo, bhi = self._b_newton(G, g, pos, neg, inv_a)
