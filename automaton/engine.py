@@ -402,6 +402,60 @@ class FacesEngine(Engine):
         # b-range; callers only use a stance near where its polygon exists.
         return self._slices(xi, b)
 
+    # -- many abscissae at once (the scans along the MVC) -------------------------
+    def many_b_ranges(self, xs: np.ndarray):
+        """:meth:`b_ranges` at every ``xi`` of ``xs``: ``(N, n)`` arrays and the rows.
+
+        The rows of :meth:`_xi_data` for all ``xi`` at once (``wmap`` per ``xi``,
+        stacked products) and :meth:`_b_newton` / :meth:`_b_width` on every
+        valid (``xi``, stance) pair together (each pair's iteration is
+        independent of the others'). ``None`` when a stance has equality rows.
+        """
+        if self.eq_idx:
+            return None
+        N = len(xs)
+        w = self.H.shape[2]
+        A = np.empty((N, w, 2))
+        c = np.empty((N, w))
+        for i, x in enumerate(xs.tolist()):
+            A[i], c[i] = self.wmap(x)
+        G = np.repeat(self.G_buf[None], N, axis=0)
+        g = np.repeat(self.g_buf[None], N, axis=0)
+        G[:, :, :-4] = np.matmul(self.H[None], A[:, None])
+        g[:, :, :-4] = self.h - np.matmul(self.H[None], c[:, None, :, None])[..., 0]
+        if self.any_pad:
+            G[:, :, :-4][:, self.pad] = 0.0
+            g[:, :, :-4][:, self.pad] = 1.0
+        a = G[..., 0]
+        pos = a > self.a_eps
+        neg = a < -self.a_eps
+        inv_a = np.divide(1.0, a, out=np.zeros_like(a), where=pos | neg)
+        valid = np.zeros((N, self.n), bool)
+        for k, ivs in enumerate(self.valid_iv):
+            for lo, hi in ivs:
+                valid[:, k] |= (xs >= lo) & (xs <= hi)
+        blo = np.full((N, self.n), EMPTY_LO)
+        bhi = np.full((N, self.n), EMPTY_HI)
+        if valid.any():
+            sel = (G[valid], g[valid], pos[valid], neg[valid], inv_a[valid])
+            lo, hi = self._b_width(*sel) if self.kmax <= _PAIR_ROWS else self._b_newton(*sel)
+            lo = np.maximum(lo, 0.0)
+            empty = lo > hi
+            lo[empty], hi[empty] = EMPTY_LO, EMPTY_HI
+            blo[valid], bhi[valid] = lo, hi
+        return blo, bhi, (a, G[..., 1], g, pos, neg, inv_a, valid)
+
+    def many_u_ranges(self, rows, blo: np.ndarray, bhi: np.ndarray, b: np.ndarray):
+        """:meth:`u_ranges` at ``(xi_i, b_i)`` from the rows of :meth:`many_b_ranges`."""
+        a, gb, g, pos, neg, inv_a, valid = rows
+        bb = b[:, None, None]
+        line = g * inv_a - (gb * inv_a) * bb
+        hi = np.where(pos, line, np.inf).min(axis=2)
+        lo = np.where(neg, line, -np.inf).max(axis=2)
+        tol = (_TOL * np.maximum(1.0, np.abs(b)))[:, None]
+        inside = (b[:, None] >= blo - tol) & (b[:, None] <= bhi + tol) & valid
+        return (np.where(inside, lo, EMPTY_LO), np.where(inside, np.maximum(hi, lo), EMPTY_HI))
+
     # -- one stance (the ODE right-hand side) -----------------------------------
     def _stance_data(self, xi: float, k: int):
         """Stance ``k``'s envelope lines at ``xi`` (its face rows only, one product).
@@ -778,17 +832,6 @@ class FacesEngine2D(FacesEngine):
         empty = (blo > bhi) | ~valid
         blo[empty], bhi[empty] = EMPTY_LO, EMPTY_HI
         return blo, bhi, (a, gb, g, pos, neg, inv_a, valid)
-
-    def many_u_ranges(self, rows, blo: np.ndarray, bhi: np.ndarray, b: np.ndarray):
-        """:meth:`u_ranges` at ``(xi_i, b_i)`` from the rows of :meth:`many_b_ranges`."""
-        a, gb, g, pos, neg, inv_a, valid = rows
-        bb = b[:, None, None]
-        line = g * inv_a - (gb * inv_a) * bb
-        hi = np.where(pos, line, np.inf).min(axis=2)
-        lo = np.where(neg, line, -np.inf).max(axis=2)
-        tol = (_TOL * np.maximum(1.0, np.abs(b)))[:, None]
-        inside = (b[:, None] >= blo - tol) & (b[:, None] <= bhi + tol) & valid
-        return (np.where(inside, lo, EMPTY_LO), np.where(inside, np.maximum(hi, lo), EMPTY_HI))
 
     def u_ranges(self, xi, b):
         res = self._slices_py(xi, b)
