@@ -1162,6 +1162,12 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     return plan
 
 
+def _increasing(xs: list[float], tol: float) -> bool:
+    """Every ``xs[i + 1] > xs[i] + tol`` (the merge test of the sample loops, all at once)."""
+    a = np.array(xs)
+    return bool(np.all(a[1:] > a[:-1] + tol))
+
+
 def _assemble(pieces: list[_Piece], L: float):
     """Concatenate the profile pieces into one sample sequence (xi increasing).
 
@@ -1196,7 +1202,7 @@ def _assemble(pieces: list[_Piece], L: float):
                 i0 += 1
             if i0 > 0:  # piece junction: the lower of the two (a splice point)
                 b[-1] = min(b[-1], p.b[0])
-        if i0 < m and (m - i0 < 2 or bool(np.all(np.diff(px[i0:]) > tol))):
+        if i0 < m and (m - i0 < 2 or _increasing(px[i0:], tol)):
             # Bulk: every sample from i0 on is kept (xi increases by more than tol).
             if xi:
                 # Intervals ending at samples i0..m-1 (i = 0: a gap between pieces).
