@@ -823,14 +823,16 @@ class FacesEngine2D(FacesEngine):
         shape = a.shape
         pos, neg = a > self.eps, a < -self.eps
         inv_a = np.divide(1.0, a, out=np.zeros_like(a), where=pos | neg)
-        flat = (-1, shape[2])
-        G = np.stack((a, gb), axis=-1).reshape(-1, shape[2], 2)
-        blo, bhi = self._b_width(G, g.reshape(flat), pos.reshape(flat), neg.reshape(flat),
-                                 inv_a.reshape(flat))
-        blo = np.maximum(blo, 0.0).reshape(shape[:2])
-        bhi = bhi.reshape(shape[:2])
-        empty = (blo > bhi) | ~valid
-        blo[empty], bhi[empty] = EMPTY_LO, EMPTY_HI
+        blo = np.full(shape[:2], EMPTY_LO)
+        bhi = np.full(shape[:2], EMPTY_HI)
+        if valid.any():
+            # Only the valid (xi, stance) pairs (the others are reported empty).
+            G = np.stack((a[valid], gb[valid]), axis=-1)
+            lo, hi = self._b_width(G, g[valid], pos[valid], neg[valid], inv_a[valid])
+            lo = np.maximum(lo, 0.0)
+            empty = lo > hi
+            lo[empty], hi[empty] = EMPTY_LO, EMPTY_HI
+            blo[valid], bhi[valid] = lo, hi
         return blo, bhi, (a, gb, g, pos, neg, inv_a, valid)
 
     def u_ranges(self, xi, b):
