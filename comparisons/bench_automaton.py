@@ -334,11 +334,13 @@ def _breakdown_markdown(rows: list[dict], scenarios: list[str]) -> list[str]:
     out += [
         "", "What the issue's targets would need: solve_ivp's own time (`ivp`, scipy's RK45",
         "stepping with our right-hand side and events taken out) stays as long as solve_ivp",
-        "is the integrator, so it bounds the faces time from below. Targets: toppra / faces",
-        ">= 5 at equal accuracy (single-stance scenarios) and lp-cold / faces >= 300:", "",
-        "| scenario | faces (ms) | ivp alone (ms) | faces budget for 5x toppra (ms) "
-        "| faces budget for 300x lp-cold (ms) |",
-        "|---|---:|---:|---:|---:|",
+        "is the integrator, so it bounds the faces time from below; with the right-hand side",
+        "at its measured cost per call (plain Python floats: the wrench map, one small matrix",
+        "product, the envelope lines) it is `ivp + rhs`. Targets: toppra / faces >= 5 at",
+        "equal accuracy (single-stance scenarios) and lp-cold / faces >= 300:", "",
+        "| scenario | faces (ms) | ivp alone (ms) | ivp + rhs (ms) "
+        "| faces budget for 5x toppra (ms) | faces budget for 300x lp-cold (ms) |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     for sc in have:
         faces = _value(rows, sc, "automaton", "faces", "time_s")
@@ -347,8 +349,10 @@ def _breakdown_markdown(rows: list[dict], scenarios: list[str]) -> list[str]:
         t_acc = [r for r in rows if r["scenario"] == sc and r["metric"] == "time_at_accuracy_s"]
         budget_tp = f"{t_acc[-1]['value'] / 5 * 1e3:.2f}" if t_acc else "-"
         budget_cold = f"{cold / 300 * 1e3:.2f}" if cold else "-"
-        out.append(f"| {sc} | {faces * 1e3:.2f} | {ivp * 1e3:.2f} | {budget_tp} "
-                   f"| {budget_cold} |" if faces else f"| {sc} | | {ivp * 1e3:.2f} | | |")
+        rhs = _value(rows, sc, "automaton", "faces", "share_rhs_s") or 0.0
+        out.append(f"| {sc} | {faces * 1e3:.2f} | {ivp * 1e3:.2f} | {(ivp + rhs) * 1e3:.2f} "
+                   f"| {budget_tp} | {budget_cold} |" if faces
+                   else f"| {sc} | | {ivp * 1e3:.2f} | {(ivp + rhs) * 1e3:.2f} | | |")
     out += ["", "Categories:", ""]
     out += [f"- {key}: {text}" for key, text in BREAKDOWN.items()]
     return out
