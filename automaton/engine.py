@@ -414,6 +414,7 @@ class FacesEngine(Engine):
         if self.eq_idx:
             return None
         N = len(xs)
+        self.evaluations += N
         w = self.H.shape[2]
         A = np.empty((N, w, 2))
         c = np.empty((N, w))
@@ -819,6 +820,7 @@ class FacesEngine2D(FacesEngine):
         many = self._many(xs)
         if many is None:
             return None
+        self.evaluations += len(xs)
         a, gb, g, valid = many
         shape = a.shape
         pos, neg = a > self.eps, a < -self.eps
