@@ -27,7 +27,8 @@ def _close(a, b, rel):
     a, b = np.asarray(a, float), np.asarray(b, float)
     same_inf = (a == b) | (np.isinf(a) & np.isinf(b) & (np.sign(a) == np.sign(b)))
     finite = np.isfinite(a) & np.isfinite(b)
-    diff = np.abs(np.where(finite, a - b, 0.0))
+    with np.errstate(invalid="ignore"):  # inf - inf where both are the same infinity
+        diff = np.abs(np.where(finite, a - b, 0.0))
     ok = same_inf | (finite & (diff <= rel * np.maximum(1.0, np.abs(np.where(finite, b, 0.0)))))
     return bool(ok.all())
 
