@@ -2,7 +2,9 @@
 
 The fixed-schedule SOCP (§2(b)) is extended by one binary ``z_{k,S}`` per
 grid interval ``k`` and stance ``S`` valid at the interval midpoint
-``xi_m,k``, with exactly one stance per interval::
+``xi_m,k`` (on the default grid, :func:`~formulations.discretize.validity_grid`
+with a node on every validity end, that is valid on the whole interval), with
+exactly one stance per interval::
 
     sum_S z_{k,S} = 1                                              (one stance)
 
@@ -85,7 +87,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from .discretize import Grid, interval_dynamics, uniform_grid
+from .discretize import Grid, interval_dynamics, validity_grid
 from .errors import MctoppError, ScenarioError, SolverNotFound
 from .lipp_boyd import LippBoydCore, lipp_boyd_core, stance_dynamics_constraints
 from .model import Scenario
@@ -97,6 +99,15 @@ FORMULATIONS = ("hull", "scaled")
 _Z_USED = 1e-6
 # Default relative MIP gap: SCIP's own default (1e-4) is kept for "optimal".
 _DEFAULT_GAP = 1e-4
+# SCIP's feasibility tolerance: at its default 1e-6 SCIP 10 (pyscipopt 6.3) prunes
+# the optimum of this MISOCP on some grids and reports "optimal" with a dual bound
+# above a feasible point (complex, N = 50 with a node on every validity end:
+# 1.885584 s vs 1.871404 s; uniform N = 52: 1.875671 vs 1.875087 s); 1e-8 made it
+# worse (1.908535 s). At 1e-5 the right optimum was found on every grid tried
+# (complex and tripod_3d, uniform / validity / jittered grids, N = 48 .. 100), and
+# Plan.check() still finds the profiles admissible (residual <= 1e-5 N).
+# _cross_check_scip guards against what remains.
+SCIP_DEFAULTS: dict[str, Any] = {"numerics/feastol": 1e-5}
 
 
 # --------------------------------------------------------------------------
@@ -429,7 +440,7 @@ def _solve_scip(model: MIModel, *, time_limit: float | None, gap: float, **_: An
     copy of the conic time epigraph) made SCIP 10.x report a dual bound above
     the true optimum on ``complex`` at N = 50 (1.87319 vs 1.87166, measured).
     """
-    params: dict[str, Any] = {"limits/gap": float(gap)}
+    params: dict[str, Any] = {"limits/gap": float(gap), **SCIP_DEFAULTS}
     if time_limit is not None:
         params["limits/time"] = float(time_limit)
     prob = cp.Problem(cp.Minimize(model.objective), model.constraints)
@@ -468,8 +479,58 @@ def _solve_scip(model: MIModel, *, time_limit: float | None, gap: float, **_: An
         status = PlanStatus.INFEASIBLE
     else:
         status = PlanStatus.SOLVER_ERROR
-    return _Raw(status, b, z, objective=value, bound=bound, nodes=nodes,
-                solver_status=scip_status, solve_time=elapsed)
+    raw = _Raw(status, b, z, objective=value, bound=bound, nodes=nodes,
+               solver_status=scip_status, solve_time=elapsed)
+    remaining = None if time_limit is None else max(time_limit - elapsed, 0.01)
+    return _cross_check_scip(model, raw, remaining, gap)
+
+
+# SCIP's answer counts as contradicted when a feasible point of the same model is
+# better by more than the gap asked for plus this relative slack (HiGHS' and SCIP's
+# feasibility tolerances, 1e-7 and 1e-6 on O(1) rows, move T by far less).
+_CONTRADICTION_RTOL = 1e-6
+
+
+def _cross_check_scip(model: MIModel, raw: _Raw, time_limit: float | None, gap: float) -> _Raw:
+    """Check SCIP's claim (optimal or infeasible) against the HiGHS surrogate's profile.
+
+    Why: SCIP 10 (pyscipopt 6.3) sometimes prunes the optimum of this MISOCP
+    and reports ``optimal`` with a dual bound above a feasible point, e.g. on
+    ``complex`` at N = 50 (node on every validity end): 1.885584 s where the
+    surrogate's schedule gives 1.871404 s, which SCIP itself confirms with
+    ``z`` fixed to it; also on the uniform grid at N = 52 (1.875671 vs
+    1.875087 s). The surrogate (:func:`_solve_highs`, same linear rows)
+    yields a feasible ``b`` whose exact time ``T`` is an upper bound on the
+    optimum. When ``T_surrogate < T_SCIP (1 - gap - 1e-6)`` (or SCIP said
+    infeasible), the surrogate's profile is returned instead, the dual bound
+    is dropped (it is contradicted, so nothing is certified) and
+    ``extras["scip_contradicted"]`` is True. Not run for a switching cost
+    (the surrogate cannot price switches) nor after a time limit (SCIP then
+    claims nothing). ``extras["cross_check"]`` records both values and the
+    surrogate's time, which is included in ``solve_time``.
+    """
+    if raw.status not in (PlanStatus.SUCCESS, PlanStatus.INFEASIBLE) \
+            or model.switch_cost > 0.0 or not _has_highs():
+        return raw
+    b_scip = None if raw.b is None else np.array(raw.b, float)
+    z_scip = None if raw.z is None else np.array(raw.z, float)
+    t_scip = _time_of(model.grid, b_scip) if b_scip is not None else math.inf
+    check = _solve_highs(model, time_limit=time_limit, gap=_DEFAULT_GAP)
+    raw.solve_time += check.solve_time
+    t_check = _time_of(model.grid, check.b) if check.b is not None else None
+    contradicted = t_check is not None and (
+        raw.status is PlanStatus.INFEASIBLE
+        or t_check < t_scip * (1.0 - gap - _CONTRADICTION_RTOL))
+    raw.extras["cross_check"] = {"solver": "highs surrogate", "scip_time": t_scip,
+                                 "surrogate_time": t_check, "seconds": check.solve_time}
+    raw.extras["scip_contradicted"] = bool(contradicted)
+    if not contradicted:
+        raw.b, raw.z = b_scip, z_scip
+        return raw
+    return _Raw(PlanStatus.SUCCESS, np.array(check.b, float), np.array(check.z, float),
+                objective=t_check, bound=None, nodes=raw.nodes,
+                solver_status=f"{raw.solver_status} (contradicted by the highs surrogate)",
+                solve_time=raw.solve_time, extras=raw.extras)
 
 
 def _solve_highs(model: MIModel, *, time_limit: float | None, gap: float, **_: Any) -> _Raw:
@@ -481,7 +542,10 @@ def _solve_highs(model: MIModel, *, time_limit: float | None, gap: float, **_: A
     weight = np.zeros(grid.n_intervals + 1)
     weight[:-1] += 0.5 * grid.dxi
     weight[1:] += 0.5 * grid.dxi
-    opts: dict[str, Any] = {"mip_rel_gap": float(gap), "output_flag": False}
+    # threads = 1: HiGHS has one global task scheduler per process, sized by the first
+    # run; the oracle's LPs (Plan.check's residual LP among them) ask for 1 thread and
+    # fail with status "Not Set" once a default-threads run has sized it otherwise.
+    opts: dict[str, Any] = {"mip_rel_gap": float(gap), "output_flag": False, "threads": 1}
     if time_limit is not None:
         opts["time_limit"] = float(time_limit)
     prob = cp.Problem(cp.Maximize(weight @ model.core.b), model.linear_constraints())
@@ -804,7 +868,11 @@ def _solver(name: str) -> SolverInfo:
 
 
 def _grid_of(scenario: Scenario, grid: int | Grid) -> Grid:
-    return grid if isinstance(grid, Grid) else uniform_grid(scenario, int(grid))
+    """An int ``N`` is :func:`~formulations.discretize.validity_grid`: with a node on
+    every stance validity end, ``z_{k,S}`` exists only where ``S`` is valid on the
+    whole interval (on a uniform grid the midpoint rule could use ``S`` on up to half
+    an interval past its end and skip a stretch where only weak stances are valid)."""
+    return grid if isinstance(grid, Grid) else validity_grid(scenario, int(grid))
 
 
 def _no_stance_plan(scenario: Scenario, grid: Grid, method: str, solver: str) -> Plan | None:
@@ -832,7 +900,8 @@ def solve_mi(
 ) -> Plan:
     """Minimum-time stance selection on a grid (DESIGN §2(c)); method ``"mi"``.
 
-    ``grid``: number of uniform intervals or a :class:`Grid`; ``switch_cost``
+    ``grid``: number of intervals (a :func:`~formulations.discretize.validity_grid`)
+    or a :class:`Grid`; ``switch_cost``
     in seconds per switch; ``min_dwell`` in metres of arc length;
     ``time_limit`` in seconds; ``gap`` the relative MIP gap at which the
     solver stops. Returns a :class:`Plan` with one stance per interval and

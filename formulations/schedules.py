@@ -6,6 +6,11 @@ fixed-schedule formulations (Lipp-Boyd SOCP, toppra) then solve a convex
 problem. A schedule is checked at the interval midpoints: a stance used on
 an interval whose midpoint lies outside its validity raises
 :class:`~formulations.errors.ScheduleError` naming the stance and ``xi``.
+On the formulations' default grid
+(:func:`~formulations.discretize.validity_grid`, a node on every stance
+validity end) that is the same as validity on the whole interval; on a grid
+passed explicitly (e.g. uniform) an interval straddling a validity end may
+use the stance on up to half an interval where it is not valid.
 
 Sources (:func:`make_schedule`):
 

@@ -54,7 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .discretize import Grid, interval_dynamics, uniform_grid
+from .discretize import Grid, interval_dynamics, validity_grid
 from .errors import SolverNotFound
 from .model import Scenario
 from .plan import Failure, Plan, PlanStatus
@@ -109,8 +109,24 @@ class _Solved:
 
 
 def make_grid(scenario: Scenario, grid: int | Grid) -> Grid:
-    """``grid`` as a :class:`Grid` (an int is the number of uniform intervals)."""
-    return grid if isinstance(grid, Grid) else uniform_grid(scenario, int(grid))
+    """``grid`` as a :class:`Grid`: a :class:`Grid` is used as given; an int ``N`` is
+    :func:`~formulations.discretize.validity_grid` (``N`` intervals, a node on
+    every stance validity end, so a stance valid at a midpoint is valid on the
+    whole interval; the uniform grid when no end lies inside the path)."""
+    return grid if isinstance(grid, Grid) else validity_grid(scenario, int(grid))
+
+
+def grid_for(scenario: Scenario, grid: int | Grid, schedule: object) -> Grid:
+    """:func:`make_grid`, except that a :class:`Schedule` brings its own grid.
+
+    A schedule is bound to the grid it was built on; an int ``grid`` equal to its
+    number of intervals then means that grid (whatever its nodes, e.g. uniform),
+    not the default one. Any other mismatch is left to ``make_schedule`` to report.
+    """
+    if isinstance(schedule, Schedule) and not isinstance(grid, Grid) \
+            and int(grid) == schedule.grid.n_intervals:
+        return schedule.grid
+    return make_grid(scenario, grid)
 
 
 def empty_polygon_interval(scenario: Scenario, schedule: Schedule) -> tuple[int, str] | None:
@@ -139,7 +155,9 @@ def solve_socp(scenario: Scenario, schedule: str | Schedule = "auto", grid: int 
     """Minimum-time speed profile on a fixed stance schedule (module docstring).
 
     ``schedule``: any source of :func:`~formulations.schedules.make_schedule`;
-    ``grid``: number of intervals or a :class:`Grid`; ``backend``: ``cvxpy``
+    ``grid``: number of intervals (a :func:`~formulations.discretize.validity_grid`,
+    or the grid of a :class:`Schedule` with that many intervals) or a :class:`Grid`;
+    ``backend``: ``cvxpy``
     (Clarabel) or ``casadi`` (IPOPT). ``presolve`` reports ``infeasible``
     without calling the solver when a scheduled polygon is empty at a
     midpoint (exact check with the faces oracle). ``time_limit`` in seconds;
@@ -147,7 +165,7 @@ def solve_socp(scenario: Scenario, schedule: str | Schedule = "auto", grid: int 
     """
     if backend not in BACKENDS:
         raise SolverNotFound(f"SOCP backend {backend!r} unknown; choose from {', '.join(BACKENDS)}")
-    g = make_grid(scenario, grid)
+    g = grid_for(scenario, grid, schedule)
     method = "socp"
     automaton_plan, verdict = automaton_for(scenario, schedule, automaton_plan, g, method,
                                             backend)

@@ -19,9 +19,14 @@ Choices:
 * **Stance at a gridpoint.** Gridpoint ``i < N`` takes the stance of interval
   ``i`` (the one whose acceleration ``u_i`` it constrains); the last gridpoint
   takes the stance of interval ``N - 1``. At a switch node ``k`` the incoming
-  stance is used; its polygon is evaluated there even when ``xi_k`` lies up to
-  half an interval outside its validity (validity is a planning rule, checked
-  at midpoints by the schedule; the polygon itself is defined everywhere).
+  stance is used. On the default grid (an int ``grid``:
+  :func:`~formulations.discretize.validity_grid`, a node on every validity
+  end) a stance valid at an interval's midpoint is valid on the whole
+  interval, so both of its gridpoints lie inside its validity. On a grid
+  passed explicitly (e.g. uniform) ``xi_k`` may lie up to half an interval
+  outside it; the polygon is then still evaluated there (validity is a
+  planning rule, checked at midpoints by the schedule; the polygon itself is
+  defined everywhere).
 * **Equalities** ``M (u, b) = r`` of a lower-dimensional polygon (faces oracle)
   become two inequalities ``|M z - r| <= EQ_TOL`` after normalising each row
   to unit norm in ``(u, b)`` (so ``EQ_TOL`` is a distance in the
@@ -226,10 +231,10 @@ def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: in
     on every built-in at N = 100..400, where the gridpoint rule is up to
     8e-3 s below it on tripod_3d at N = 100), still first order.
     """
-    from .socp import automaton_for, make_grid
+    from .socp import automaton_for, grid_for
 
     toppra = _toppra()
-    g = make_grid(scenario, grid)
+    g = grid_for(scenario, grid, schedule)
     automaton_plan, verdict = automaton_for(scenario, schedule, automaton_plan, g, "toppra",
                                             "seidel")
     if verdict is not None:
