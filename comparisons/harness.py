@@ -950,10 +950,13 @@ def _limitations(results: list[RunResult], settings: Settings,
         "grids (e.g. the SOCP on hill_single at N = 25: T(25) ~ T(50) but T(100) - "
         "T(50) = 4e-3 s) is underestimated, hence N >= 50; two-grid series (MI in "
         "quick mode) use the first-order rule without the C/N envelope.",
-        "On coarse grids the midpoint rule lets a stance act on a whole interval whose "
-        "midpoint is valid, so node speeds can exceed the automaton's near stance-validity "
-        "edges by an O(dxi) amount that the N vs 2N change does not always capture "
-        "(random scenarios).",
+        "The grids have a node on every stance validity end (discretize.validity_grid), so "
+        "a stance is used only where it is valid on the whole interval; the dynamics are "
+        "still imposed at midpoints (gridpoints for toppra), which is optimistic by O(dxi) "
+        "where the polygon changes fast: near a start from rest where u_max(xi, 0) changes "
+        "sign inside the first interval (random_s0_119: u_max(xi, 0) < 0 for xi < 0.0096 m, "
+        "the MI at N = 50 imposes it at 0.0167 m) and near critical points, by amounts "
+        "the N vs 2N change does not always capture.",
         "Only stances valid on the whole path get a single-stance schedule; the others "
         "cannot carry a schedule alone (DESIGN.md: a stance outside its validity is an error).",
         "MI runs stopped by the time limit count only in the automaton <= MI check "
