@@ -130,18 +130,17 @@ def validity_grid(scenario: Scenario, n_intervals: int, merge_tol: float | None 
     differs from the uniform one only at the pinned nodes (one per end), has
     exactly ``N`` intervals (so ``N`` vs ``2N`` still halves the step away
     from the pins) and is the uniform grid when no end lies inside the path.
-    A pin at its nearest node moves by at most ``h / 2``, so its two
-    intervals are ``(0.5 .. 1.5) h`` long. Strictly increasing: a pinned
+    A pin at its nearest node moves by at most ``h / 2``, so (with free
+    neighbours) its two intervals are ``(0.5 .. 1.5) h`` long. Strictly increasing: a pinned
     end ``e`` on node ``j`` with a free neighbour ``j - 1`` satisfies
     ``e > (j - 1) h`` (otherwise moving it to ``j - 1`` would cost less),
     likewise on the right, and the ends are distinct. Ends within
     ``merge_tol`` (m) are one node (:func:`validity_ends`).
 
     Alternative not taken: spreading the free nodes evenly between pins (a
-    piecewise-uniform grid) moves every node by up to ``h / 2``; on the
-    random scenarios that changed which nodes sit near the automaton's
-    critical points and the observed Richardson orders, i.e. perturbed
-    results far from any validity end.
+    piecewise-uniform grid) moves every node by up to ``h / 2``, i.e. also
+    changes the discretisation far from any validity end (e.g. which node
+    lies next to a critical point of the automaton's profile).
 
     Raises :class:`ScenarioError` (field ``grid``) when there are more ends
     than interior nodes (``N - 1``).
