@@ -838,9 +838,19 @@ class FacesEngine2D(FacesEngine):
         return blo, bhi, (a, gb, g, pos, neg, inv_a, valid)
 
     def u_ranges(self, xi, b):
+        lo, hi = self.u_lists(xi, b)
+        return np.array(lo), np.array(hi)
+
+    def b_lists(self, xi: float) -> tuple[list, list]:
+        """:meth:`b_ranges` as lists of floats (the planner's scalar paths)."""
+        return self._b_py(xi)[2:]
+
+    def u_lists(self, xi: float, b: float) -> tuple[list, list]:
+        """:meth:`u_ranges` as lists of floats (the planner's scalar paths)."""
         res = self._slices_py(xi, b)
         if res is None:
-            return FacesEngine.u_ranges(self, xi, b)
+            lo, hi = FacesEngine.u_ranges(self, xi, b)
+            return lo.tolist(), hi.tolist()
         lo, hi = res
         _, _, blo, bhi = self._b_py(xi)
         tol = _TOL * max(1.0, abs(b))
@@ -849,7 +859,7 @@ class FacesEngine2D(FacesEngine):
                 hi[k] = max(hi[k], lo[k])
             else:
                 lo[k], hi[k] = EMPTY_LO, EMPTY_HI
-        return np.array(lo), np.array(hi)
+        return lo, hi
 
 
 def make_engine(oracle: Oracle) -> Engine:

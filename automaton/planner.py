@@ -233,6 +233,10 @@ class _Automaton:
         self.b_floor = 1e-14 * max(1.0, self.cap)
         self.transitions = 0
         self._no_many = False  # the engine declined many-xi queries (equality rows)
+        # Plain-float views of the engine's queries where it has them (same values).
+        self._b_lists = getattr(engine, "b_lists", engine.b_ranges)
+        self._u_lists = getattr(engine, "u_lists", None)
+        self.out_lists = [np.flatnonzero(m).tolist() for m in self.masks]
 
     # -- windows ------------------------------------------------------------
     def window(self, xi: float, sigma: int) -> int:
@@ -263,7 +267,7 @@ class _Automaton:
         st = self.set_lists[j]
         if not st:
             return -math.inf
-        _, bhi = self.eng.b_ranges(xi)
+        bhi = self._b_lists(xi)[1]
         # Plain max over a handful of entries (numpy fancy indexing costs more).
         return min(self.cap, max([float(bhi[k]) for k in st]))
 
@@ -742,12 +746,56 @@ class _Automaton:
                       CHATTER_SEPARATOR.join(sorted(names)))
 
     # -- FF and SA ------------------------------------------------------------
+    def _slices_lists(self, xi: float, b: float, j: int):
+        """:meth:`slices` as lists of floats (engines with ``u_lists``)."""
+        lo, hi = self._u_lists(xi, b)
+        for k in self.out_lists[j]:
+            lo[k], hi[k] = math.inf, -math.inf
+        return lo, hi
+
+    def _ff_margins_lists(self, x, j, beta, d_beta):
+        """The rest of :meth:`ff_margins` on plain floats (same operations, same order).
+
+        ``None`` where the float path would differ from numpy's (a NaN slice).
+        """
+        lo, hi = self._slices_lists(x, self.below(beta), j)
+        isfinite = math.isfinite
+        ok = [k for k, v in enumerate(hi) if isfinite(v)]
+        if not ok:
+            lo, hi = self._slices_lists(x, beta, j)
+            ok = [k for k, v in enumerate(hi) if isfinite(v)]
+            if not ok:
+                return np.array([-1.0, -1.0]), beta, d_beta, ""
+        if any(v != v for v in lo) or any(v != v for v in hi):
+            return None
+        need = 0.5 * d_beta
+        tol = _M_TOL * (1 + abs(need))
+        m0 = max([hi[k] for k in ok]) - need + tol
+        m1 = need - min([lo[k] for k in ok]) + tol
+        # inf - inf (an unbounded slice against an infinite slope): undecided, count
+        # it as failing so the scan stops there rather than feeding NaN to brentq.
+        margins = np.array([-1.0 if m0 != m0 else m0, -1.0 if m1 != m1 else m1])
+        up, down = need + tol, need - tol
+        holds = [k for k in ok if lo[k] <= up and hi[k] >= down]
+        if holds:
+            # max / min return the first extreme, as argmax / argmin do.
+            label = self.names[max(holds, key=hi.__getitem__)]
+        else:
+            n = range(len(hi))
+            label = CHATTER_SEPARATOR.join(sorted({self.names[max(n, key=hi.__getitem__)],
+                                                   self.names[min(n, key=lo.__getitem__)]}))
+        return margins, beta, d_beta, label
+
     def ff_margins(self, x, j):
         """FF margins on the MVC: (not forced decel, not forced accel) and the label."""
         beta = self.mvc(x, j)
-        if not np.isfinite(beta) or beta <= 0:
+        if not math.isfinite(beta) or beta <= 0:
             return np.array([-1.0, -1.0]), beta, 0.0, ""
         d_beta = self.slope("mvc", -1, x, j)
+        if self._u_lists is not None:
+            res = self._ff_margins_lists(x, j, beta, d_beta)
+            if res is not None:
+                return res
         lo, hi = self.slices(x, self.below(beta), j)
         ok = np.isfinite(hi)
         if not ok.any():
