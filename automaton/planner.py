@@ -272,12 +272,12 @@ class _Automaton:
         return min(self.cap, max([float(bhi[k]) for k in st]))
 
     def min_speed(self, xi: float, j: int) -> float:
-        st = self.sets[j]
-        if len(st) == 0:
+        st = self.set_lists[j]
+        if not st:
             return math.inf
-        blo, bhi = self.eng.b_ranges(xi)
-        ok = blo[st] <= bhi[st]
-        return float(blo[st][ok].min()) if ok.any() else math.inf
+        blo, bhi = self._b_lists(xi)
+        vals = [float(blo[k]) for k in st if blo[k] <= bhi[k]]
+        return min(vals) if vals else math.inf
 
     def curve(self, kind: str, k: int, xi: float, j: int) -> float:
         if kind == "mvc":
