@@ -13,7 +13,8 @@ stances), so they report the backend comparison only.
 
 Times are process CPU times (``time.process_time``, single-threaded BLAS) so
 that other load on the machine does not inflate them; each faces / lp-warm /
-toppra time is the best of ``--repeat`` runs, lp-cold runs once. Writes
+toppra time is the best of ``--repeat`` runs (faces and toppra at accuracy: of
+two such series, one per pass over the scenarios), lp-cold runs once. Writes
 ``results/bench_automaton.csv`` (long format) and ``results/bench_automaton.md``.
 """
 
@@ -241,6 +242,32 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
                 add(name, "toppra", "seidel", grid, "time_at_accuracy_s", min(t, t_best))
                 break
             grid *= 2
+    # Second pass over the scenarios for the two times the targets compare (faces and
+    # toppra at accuracy): the machine's load comes in bursts longer than one series
+    # of repeats, so each keeps the best of both passes.
+    for name in names:
+        sc = load_scenario(name)
+        # The breakdown again too: the pass with the smaller instrumented total is kept.
+        shares, total, counts = breakdown(sc, "faces", repeat)
+        mine = {r["metric"]: r for r in rows if r["scenario"] == name
+                and r["method"] == "automaton" and r["backend"] == "faces"}
+        if total < mine["instrumented_time_s"]["value"]:
+            mine["instrumented_time_s"]["value"] = total
+            for key, value in shares.items():
+                mine[f"share_{key.replace(' ', '_')}_s"]["value"] = value
+            for key, value in counts.items():
+                mine[key]["value"] = value
+        for r in rows:
+            if r["scenario"] != name:
+                continue
+            if r["method"] == "automaton" and r["backend"] == "faces" and r["metric"] == "time_s":
+                t, _ = _cpu_time(lambda sc=sc: plan_automaton(sc, backend="faces"), repeat)
+                r["value"] = min(r["value"], t)
+            elif r["metric"] == "time_at_accuracy_s":
+                stance = sc.stances[0].name
+                t, _ = _cpu_time(lambda g=r["grid"], sc=sc, st=stance: solve_toppra(
+                    sc, schedule=f"single:{st}", grid=g), repeat)
+                r["value"] = min(r["value"], t)
     return rows
 
 
@@ -261,7 +288,8 @@ def markdown(rows: list[dict], command: str, accuracy: float) -> str:
         f"- versions: {rows[0]['versions']}",
         f"- command: `{command}`",
         "- times: process CPU time of one end-to-end plan (oracle build included; toppra:",
-        "  constraint building included), best of repeats; lp-cold runs once.",
+        "  constraint building included), best of repeats (faces and toppra at accuracy: best",
+        "  of two series of repeats, in two passes over the scenarios); lp-cold runs once.",
         f"- toppra: seidel, grid doubled from 50 until its duration is within {accuracy:g}",
         "  relative of the automaton's (single-stance scenarios only).",
         "",
@@ -304,8 +332,9 @@ def _breakdown_markdown(rows: list[dict], scenarios: list[str]) -> list[str]:
         return []
     out = [
         "", "## Where the time goes (faces backend)", "",
-        "A separate instrumented pass (`time.process_time` counters around each stage,",
-        "exclusive; best of repeats): ms and share of the instrumented total.", "",
+        "Separate instrumented runs (`time.process_time` counters around each stage,",
+        "exclusive; the run with the smallest instrumented total of two series of repeats):",
+        "ms and share of the instrumented total.", "",
         "| scenario | total (ms) | " + " | ".join(keys) + " |",
         "|---|" + "---:|" * (len(keys) + 1),
     ]
