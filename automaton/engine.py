@@ -86,6 +86,7 @@ class OracleEngine(Engine):
     def __init__(self, oracle: Oracle):
         super().__init__(oracle)
         self._b = _Cache()
+        self._b_one = _Cache()  # (xi, stance) -> its b range
 
     def b_ranges(self, xi):
         hit = self._b.get(xi)
@@ -97,11 +98,31 @@ class OracleEngine(Engine):
             # valid all over it), as Oracle itself does: fewer LPs, and no LP on
             # geometry where a stance is meaningless.
             for k in self._valid(xi):
-                a, c = self.oracle.stances[k].b_range(np.array([xi]))
-                lo[k], hi[k] = a[0], c[0]
+                lo[k], hi[k] = self._b_range_of(xi, int(k))
             hit = (lo, hi)
             self._b.put(xi, hit)
         return hit
+
+    def _b_range_of(self, xi: float, k: int) -> tuple[float, float]:
+        hit = self._b_one.get((xi, k))
+        if hit is None:
+            a, c = self.oracle.stances[k].b_range(np.array([xi]))
+            hit = (float(a[0]), float(c[0]))
+            self._b_one.put((xi, k), hit)
+        return hit
+
+    def u_extended_one(self, xi, b, k):
+        """Stance ``k`` alone (the ODE's right-hand side): its b range and one
+        u slice, not every valid stance's LPs."""
+        self.evaluations += 1
+        if not self.scenario.valid_mask(np.array([xi]))[k, 0]:
+            return EMPTY_LO, EMPTY_HI
+        blo, bhi = self._b_range_of(xi, k)
+        if not blo <= bhi:
+            return EMPTY_LO, EMPTY_HI
+        bb = min(max(b, blo), bhi)
+        a, c = self.oracle.stances[k].u_range(np.array([xi]), np.array([bb]))
+        return float(a[0]), float(c[0])
 
     def u_ranges(self, xi, b):
         self.evaluations += 1
