@@ -35,6 +35,8 @@ import numpy as np  # noqa: E402
 
 from comparisons.environment import cpu_model, format_versions, package_versions  # noqa: E402
 
+# RK45 tolerances tried, loosest first, for the automaton at toppra's accuracy.
+MATCHED_RTOLS = (1e-4, 1e-5, 1e-6, 1e-7)
 SINGLE_STANCE = ("double_integrator", "double_integrator_capped", "arc_single", "hill_single",
                  "lipm")
 
@@ -242,6 +244,18 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
                 add(name, "toppra", "seidel", grid, "time_at_accuracy_s", min(t, t_best))
                 break
             grid *= 2
+        # The automaton at the same accuracy: the loosest RK45 rtol whose duration is
+        # within `accuracy` of the default run's (rtol 1e-8, itself ~1e-8 accurate),
+        # as toppra's grid is refined until it is.
+        for rtol in MATCHED_RTOLS:
+            t, plan = _cpu_time(lambda r=rtol, sc=sc: plan_automaton(sc, rtol=r), repeat)
+            err = abs(plan.duration - ref.duration) / ref.duration if plan.ok else np.inf
+            log(f"{name:26s} automaton rtol {rtol:.0e} {t * 1e3:9.2f} ms  rel. error {err:.2e}")
+            if err <= accuracy:
+                add(name, "automaton", "faces", "", "matched_rtol", rtol)
+                add(name, "automaton", "faces", "", "matched_rel_error", err)
+                add(name, "automaton", "faces", "", "matched_time_s", t)
+                break
     # Second pass over the scenarios for the two times the targets compare (faces and
     # toppra at accuracy): the machine's load comes in bursts longer than one series
     # of repeats, so each keeps the best of both passes.
@@ -262,6 +276,10 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
                 continue
             if r["method"] == "automaton" and r["backend"] == "faces" and r["metric"] == "time_s":
                 t, _ = _cpu_time(lambda sc=sc: plan_automaton(sc, backend="faces"), repeat)
+                r["value"] = min(r["value"], t)
+            elif r["metric"] == "matched_time_s":
+                rtol = _value(rows, name, "automaton", "faces", "matched_rtol")
+                t, _ = _cpu_time(lambda r=rtol, sc=sc: plan_automaton(sc, rtol=r), repeat)
                 r["value"] = min(r["value"], t)
             elif r["metric"] == "time_at_accuracy_s":
                 stance = sc.stances[0].name
@@ -313,6 +331,28 @@ def markdown(rows: list[dict], command: str, accuracy: float) -> str:
             tail = ["-", "", ""]
         lines.append(f"| {sc} | " + " | ".join(cells) + f" | {ratio_cold} | " + " | ".join(tail)
                      + " |")
+    matched = [sc for sc in scenarios
+               if _value(rows, sc, "automaton", "faces", "matched_time_s") is not None]
+    if matched:
+        lines += [
+            "", "At matched accuracy: the automaton (faces) at the loosest RK45 rtol of "
+            + ", ".join(f"{r:g}" for r in MATCHED_RTOLS) + f" whose duration is within "
+            f"{accuracy:g} of its default run's (rtol 1e-8), as toppra's grid is refined "
+            "to that accuracy:", "",
+            "| scenario | rtol | faces (ms) | rel. error | toppra (ms) | toppra / faces |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
+        for sc in matched:
+            t = _value(rows, sc, "automaton", "faces", "matched_time_s")
+            t_acc = [r["value"] for r in rows if r["scenario"] == sc
+                     and r["metric"] == "time_at_accuracy_s"]
+            tp = f"{t_acc[-1] * 1e3:.2f}" if t_acc else ""
+            ratio = f"{t_acc[-1] / t:.2f}x" if t_acc else ""
+            lines.append(
+                f"| {sc} | {_value(rows, sc, 'automaton', 'faces', 'matched_rtol'):g} | "
+                f"{t * 1e3:.2f} | "
+                f"{_value(rows, sc, 'automaton', 'faces', 'matched_rel_error'):.1e} | "
+                f"{tp} | {ratio} |")
     lines += ["", "Durations (s) by backend (agreement check):", "",
               "| scenario | " + " | ".join(backends) + " |", "|---|" + "---:|" * len(backends)]
     for sc in scenarios:
