@@ -659,14 +659,16 @@ class _Automaton:
         return piece, x_stop, b_stop, "mode", ("stance", jo, -1)
 
     def _scan(self, x0, x_end, sigma, margin_fn, piece, sample_fn, skip_start=False,
-              prefetch=None):
+              prefetch=None, holders=None):
         """Walk from ``x0`` towards ``x_end`` until a margin of ``margin_fn`` drops to <= 0.
 
         Samples ``piece`` with ``sample_fn(x) -> (margins, beta, d_beta, label, ...)``.
         Returns ``(x_stop, index of the margin that failed or None at x_end)``.
         ``prefetch(xs)``, if given, evaluates the scan's grid points ahead in
         batches (8, 16, ... 64 points: a scan that stops early wastes little);
-        root finding between them stays one point at a time.
+        root finding between them stays one point at a time. ``holders(x)``, if
+        given, names the stances that can hold the curve alone at ``x`` (see
+        :meth:`_fill`).
         """
         span = abs(x_end - x0)
         n = max(1, int(math.ceil(span / self.scan_step)))
@@ -699,11 +701,11 @@ class _Automaton:
             if m_prev.min() > 0:
                 x_left = x_probe
             if m_prev.min() <= 0:
-                self._fill(piece, samples, sigma)
+                self._fill(piece, samples, sigma, holders)
                 return float(xs[0]), int(np.argmin(m_prev))
         elif m_prev.min() <= 0:
             record(xs[0])
-            self._fill(piece, samples, sigma)
+            self._fill(piece, samples, sigma, holders)
             return float(xs[0]), int(np.argmin(m_prev))
         else:
             record(xs[0])
@@ -718,7 +720,7 @@ class _Automaton:
                     root = brentq(lambda z: float(margin_fn(z).min()), x_prev, x,
                                   xtol=1e-13, rtol=1e-15)
                 record(root)
-                self._fill(piece, samples, sigma)
+                self._fill(piece, samples, sigma, holders)
                 # The margin that fails is the one failing just past the root
                 # (another may fail later in the same step and be the lowest at its
                 # end); brentq's root is within ~1e-13 of the sign change, on
@@ -731,16 +733,24 @@ class _Automaton:
                 return float(root), int(np.argmin(m_root))
             record(x)
             x_left = float(x)
-        self._fill(piece, samples, sigma)
+        self._fill(piece, samples, sigma, holders)
         return float(xs[-1]), None
 
-    def _fill(self, piece, samples, sigma):
+    def _fill(self, piece, samples, sigma, holders=None):
         for i, (x, beta, d_beta, label) in enumerate(samples):
             # The interval ending at sample i carries the stances of both its ends
             # (the holding stance or chatter pair can change inside a scan step).
             prev = samples[i - 1][3] if i > 0 else label
             both = prev.split(CHATTER_SEPARATOR) + label.split(CHATTER_SEPARATOR)
             names = {n for n in both if n}
+            if holders is not None and len(names) == 2 and len(both) == 2:
+                # Two single stances, the preferred one changing inside the step: when
+                # one of them holds the curve at both ends, the interval is that
+                # stance alone (a plain switch at a sample), not chatter.
+                if prev in holders(x):
+                    names = {prev}
+                elif label in holders(samples[i - 1][0]):
+                    names = {label}
             # d_beta is in the travel direction; store d/dxi.
             piece.add(x, max(beta, 0.0), sigma * d_beta,
                       CHATTER_SEPARATOR.join(sorted(names)))
@@ -785,6 +795,17 @@ class _Automaton:
             label = CHATTER_SEPARATOR.join(sorted({self.names[max(n, key=hi.__getitem__)],
                                                    self.names[min(n, key=lo.__getitem__)]}))
         return margins, beta, d_beta, label
+
+    def ff_holders(self, x, j) -> set[str]:
+        """Stances that can hold the MVC alone at ``x`` (the ``holds`` of :meth:`ff_margins`)."""
+        beta = self.mvc(x, j)
+        if not math.isfinite(beta) or beta <= 0:
+            return set()
+        need = 0.5 * self.slope("mvc", -1, x, j)
+        tol = _M_TOL * (1 + abs(need))
+        lo, hi = self.slices(x, self.below(beta), j)
+        holds = np.isfinite(hi) & (lo <= need + tol) & (hi >= need - tol)
+        return {self.names[int(k)] for k in np.flatnonzero(holds)}
 
     def ff_margins(self, x, j):
         """FF margins on the MVC: (not forced decel, not forced accel) and the label."""
@@ -899,7 +920,8 @@ class _Automaton:
                     cache.setdefault(z, ff)
 
             x_stop, idx = self._scan(x, x_end, 1, lambda z, f=ffm: f(z)[0], sub, ffm,
-                                     skip_start=True, prefetch=prefetch)
+                                     skip_start=True, prefetch=prefetch,
+                                     holders=lambda z, j=j: self.ff_holders(z, j))
             for i in range(len(sub.xi)):
                 piece.add(sub.xi[i], sub.b[i], sub.db[i], sub.labels[i - 1] if i else
                           (sub.labels[0] if sub.labels else ""))

@@ -430,3 +430,27 @@ def test_untraversable_random_scenarios_are_infeasible(random_dicts, index, kind
         c = min(v for v in ends if v >= x)
         assert not sc.valid_mask(np.linspace(a, c, 9)[1:-1]).any()
         assert plan.failure.reason.startswith("no valid stance")
+
+
+@pytest.mark.parametrize("name", ["complex", "gap_hop"])
+def test_chatter_labels_only_where_no_single_stance_holds(name, plans):
+    """An interval labelled ``A|B`` (chatter) must need both stances: neither admits
+    the interval's acceleration alone at both of its ends (oracle slices just below
+    each node's b). Regression: a change of the preferred stance on the MVC inside
+    one scan step (complex at xi = 0.975-1.0, where `crest` already holds) was
+    labelled ``crest|start``. 1e-6 m/s^2 is far below the slices' spread."""
+    plan = plans[name]
+    sc = plan.scenario
+    oracle = Oracle(sc)
+    names = [st.name for st in sc.stances]
+    u = plan.accelerations()
+    chatter = [k for k, label in enumerate(plan.stance) if "|" in label]
+    assert chatter  # both scenarios have real chatter
+    for k in chatter:
+        for name_s in plan.stance[k].split("|"):
+            so = oracle.stances[names.index(name_s)]
+            admits = []
+            for node in (k, k + 1):
+                lo, hi = so.u_range(plan.xi[node], plan.b[node] * (1 - 1e-9))
+                admits.append(lo[0] - 1e-6 <= u[k] <= hi[0] + 1e-6)
+            assert not all(admits), (k, plan.stance[k], name_s, plan.xi[k], plan.xi[k + 1])
