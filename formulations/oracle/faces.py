@@ -43,22 +43,22 @@ _SECTION_RANGE = 1e6
 _BOX_G = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
 
-def contact_wrench_vertices(stance: Stance, dim: int, reduce_last: bool = True) -> np.ndarray:
+def contact_wrench_vertices(stance: Stance, dim: int) -> np.ndarray:
     """Points generating ``W_S`` (Minkowski sum of per-contact simplices).
 
-    Each partial sum is reduced to its hull vertices, which keeps the sums
-    small; ``reduce_last=False`` skips the last reduction for a caller that
-    computes the final hull itself (qhull in 6-D is most of a 3-D build).
+    Each partial sum is reduced to its hull vertices before the next contact
+    is added, which keeps the sums small; the last sum is returned unreduced
+    because :class:`WrenchFaces` runs that hull itself (qhull in 6-D is most
+    of a 3-D build).
     """
     wrench_dim = 3 if dim == 2 else 6
     total = np.zeros((1, wrench_dim))
-    for k, contact in enumerate(stance.contacts):
+    for contact in stance.contacts:
+        total = _reduce_to_hull_vertices(total)
         forces = contact.generators.T  # (n, dim)
         torques = moment(np.broadcast_to(contact.position, forces.shape), forces)
         simplex = np.vstack([np.zeros(wrench_dim), np.hstack([forces, torques])])
         total = (total[:, None, :] + simplex[None, :, :]).reshape(-1, wrench_dim)
-        if reduce_last or k < len(stance.contacts) - 1:
-            total = _reduce_to_hull_vertices(total)
     return np.unique(np.round(total, 12), axis=0)
 
 
@@ -90,7 +90,7 @@ class WrenchFaces:
     """``W_S`` as ``{w : H w <= h, E w = e}`` (computed once per stance)."""
 
     def __init__(self, stance: Stance, dim: int):
-        points = contact_wrench_vertices(stance, dim, reduce_last=False)
+        points = contact_wrench_vertices(stance, dim)
         w0, basis, complement = _affine_hull(points)
         rank = basis.shape[1]
         local = (points - w0) @ basis
@@ -364,8 +364,8 @@ class FacesOracle(StanceOracle):
             crossing, z_edge, on, zeta, flat = self._section(np.atleast_1d(float(xi)), True)
             if not flat[0]:
                 corners = np.vstack([z_edge[0, crossing[0]], zeta[0, on[0]]])
-                b_rows = np.array([[0.0, 1.0], [0.0, -1.0]])
-                return order_ccw(_clip_rows(order_ccw(corners), b_rows,
+                # The b rows of the box (0 <= b <= s_max^2); the u rows never touch.
+                return order_ccw(_clip_rows(order_ccw(corners), _BOX_G[2:],
                                             np.array([self.b_cap, 0.0])))
         G, g, M, r = self.halfplanes(np.atleast_1d(float(xi)))
         G, g = G[0], g[0]
