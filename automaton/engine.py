@@ -117,6 +117,11 @@ class OracleEngine(Engine):
         self.evaluations += 1
         if not self.scenario.valid_mask(np.array([xi]))[k, 0]:
             return EMPTY_LO, EMPTY_HI
+        return self._u_clamped(xi, b, k)
+
+    def _u_clamped(self, xi: float, b: float, k: int) -> tuple[float, float]:
+        """Stance ``k``'s slice at ``b`` clamped into its own b range: continuous in
+        ``b``, and exact inside the polygon."""
         blo, bhi = self._b_range_of(xi, k)
         if not blo <= bhi:
             return EMPTY_LO, EMPTY_HI
@@ -137,17 +142,12 @@ class OracleEngine(Engine):
         return np.flatnonzero(self.scenario.valid_mask(np.array([xi]))[:, 0])
 
     def u_extended(self, xi, b):
-        # Clamp b into each stance's own range: continuous, and exact inside.
-        blo, bhi = self.b_ranges(xi)
+        self.b_ranges(xi)  # all valid stances' b ranges at once (cached per xi)
         lo = np.full(self.n, EMPTY_LO)
         hi = np.full(self.n, EMPTY_HI)
         self.evaluations += 1
         for k in self._valid(xi):
-            so = self.oracle.stances[k]
-            if blo[k] <= bhi[k]:
-                bb = min(max(b, blo[k]), bhi[k])
-                a, c = so.u_range(np.array([xi]), np.array([bb]))
-                lo[k], hi[k] = a[0], c[0]
+            lo[k], hi[k] = self._u_clamped(xi, b, int(k))
         return lo, hi
 
 
