@@ -338,8 +338,11 @@ def admissible_residual(
     dyns = [interval_dynamics(scenario, s, np.array([xi])) for s in stances]
     # Columns per stance: phi (n_s), v_s, theta_s; then residual slacks (+,-).
     sizes = [dyn.n_generators + 2 for dyn in dyns]
+    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
+    v_cols = [start + dyn.n_generators for start, dyn in zip(starts, dyns, strict=False)]
+    n_slack0 = starts[-1]  # first residual slack column
     n_eq = len(dyns) * (d + nm)
-    n_col = sum(sizes) + 2 * n_eq
+    n_col = n_slack0 + 2 * n_eq
     rows: list[tuple[np.ndarray, float, float]] = []
     offset = 0
     eq_index = 0
@@ -351,15 +354,15 @@ def admissible_residual(
             row[offset:offset + n] = -dyn.B[r]
             row[iv] = dyn.tangent[0, r]
             row[it] = dyn.normal[0, r] * b - dyn.rhs[r]
-            row[sum(sizes) + 2 * eq_index] = 1.0
-            row[sum(sizes) + 2 * eq_index + 1] = -1.0
+            row[n_slack0 + 2 * eq_index] = 1.0
+            row[n_slack0 + 2 * eq_index + 1] = -1.0
             rows.append((row, 0.0, 0.0))
             eq_index += 1
         for k in range(nm):  # moment about the CoM: arm phi + s+ - s- = 0
             row = np.zeros(n_col)
             row[offset:offset + n] = dyn.arm[0, k]
-            row[sum(sizes) + 2 * eq_index] = 1.0
-            row[sum(sizes) + 2 * eq_index + 1] = -1.0
+            row[n_slack0 + 2 * eq_index] = 1.0
+            row[n_slack0 + 2 * eq_index + 1] = -1.0
             rows.append((row, 0.0, 0.0))
             eq_index += 1
         for i in range(len(dyn.incidence)):  # sum phi_i - theta <= 0
@@ -369,19 +372,18 @@ def admissible_residual(
             rows.append((row, -_INF, 0.0))
         offset += size
     row = np.zeros(n_col)  # sum v_s = u
-    row[[sum(sizes[:k]) + dyns[k].n_generators for k in range(len(dyns))]] = 1.0
+    row[v_cols] = 1.0
     rows.append((row, u, u))
     row = np.zeros(n_col)  # sum theta_s = 1
-    row[[sum(sizes[:k]) + dyns[k].n_generators + 1 for k in range(len(dyns))]] = 1.0
+    row[[c + 1 for c in v_cols]] = 1.0
     rows.append((row, 1.0, 1.0))
 
     h = _new_highs()
     lower = np.zeros(n_col)
     upper = np.full(n_col, _INF)
-    for k in range(len(dyns)):
-        lower[sum(sizes[:k]) + dyns[k].n_generators] = -_INF  # v_s free
+    lower[v_cols] = -_INF  # v_s free
     cost = np.zeros(n_col)
-    cost[sum(sizes):] = 1.0
+    cost[n_slack0:] = 1.0
     h.addVars(n_col, lower, upper)
     h.changeColsCost(n_col, np.arange(n_col, dtype=np.int32), cost)
     for row, lo, hi in rows:
@@ -392,7 +394,7 @@ def admissible_residual(
         raise SolverError(f"residual LP failed at xi={xi:.6g}: "
                           f"{h.modelStatusToString(h.getModelStatus())}")
     sol = np.asarray(h.getSolution().col_value)
-    slack = sol[sum(sizes):]
+    slack = sol[n_slack0:]
     residual = float(np.max(np.abs(slack[0::2] - slack[1::2]))) if n_eq else 0.0
-    phis = [sol[sum(sizes[:k]):sum(sizes[:k]) + dyns[k].n_generators] for k in range(len(dyns))]
+    phis = [sol[start:v] for start, v in zip(starts, v_cols, strict=False)]
     return residual, np.concatenate(phis) if phis else None
