@@ -796,16 +796,40 @@ class _Automaton:
                                                    self.names[min(n, key=lo.__getitem__)]}))
         return margins, beta, d_beta, label
 
+    def _ff_slices(self, x, j, beta):
+        """Slices ``(lo, hi, ok)`` of :meth:`ff_margins`: just below the MVC ``beta``,
+        or on it when nothing is admissible below (``None`` when neither is)."""
+        lo, hi = self.slices(x, self.below(beta), j)
+        ok = np.isfinite(hi)
+        if not ok.any():
+            lo, hi = self.slices(x, beta, j)
+            ok = np.isfinite(hi)
+            if not ok.any():
+                return None
+        return lo, hi, ok
+
+    @staticmethod
+    def _ff_need(d_beta):
+        """``u`` that follows the MVC (``d beta / dxi / 2``) and its tolerance."""
+        need = 0.5 * d_beta
+        return need, _M_TOL * (1 + abs(need))
+
+    @staticmethod
+    def _ff_holds(lo, hi, ok, need, tol) -> np.ndarray:
+        """Indices of the stances whose slice contains ``need`` (each holds the MVC alone)."""
+        return np.flatnonzero(ok & (lo <= need + tol) & (hi >= need - tol))
+
     def ff_holders(self, x, j) -> set[str]:
         """Stances that can hold the MVC alone at ``x`` (the ``holds`` of :meth:`ff_margins`)."""
         beta = self.mvc(x, j)
         if not math.isfinite(beta) or beta <= 0:
             return set()
-        need = 0.5 * self.slope("mvc", -1, x, j)
-        tol = _M_TOL * (1 + abs(need))
-        lo, hi = self.slices(x, self.below(beta), j)
-        holds = np.isfinite(hi) & (lo <= need + tol) & (hi >= need - tol)
-        return {self.names[int(k)] for k in np.flatnonzero(holds)}
+        sl = self._ff_slices(x, j, beta)
+        if sl is None:
+            return set()
+        lo, hi, ok = sl
+        need, tol = self._ff_need(self.slope("mvc", -1, x, j))
+        return {self.names[int(k)] for k in self._ff_holds(lo, hi, ok, need, tol)}
 
     def ff_margins(self, x, j):
         """FF margins on the MVC: (not forced decel, not forced accel) and the label."""
@@ -817,20 +841,16 @@ class _Automaton:
             res = self._ff_margins_lists(x, j, beta, d_beta)
             if res is not None:
                 return res
-        lo, hi = self.slices(x, self.below(beta), j)
-        ok = np.isfinite(hi)
-        if not ok.any():
-            lo, hi = self.slices(x, beta, j)
-            ok = np.isfinite(hi)
-            if not ok.any():
-                return np.array([-1.0, -1.0]), beta, d_beta, ""
-        need = 0.5 * d_beta
-        tol = _M_TOL * (1 + abs(need))
+        sl = self._ff_slices(x, j, beta)
+        if sl is None:
+            return np.array([-1.0, -1.0]), beta, d_beta, ""
+        lo, hi, ok = sl
+        need, tol = self._ff_need(d_beta)
         margins = np.array([hi[ok].max() - need + tol, need - lo[ok].min() + tol])
         # inf - inf (an unbounded slice against an infinite slope): undecided, count
         # it as failing so the scan stops there rather than feeding NaN to brentq.
         margins = np.where(np.isnan(margins), -1.0, margins)
-        holds = np.flatnonzero(ok & (lo <= need + tol) & (hi >= need - tol))
+        holds = self._ff_holds(lo, hi, ok, need, tol)
         if len(holds):
             label = self.names[int(holds[np.argmax(hi[holds])])]
         else:
