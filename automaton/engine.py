@@ -424,6 +424,26 @@ class FacesEngine(Engine):
         return self._slices(xi, b)
 
     # -- many abscissae at once (the scans along the MVC) -------------------------
+    def _valid_many(self, xs: np.ndarray) -> np.ndarray:
+        """``(N, n)``: stance ``k`` valid at ``xs[i]`` (the rule of the one-``xi`` paths)."""
+        valid = np.zeros((len(xs), self.n), bool)
+        for k, ivs in enumerate(self.valid_iv):
+            for lo, hi in ivs:
+                valid[:, k] |= (xs >= lo) & (xs <= hi)
+        return valid
+
+    @staticmethod
+    def _scatter_b(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+        """``(N, n)`` b ranges from those of the valid pairs: clipped at ``b >= 0``,
+        empty (``(+inf, -inf)``) where inverted or not valid."""
+        lo = np.maximum(lo, 0.0)
+        empty = lo > hi
+        lo[empty], hi[empty] = EMPTY_LO, EMPTY_HI
+        blo = np.full(valid.shape, EMPTY_LO)
+        bhi = np.full(valid.shape, EMPTY_HI)
+        blo[valid], bhi[valid] = lo, hi
+        return blo, bhi
+
     def many_b_ranges(self, xs: np.ndarray):
         """:meth:`b_ranges` at every ``xi`` of ``xs``: ``(N, n)`` arrays and the rows.
 
@@ -452,19 +472,12 @@ class FacesEngine(Engine):
         pos = a > self.a_eps
         neg = a < -self.a_eps
         inv_a = np.divide(1.0, a, out=np.zeros_like(a), where=pos | neg)
-        valid = np.zeros((N, self.n), bool)
-        for k, ivs in enumerate(self.valid_iv):
-            for lo, hi in ivs:
-                valid[:, k] |= (xs >= lo) & (xs <= hi)
-        blo = np.full((N, self.n), EMPTY_LO)
-        bhi = np.full((N, self.n), EMPTY_HI)
+        valid = self._valid_many(xs)
+        lo = hi = np.zeros(0)
         if valid.any():
             sel = (G[valid], g[valid], pos[valid], neg[valid], inv_a[valid])
             lo, hi = self._b_width(*sel) if self.kmax <= _PAIR_ROWS else self._b_newton(*sel)
-            lo = np.maximum(lo, 0.0)
-            empty = lo > hi
-            lo[empty], hi[empty] = EMPTY_LO, EMPTY_HI
-            blo[valid], bhi[valid] = lo, hi
+        blo, bhi = self._scatter_b(valid, lo, hi)
         return blo, bhi, (a, G[..., 1], g, pos, neg, inv_a, valid)
 
     def many_u_ranges(self, rows, blo: np.ndarray, bhi: np.ndarray, b: np.ndarray):
@@ -558,9 +571,6 @@ class FacesEngine2D(FacesEngine):
         self.e_all = np.concatenate([so.faces.e for so in oracle.stances]).tolist()
         self.e_counts = [so.faces.E.shape[0] for so in oracle.stances]
         self.tols = [_TOL * float(v) for v in self.scale]
-        slack = 1e-9 * max(1.0, float(sc.length))
-        self.valid_iv = [[(float(lo) - slack, float(hi) + slack) for lo, hi in st.valid]
-                         for st in sc.stances]
         self.h_off = np.concatenate([[0], np.cumsum(self.counts)[:-1]]).astype(int).tolist()
         self.e_off = np.concatenate([[0], np.cumsum(self.e_counts)[:-1]]).astype(int).tolist()
         # Box rows (u <= u_box, -u <= u_box, b <= cap, -b <= 0) in the same form.
@@ -813,10 +823,7 @@ class FacesEngine2D(FacesEngine):
         gb[:, self.pad_k, self.pad_r] = P[:, :, 1]
         g[:, self.pad_k, self.pad_r] = self.h_arr - P[:, :, 2]
         a[:, :, K:], gb[:, :, K:], g[:, :, K:] = self.box_a, self.box_gb, self.box_g
-        valid = np.zeros((N, self.n), bool)
-        for k, ivs in enumerate(self.valid_iv):
-            for lo, hi in ivs:
-                valid[:, k] |= (xs >= lo) & (xs <= hi)
+        valid = self._valid_many(xs)
         if self.E_all.shape[0]:
             # Equalities as in _empty_by_equality: all trivial, or None (numpy path);
             # a trivially infeasible one empties its stance.
@@ -843,19 +850,13 @@ class FacesEngine2D(FacesEngine):
             return None
         self.evaluations += len(xs)
         a, gb, g, valid = many
-        shape = a.shape
         pos, neg = a > self.eps, a < -self.eps
         inv_a = np.divide(1.0, a, out=np.zeros_like(a), where=pos | neg)
-        blo = np.full(shape[:2], EMPTY_LO)
-        bhi = np.full(shape[:2], EMPTY_HI)
-        if valid.any():
-            # Only the valid (xi, stance) pairs (the others are reported empty).
+        lo = hi = np.zeros(0)
+        if valid.any():  # only the valid (xi, stance) pairs (the others are reported empty)
             G = np.stack((a[valid], gb[valid]), axis=-1)
             lo, hi = self._b_width(G, g[valid], pos[valid], neg[valid], inv_a[valid])
-            lo = np.maximum(lo, 0.0)
-            empty = lo > hi
-            lo[empty], hi[empty] = EMPTY_LO, EMPTY_HI
-            blo[valid], bhi[valid] = lo, hi
+        blo, bhi = self._scatter_b(valid, lo, hi)
         return blo, bhi, (a, gb, g, pos, neg, inv_a, valid)
 
     def u_ranges(self, xi, b):
