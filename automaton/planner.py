@@ -778,8 +778,7 @@ class _Automaton:
                 return np.array([-1.0, -1.0]), beta, d_beta, ""
         if any(v != v for v in lo) or any(v != v for v in hi):
             return None
-        need = 0.5 * d_beta
-        tol = _M_TOL * (1 + abs(need))
+        need, tol = self._ff_need(d_beta)
         m0 = max([hi[k] for k in ok]) - need + tol
         m1 = need - min([lo[k] for k in ok]) + tol
         # inf - inf (an unbounded slice against an infinite slope): undecided, count
@@ -895,8 +894,7 @@ class _Automaton:
         lo[:, out], hi[:, out] = np.inf, -np.inf
         ok = np.isfinite(hi)
         one_point |= ~ok.any(axis=1)
-        need = 0.5 * d_beta
-        tol = _M_TOL * (1 + np.abs(need))
+        need, tol = self._ff_need(d_beta)  # elementwise on the arrays
         with np.errstate(invalid="ignore"):
             m0 = np.where(ok, hi, -np.inf).max(axis=1) - need + tol
             m1 = need - np.where(ok, lo, np.inf).min(axis=1) + tol
