@@ -187,6 +187,15 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
 
         return _solve(*args, **kwargs)
 
+    def time_toppra(sc, grid: int, reps: int):
+        """CPU seconds and plan of toppra on the single stance at ``grid`` intervals."""
+        return _cpu_time(lambda: solve_toppra(sc, schedule=f"single:{sc.stances[0].name}",
+                                              grid=grid), reps)
+
+    def time_automaton(sc, reps: int, **options):
+        """CPU seconds and plan of the automaton with ``options``."""
+        return _cpu_time(lambda: plan_automaton(sc, **options), reps)
+
     names = list(scenarios or builtin_names())
     rows: list[dict] = []
     cpu, vers = cpu_model(), versions()
@@ -200,7 +209,7 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
         ref = None
         for backend in available_backends():
             reps = 1 if backend == "lp-cold" else repeat
-            t, plan = _cpu_time(lambda b=backend, sc=sc: plan_automaton(sc, backend=b), reps)
+            t, plan = time_automaton(sc, reps, backend=backend)
             add(name, "automaton", backend, "", "time_s", t)
             add(name, "automaton", backend, "", "duration_s",
                 plan.duration if plan.duration is not None else np.nan)
@@ -220,12 +229,10 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
         log(f"{name:26s} breakdown " + "  ".join(f"{k} {v * 1e3:.2f}" for k, v in shares.items()))
         if name not in SINGLE_STANCE or ref is None or not ref.ok:
             continue
-        stance = sc.stances[0].name
         grid = 50
         while grid <= max_grid:
             try:
-                t, tp = _cpu_time(lambda g=grid, sc=sc, st=stance: solve_toppra(
-                    sc, schedule=f"single:{st}", grid=g), 1)
+                t, tp = time_toppra(sc, grid, 1)
             except Exception as exc:  # noqa: BLE001 - report and go on with the others
                 log(f"{name:26s} toppra    N = {grid:6d}: error {exc!r}")
                 add(name, "toppra", "seidel", grid, "status_ok", 0)
@@ -239,8 +246,7 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
             add(name, "toppra", "seidel", grid, "time_s", t)
             add(name, "toppra", "seidel", grid, "rel_error", err)
             if err <= accuracy:
-                t_best, _ = _cpu_time(lambda g=grid, sc=sc, st=stance: solve_toppra(
-                    sc, schedule=f"single:{st}", grid=g), repeat)
+                t_best, _ = time_toppra(sc, grid, repeat)
                 add(name, "toppra", "seidel", grid, "time_at_accuracy_s", min(t, t_best))
                 break
             grid *= 2
@@ -248,7 +254,7 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
         # within `accuracy` of the default run's (rtol 1e-8, itself ~1e-8 accurate),
         # as toppra's grid is refined until it is.
         for rtol in MATCHED_RTOLS:
-            t, plan = _cpu_time(lambda r=rtol, sc=sc: plan_automaton(sc, rtol=r), repeat)
+            t, plan = time_automaton(sc, repeat, rtol=rtol)
             err = abs(plan.duration - ref.duration) / ref.duration if plan.ok else np.inf
             log(f"{name:26s} automaton rtol {rtol:.0e} {t * 1e3:9.2f} ms  rel. error {err:.2e}")
             if err <= accuracy:
@@ -275,16 +281,14 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
             if r["scenario"] != name:
                 continue
             if r["method"] == "automaton" and r["backend"] == "faces" and r["metric"] == "time_s":
-                t, _ = _cpu_time(lambda sc=sc: plan_automaton(sc, backend="faces"), repeat)
+                t, _ = time_automaton(sc, repeat, backend="faces")
                 r["value"] = min(r["value"], t)
             elif r["metric"] == "matched_time_s":
                 rtol = _value(rows, name, "automaton", "faces", "matched_rtol")
-                t, _ = _cpu_time(lambda r=rtol, sc=sc: plan_automaton(sc, rtol=r), repeat)
+                t, _ = time_automaton(sc, repeat, rtol=rtol)
                 r["value"] = min(r["value"], t)
             elif r["metric"] == "time_at_accuracy_s":
-                stance = sc.stances[0].name
-                t, _ = _cpu_time(lambda g=r["grid"], sc=sc, st=stance: solve_toppra(
-                    sc, schedule=f"single:{st}", grid=g), repeat)
+                t, _ = time_toppra(sc, r["grid"], repeat)
                 r["value"] = min(r["value"], t)
     return rows
 
