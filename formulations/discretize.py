@@ -88,7 +88,7 @@ def _monotone_nearest(nodes: np.ndarray, targets: np.ndarray) -> np.ndarray:
     best[0] = cost[0]
     for i in range(m):
         if i:
-            prev = np.concatenate([[np.inf], _prefix_min(best[i - 1])[:-1]])
+            prev = np.concatenate([[np.inf], np.minimum.accumulate(best[i - 1])[:-1]])
             best[i] = cost[i] + prev
         arg_prefix[i] = _prefix_argmin(best[i])
     out = np.empty(m, dtype=int)
@@ -96,10 +96,6 @@ def _monotone_nearest(nodes: np.ndarray, targets: np.ndarray) -> np.ndarray:
     for i in range(m - 2, -1, -1):
         out[i] = arg_prefix[i, out[i + 1] - 1]
     return out
-
-
-def _prefix_min(v: np.ndarray) -> np.ndarray:
-    return np.minimum.accumulate(v)
 
 
 def _prefix_argmin(v: np.ndarray) -> np.ndarray:
@@ -165,6 +161,15 @@ def validity_grid(scenario: Scenario, n_intervals: int, merge_tol: float | None 
         raise ScenarioError("grid", f"validity grid not increasing at node {k} "
                             f"({xi[k]:.6g} >= {xi[k + 1]:.6g} m)")
     return Grid(xi)
+
+
+def as_grid(scenario: Scenario, grid: int | Grid) -> Grid:
+    """``grid`` as a :class:`Grid`: a :class:`Grid` is used as given; an int ``N`` is
+    :func:`validity_grid` (``N`` intervals, a node on every stance validity end, so
+    a stance valid at a midpoint is valid on the whole interval; the uniform grid
+    when no end lies inside the path). The default grid of every discretised
+    formulation."""
+    return grid if isinstance(grid, Grid) else validity_grid(scenario, int(grid))
 
 
 @dataclass(frozen=True)

@@ -87,7 +87,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from .discretize import Grid, interval_dynamics, validity_grid
+from .discretize import Grid, as_grid, interval_dynamics
 from .errors import MctoppError, ScenarioError, SolverNotFound
 from .lipp_boyd import LippBoydCore, lipp_boyd_core, stance_dynamics_constraints
 from .model import Scenario
@@ -867,14 +867,6 @@ def _solver(name: str) -> SolverInfo:
     return info
 
 
-def _grid_of(scenario: Scenario, grid: int | Grid) -> Grid:
-    """An int ``N`` is :func:`~formulations.discretize.validity_grid`: with a node on
-    every stance validity end, ``z_{k,S}`` exists only where ``S`` is valid on the
-    whole interval (on a uniform grid the midpoint rule could use ``S`` on up to half
-    an interval past its end and skip a stretch where only weak stances are valid)."""
-    return grid if isinstance(grid, Grid) else validity_grid(scenario, int(grid))
-
-
 def _no_stance_plan(scenario: Scenario, grid: Grid, method: str, solver: str) -> Plan | None:
     _, _, empty = valid_pairs(scenario, grid)
     if empty is None:
@@ -913,7 +905,7 @@ def solve_mi(
     there is none.
     """
     info = _solver(solver)
-    g = _grid_of(scenario, grid)
+    g = as_grid(scenario, grid)
     early = _no_stance_plan(scenario, g, "mi", solver)
     if early is not None:
         return early
@@ -958,7 +950,7 @@ def solve_relaxation(
     intervals; ``extras["objective"]`` is the relaxation's
     optimum (``T`` plus the relaxed switch cost), the lower bound.
     """
-    g = _grid_of(scenario, grid)
+    g = as_grid(scenario, grid)
     early = _no_stance_plan(scenario, g, "relaxation", "clarabel")
     if early is not None:
         return early

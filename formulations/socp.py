@@ -54,7 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .discretize import Grid, interval_dynamics, validity_grid
+from .discretize import Grid, as_grid, interval_dynamics
 from .errors import SolverNotFound
 from .model import Scenario
 from .plan import Failure, Plan, PlanStatus
@@ -108,16 +108,9 @@ class _Solved:
     extras: dict
 
 
-def make_grid(scenario: Scenario, grid: int | Grid) -> Grid:
-    """``grid`` as a :class:`Grid`: a :class:`Grid` is used as given; an int ``N`` is
-    :func:`~formulations.discretize.validity_grid` (``N`` intervals, a node on
-    every stance validity end, so a stance valid at a midpoint is valid on the
-    whole interval; the uniform grid when no end lies inside the path)."""
-    return grid if isinstance(grid, Grid) else validity_grid(scenario, int(grid))
-
-
 def grid_for(scenario: Scenario, grid: int | Grid, schedule: object) -> Grid:
-    """:func:`make_grid`, except that a :class:`Schedule` brings its own grid.
+    """:func:`~formulations.discretize.as_grid`, except that a :class:`Schedule`
+    brings its own grid.
 
     A schedule is bound to the grid it was built on; an int ``grid`` equal to its
     number of intervals then means that grid (whatever its nodes, e.g. uniform),
@@ -126,7 +119,7 @@ def grid_for(scenario: Scenario, grid: int | Grid, schedule: object) -> Grid:
     if isinstance(schedule, Schedule) and not isinstance(grid, Grid) \
             and int(grid) == schedule.grid.n_intervals:
         return schedule.grid
-    return make_grid(scenario, grid)
+    return as_grid(scenario, grid)
 
 
 def empty_polygon_interval(scenario: Scenario, schedule: Schedule) -> tuple[int, str] | None:
