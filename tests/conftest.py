@@ -22,6 +22,15 @@ def automaton_plan(name: str, fine: bool = False):
     return plan_automaton(sc, scan_step=sc.length / 512, sample_step=sc.length / 1024)
 
 
+def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
+    """``mctopp ARGV`` in-process: its exit code, stdout and stderr (pytest's capsys)."""
+    from comparisons.cli import main
+
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
 def lipm_flight_text(end_speed: float) -> str:
     """The built-in LIPM with an extra (contact-free) flight stance, as TOML text.
 

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import run_cli
 
 from comparisons.cli import main
 from formulations import builtin_names, load_scenario
@@ -38,14 +39,8 @@ contacts = []
 """
 
 
-def _run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
 def test_list_prints_every_builtin(capsys):
-    code, out, err = _run(capsys, "list")
+    code, out, err = run_cli(capsys, "list")
     assert code == 0 and err == ""
     listed = [line.split()[0] for line in out.strip().splitlines()]
     assert listed == builtin_names()
@@ -54,14 +49,14 @@ def test_list_prints_every_builtin(capsys):
 
 @pytest.mark.parametrize("name", builtin_names())
 def test_check_builtin_ok(capsys, name):
-    code, out, err = _run(capsys, "check", name)
+    code, out, err = run_cli(capsys, "check", name)
     assert (code, out, err) == (0, "ok\n", "")
 
 
 def test_check_file_ok(capsys, tmp_path):
     file = tmp_path / "good.toml"
     file.write_text(GOOD)
-    assert _run(capsys, "check", str(file)) == (0, "ok\n", "")
+    assert run_cli(capsys, "check", str(file)) == (0, "ok\n", "")
 
 
 BAD = [
@@ -78,7 +73,7 @@ BAD = [
 def test_check_bad_file_one_line_exit_2(capsys, tmp_path, text, field):
     file = tmp_path / "bad.toml"
     file.write_text(text)
-    code, out, err = _run(capsys, "check", str(file))
+    code, out, err = run_cli(capsys, "check", str(file))
     assert code == 2 and out == ""
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"mctopp: {field}: ")
@@ -86,7 +81,7 @@ def test_check_bad_file_one_line_exit_2(capsys, tmp_path, text, field):
 
 
 def test_check_missing_file(capsys, tmp_path):
-    code, out, err = _run(capsys, "check", str(tmp_path / "nope.toml"))
+    code, out, err = run_cli(capsys, "check", str(tmp_path / "nope.toml"))
     assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
     assert err.startswith("mctopp: scenario: ")
 
@@ -126,7 +121,7 @@ def _signed_area(v: np.ndarray) -> float:
                                               ("tripod_3d", "s2", 0.5),
                                               ("double_integrator", "both", 0.5)])
 def test_polygon_json_ccw(capsys, name, stance, xi, backend):
-    code, out, err = _run(capsys, "polygon", name, "--stance", stance, "--xi", str(xi),
+    code, out, err = run_cli(capsys, "polygon", name, "--stance", stance, "--xi", str(xi),
                           "--backend", backend, "--json")
     assert code == 0 and err == ""
     data = json.loads(out)
@@ -148,16 +143,16 @@ def test_polygon_empty_list_when_nothing_admissible(capsys, tmp_path):
     file = tmp_path / "fly.toml"
     file.write_text(GOOD)
     for backend in available_backends():
-        code, out, err = _run(capsys, "polygon", str(file), "--stance", "fly", "--xi", "0.5",
+        code, out, err = run_cli(capsys, "polygon", str(file), "--stance", "fly", "--xi", "0.5",
                               "--backend", backend, "--json")
         assert code == 0 and err == ""
         assert json.loads(out) == {"vertices": []}
-    code, out, _ = _run(capsys, "polygon", str(file), "--stance", "fly", "--xi", "0.5")
+    code, out, _ = run_cli(capsys, "polygon", str(file), "--stance", "fly", "--xi", "0.5")
     assert code == 0 and "empty" in out
 
 
 def test_polygon_text_output(capsys):
-    code, out, err = _run(capsys, "polygon", "double_integrator", "--stance", "both",
+    code, out, err = run_cli(capsys, "polygon", "double_integrator", "--stance", "both",
                           "--xi", "0.25")
     assert code == 0 and err == ""
     assert out.count("u = ") == 4  # the box [-2, 2] x [0, 9]
@@ -173,7 +168,7 @@ def test_polygon_text_output(capsys):
     ],
 )
 def test_polygon_bad_input_exit_2(capsys, argv, start):
-    code, out, err = _run(capsys, *argv)
+    code, out, err = run_cli(capsys, *argv)
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and err.startswith(start)
 

@@ -402,9 +402,10 @@ def test_cli_plan_json(extra, capsys):
     """``mctopp plan --json`` prints exactly one JSON object (Bonmin's log is silenced)."""
     import json
 
-    from comparisons.cli import main
+    from conftest import run_cli
 
-    assert main(["plan", "gap_hop", "--grid", "10", "--json", *extra]) == 0
-    out = json.loads(capsys.readouterr().out)
+    code, stdout, _ = run_cli(capsys, "plan", "gap_hop", "--grid", "10", "--json", *extra)
+    assert code == 0
+    out = json.loads(stdout)
     assert out["status"] == "success" and len(out["stance"]) == 10
     assert out["method"] == ("relaxation" if "relaxation" in extra else "mi")

@@ -21,14 +21,12 @@ schedule >= automaton  dT+dA+dS   dT = |T(N) - T(2N)| of the method (first-order
 
 from __future__ import annotations
 
-import io
 import json
-from contextlib import redirect_stdout
 
 import numpy as np
 import pytest
 from conftest import automaton_plan as _automaton
-from conftest import lipm_flight_text
+from conftest import lipm_flight_text, run_cli
 
 from formulations import builtin_names, load_scenario
 from formulations.discretize import Grid, uniform_grid
@@ -189,14 +187,10 @@ def test_status_mapping_limits():
     assert plan.duration is None and plan.to_dict()["duration"] is None
 
 
-def test_cli_plan_socp_json():
-    from comparisons.cli import main
-
-    buf = io.StringIO()
-    with redirect_stdout(buf):
-        code = main(["plan", "double_integrator_capped", "--method", "socp", "--grid", "100",
-                     "--backend", "casadi", "--json"])
-    out = json.loads(buf.getvalue())
+def test_cli_plan_socp_json(capsys):
+    code, stdout, _ = run_cli(capsys, "plan", "double_integrator_capped", "--method", "socp",
+                              "--grid", "100", "--backend", "casadi", "--json")
+    out = json.loads(stdout)
     assert code == 0 and out["status"] == "success" and out["grid"] == 100
     assert out["duration"] == pytest.approx(1.5, abs=1e-7)
     assert len(out["xi"]) == 101 and out["stance"] == ["both"] * 100

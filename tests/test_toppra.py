@@ -19,14 +19,12 @@ midpoint residual       halves         toppra imposes the polygon at gridpoints,
 
 from __future__ import annotations
 
-import io
 import json
-from contextlib import redirect_stdout
 
 import numpy as np
 import pytest
 from conftest import automaton_plan as _automaton
-from conftest import lipm_flight_text
+from conftest import lipm_flight_text, run_cli
 
 from formulations import load_scenario
 from formulations.discretize import uniform_grid
@@ -151,13 +149,9 @@ def test_lipm_collocation_limitation():
     assert solve_socp(sc, "auto", 200).ok
 
 
-def test_cli_plan_toppra_json():
-    from comparisons.cli import main
-
-    buf = io.StringIO()
-    with redirect_stdout(buf):
-        code = main(["plan", "double_integrator", "--method", "toppra", "--grid", "50",
-                     "--schedule", "single:both", "--json"])
-    out = json.loads(buf.getvalue())
+def test_cli_plan_toppra_json(capsys):
+    code, stdout, _ = run_cli(capsys, "plan", "double_integrator", "--method", "toppra",
+                              "--grid", "50", "--schedule", "single:both", "--json")
+    out = json.loads(stdout)
     assert code == 0 and out["status"] == "success" and out["method"] == "toppra"
     assert out["duration"] == pytest.approx(np.sqrt(2.0), rel=1e-6)
