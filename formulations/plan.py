@@ -90,6 +90,34 @@ class FeasibilityReport:
         return (self.dynamics_residual <= force_tol and self.cone_violation <= force_tol
                 and self.speed_excess <= speed_tol and self.invalid_stance == 0)
 
+    def passes(self, scenario: Scenario) -> bool:
+        """:meth:`ok` with the toolkit's standard tolerances (:func:`check_tolerances`)."""
+        return self.ok(*check_tolerances(scenario))
+
+    def to_dict(self, scenario: Scenario) -> dict[str, Any]:
+        """The ``"check"`` object of ``mctopp plan --json`` (``ok`` by :meth:`passes`)."""
+        return {"dynamics_residual": self.dynamics_residual,
+                "cone_violation": self.cone_violation, "speed_excess": self.speed_excess,
+                "invalid_stance": self.invalid_stance,
+                "worst_xi": _finite_or_none(self.worst_xi), "ok": self.passes(scenario)}
+
+
+# Standard tolerances of Plan.check() (the bar an automaton "success" must pass).
+# Forces: 1e-3 of the weight m |g| (of m * 1 m/s^2 when g = 0). The check re-derives
+# forces at interval midpoints with the interval's constant u and the mean b, so an
+# exact profile sampled at spacing h leaves a residual O(m h^2 (|b''| + |u''|));
+# at the automaton's default sample step L/512 the built-ins measure <= 8e-4 m|g|
+# (hill_single, on its curved MVC) and the discretised methods <= 1e-5 N.
+CHECK_FORCE_REL = 1e-3
+# Speed: 1e-9 relative to s_max (profiles on the cap carry rounding of b = s_max^2).
+CHECK_SPEED_REL = 1e-9
+
+
+def check_tolerances(scenario: Scenario) -> tuple[float, float]:
+    """``(force_tol, speed_tol)`` in N (N m) and m/s for :meth:`FeasibilityReport.ok`."""
+    weight_scale = scenario.mass * max(float(np.linalg.norm(scenario.gravity)), 1.0)
+    return CHECK_FORCE_REL * weight_scale, CHECK_SPEED_REL * max(1.0, scenario.max_speed)
+
 
 @dataclass
 class Plan:
