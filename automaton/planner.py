@@ -114,8 +114,12 @@ _M_TOL = 1e-7
 # tangency between the DB curve and the MVC there, whose second-order contact
 # rounding and finite-difference slopes cannot resolve (changes T by ~1e-7).
 _CP_OFFSET = 1e-6
-# Hard cap on automaton transitions (guards against a non-terminating loop).
+# Backstop only: termination rests on the revisit rule (see _Automaton.enter);
+# a plan of the built-ins or the fuzz corpus makes well under 100 transitions.
 _MAX_TRANSITIONS = 5000
+# Two entries of one state closer than this (relative to max(1, L)) in xi, and
+# 1e-9 (relative) in b, are the same point: a revisit, i.e. a cycle.
+_SAME_XI = 1e-12
 
 
 def _memo(fn):
@@ -232,6 +236,7 @@ class _Automaton:
         self.events: list[Event] = []
         self.b_floor = 1e-14 * max(1.0, self.cap)
         self.transitions = 0
+        self.visits: list[tuple[str, float, float]] = []  # (state, xi, b) entered
         self._no_many = False  # the engine declined many-xi queries (equality rows)
         # Plain-float views of the engine's queries where it has them (same values).
         self._b_lists = getattr(engine, "b_lists", engine.b_ranges)
@@ -332,6 +337,21 @@ class _Automaton:
                                            np.sqrt(np.maximum(np.array(p.b), 0.0)),
                                            tuple(p.labels)))
 
+    def enter(self, state: str, xi: float, b: float) -> None:
+        """Record that ``state`` starts at ``(xi, b)``; a revisit is a cycle: abort at once.
+
+        ``state`` names the automaton state with its internal state where that
+        decides what happens next (``AF``, ``FF``, ``SA``, ``SA+skip``, ``DB``;
+        the extremal's modes are checked inside :meth:`extremal`).
+        """
+        tol_x = _SAME_XI * max(1.0, self.L)
+        for st, x, bb in self.visits:
+            if st == state and abs(x - xi) <= tol_x and abs(bb - b) <= 1e-9 * max(1.0, abs(b)):
+                raise _Abort(xi, f"automaton cycle: {state} re-entered at xi = {xi:.9g} m, "
+                             f"speed {math.sqrt(max(b, 0.0)):.9g} m/s after "
+                             f"{self.transitions} transitions", PlanStatus.SOLVER_ERROR)
+        self.visits.append((state, float(xi), float(b)))
+
     def event(self, xi: float, b: float, source: str, target: str, reason: str) -> None:
         self.transitions += 1
         if self.transitions > _MAX_TRANSITIONS:
@@ -372,8 +392,18 @@ class _Automaton:
         xi, b = x0, b0
         j = self.window(xi, sigma)
         mode: tuple = ("stance", self.pick_mode(xi, b, j, sigma), -1)
-        stuck = 0
+        # Modes entered at the current xi (reset when xi advances): a mode entered
+        # twice at one point is a cycle between event handlers.
+        here: list[tuple] = []
+        x_here = xi
+        tol_x = _SAME_XI * max(1.0, self.L)
         while True:
+            if abs(xi - x_here) > tol_x:
+                here, x_here = [], xi
+            if (mode, j) in here:
+                raise _Abort(xi, f"automaton cycle: {state} mode {self._mode_name(mode)} "
+                             f"re-entered at xi = {xi:.9g} m", PlanStatus.SOLVER_ERROR)
+            here.append((mode, j))
             if len(self.sets[j]) == 0:
                 raise self.fail_no_stance(j)
             if mode[0] == "stance" and mode[1] < 0:
@@ -381,17 +411,12 @@ class _Automaton:
                     return pieces, "mvc", xi, b
                 raise _Abort(xi, "zero or min speed: no valid stance admits the speed "
                              f"{math.sqrt(max(b, 0)):.6g} m/s")
-            x_prev = xi
             if mode[0] == "stance":
                 piece, xi, b, what, info = self._integrate(xi, b, j, sigma, mode[1], state, ref)
             else:
                 piece, xi, b, what, info = self._slide(xi, j, sigma, mode, state, ref)
             if piece is not None and len(piece.xi) > 1:
                 pieces.append(piece)
-            stuck = stuck + 1 if abs(xi - x_prev) <= 1e-13 * max(1.0, self.L) else 0
-            if stuck > 20:
-                raise _Abort(xi, "automaton stalled (no progress at one point)",
-                             PlanStatus.SOLVER_ERROR)
             if what == "mvc" and ref is not None and ref[1] <= xi <= ref[2] \
                     and b >= float(ref[0](xi)) - 1e-7 * max(1.0, b):
                 what = "intersection"  # met the forward trajectory where it lies on the MVC
@@ -410,6 +435,12 @@ class _Automaton:
                 mode = ("stance", self.pick_mode(xi, b, j, sigma), -1)
                 continue
             mode = info  # a new mode chosen by the event handler
+
+    def _mode_name(self, mode: tuple) -> str:
+        kind, a, k = mode
+        if kind == "stance":
+            return self.names[a] if a >= 0 else "(none)"
+        return f"slide on {self.names[k]} b_{a}"
 
     def _integrate(self, x0, b0, j, sigma, k, state, ref):
         """One solve_ivp run in mode ``k`` until a terminal event or the window end."""
@@ -474,13 +505,19 @@ class _Automaton:
                 return y[0] - float(f_ref(x))
 
             events.append(e_int)
+        if span <= 0:
+            return None, x0, b0, "window", None
+        events, first_step, at_start = self._arm(events, rhs, b0, span)
+        if at_start is not None:
+            # An event surface is crossed outward right at the start (the mode is
+            # not admissible just past x0): no integration, the handler decides.
+            return self._fired(None, x0, b0, j, sigma, k, {at_start})
         for ev in events:
             ev.terminal = True
             ev.direction = 1
-        if span <= 0:
-            return None, x0, b0, "window", None
         sol = solve_ivp(rhs, (0.0, span), [b0], method="RK45", rtol=self.rtol,
-                        atol=1e-15 * max(1.0, cap), events=events, dense_output=True)
+                        atol=1e-15 * max(1.0, cap), events=events, dense_output=True,
+                        first_step=first_step)
         if sol.status < 0:
             raise _Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
         eta_f = float(sol.t[-1])
@@ -542,7 +579,55 @@ class _Automaton:
         if not fired:
             return piece, (x_end if sol.status == 0 else xi_f), b_f, "window", None
         names = [ev.__name__ for ev in events]
-        fired_names = {names[i] for i in fired}
+        return self._fired(piece, xi_f, b_f, j, sigma, k, {names[i] for i in fired})
+
+    def _arm(self, events, rhs, b0, span):
+        """Events that start on or beyond their surface, armed so they mean a crossing.
+
+        scipy fires a direction-+1 event on any sign change ``g <= 0 -> g >= 0``
+        between two steps, so an event whose value at the start is ``~0`` (AF off
+        the MVC after a forced deceleration, DB on a stance's own curve) fires at
+        the start itself whenever the first step ends beyond the surface -- even
+        when the profile first moves inward and only comes back later (a dip
+        narrower than the step): the run makes no progress and the caller
+        repeats it. Each event is probed a distance ``delta`` ahead along the
+        initial slope: an event already at or beyond its surface (``g0 >= -band``)
+        that moves *outward* fires at the start (returned as ``at_start``: the
+        handler chooses the next mode at ``x0``); one that moves *inward* is
+        armed only past ``delta`` and offset by ``max(g0, 0)`` (rounding beyond
+        the surface), so it fires where the profile comes back, and the first
+        step is kept short (``first_step``) so the integrator resolves the dip.
+        Returns ``(events, first_step, at_start)``.
+        """
+        delta = 1e-9 * max(1.0, self.L)
+        if delta >= span:
+            return events, None, None
+        band = _B_TOL * max(1.0, abs(b0))
+        b_d = b0 + rhs(0.0, [b0])[0] * delta
+        armed, short = [], False
+        for ev in events:
+            g0 = ev(0.0, [b0])
+            if g0 < -band:
+                armed.append(ev)
+                continue
+            g_d = ev(delta, [b_d])
+            if g_d > g0 or (g_d == g0 and g0 > band):
+                return events, None, ev.__name__
+            offset = max(g0, 0.0)
+
+            def late(eta, y, ev=ev, offset=offset):
+                return ev(eta, y) - offset if eta >= delta else -1.0
+
+            late.__name__ = ev.__name__
+            armed.append(late)
+            # Leaving rest (b0 = 0 under e_zero) needs no short step: b grows linearly.
+            short = short or ev.__name__ != "e_zero"
+        return armed, (min(span, 1e-3 * self.scan_step) if short else None), None
+
+    def _fired(self, piece, xi_f, b_f, j, sigma, k, fired_names):
+        """Outcome of an integration that stopped on the events ``fired_names``."""
+        eng = self.eng
+        one = getattr(eng, "u_extended_one", None)
         if "e_int" in fired_names:
             return piece, xi_f, b_f, "intersection", None
         if "e_zero" in fired_names:
@@ -573,7 +658,7 @@ class _Automaton:
         """Stance ``k``'s own curve reached: cross it, slide along it, or stop."""
         outer_b = self.above(b) if kind == "max" else self.below(b)
         lo, hi = self.slices(xi, outer_b, j)
-        p_out = self.push(lo, hi, sigma)
+        p_out = self.push(lo, hi, sigma).copy()
         p_out[k] = -np.inf  # leaving k's own range
         if not np.isfinite(p_out).any():
             if kind == "max":
@@ -602,7 +687,10 @@ class _Automaton:
         lo_i, hi_i = self.slices(xi, b_in, j)
         lo_o, hi_o = self.slices(xi, b_out, j)
         p_in = self.push(lo_i, hi_i, sigma)
-        p_out = self.push(lo_o, hi_o, sigma)
+        p_out = self.push(lo_o, hi_o, sigma).copy()
+        # Outside its own curve stance k is not admissible (an LP backend's
+        # tolerance can still report a slice there), as in _leave.
+        p_out[k] = -np.inf
         if not np.isfinite(p_in).any():
             return np.array([-1.0, -1.0]), beta, d_beta, "", -1, -1
         ji = int(np.argmax(p_in))
@@ -640,8 +728,9 @@ class _Automaton:
             return np.concatenate([m, extra])
 
         piece = _Piece(state)
-        x_stop, idx = self._scan(x0, x_end, sigma, margin_fn, piece,
-                                 slm)
+        x_stop, idx = self._scan(x0, x_end, sigma, margin_fn, piece, slm,
+                                 curve=lambda z: (self.curve(kind, k, z, j),
+                                                  self.slope(kind, k, z, j)))
         b_stop = self.curve(kind, k, x_stop, j)
         if idx is None:
             return piece, x_stop, b_stop, "window", None
@@ -659,7 +748,7 @@ class _Automaton:
         return piece, x_stop, b_stop, "mode", ("stance", jo, -1)
 
     def _scan(self, x0, x_end, sigma, margin_fn, piece, sample_fn, skip_start=False,
-              prefetch=None, holders=None):
+              prefetch=None, holders=None, curve=None):
         """Walk from ``x0`` towards ``x_end`` until a margin of ``margin_fn`` drops to <= 0.
 
         Samples ``piece`` with ``sample_fn(x) -> (margins, beta, d_beta, label, ...)``.
@@ -701,11 +790,11 @@ class _Automaton:
             if m_prev.min() > 0:
                 x_left = x_probe
             if m_prev.min() <= 0:
-                self._fill(piece, samples, sigma, holders)
+                self._fill(piece, samples, sigma, holders, curve)
                 return float(xs[0]), int(np.argmin(m_prev))
         elif m_prev.min() <= 0:
             record(xs[0])
-            self._fill(piece, samples, sigma, holders)
+            self._fill(piece, samples, sigma, holders, curve)
             return float(xs[0]), int(np.argmin(m_prev))
         else:
             record(xs[0])
@@ -720,7 +809,7 @@ class _Automaton:
                     root = brentq(lambda z: float(margin_fn(z).min()), x_prev, x,
                                   xtol=1e-13, rtol=1e-15)
                 record(root)
-                self._fill(piece, samples, sigma, holders)
+                self._fill(piece, samples, sigma, holders, curve)
                 # The margin that fails is the one failing just past the root
                 # (another may fail later in the same step and be the lowest at its
                 # end); brentq's root is within ~1e-13 of the sign change, on
@@ -733,10 +822,20 @@ class _Automaton:
                 return float(root), int(np.argmin(m_root))
             record(x)
             x_left = float(x)
-        self._fill(piece, samples, sigma, holders)
+        self._fill(piece, samples, sigma, holders, curve)
         return float(xs[-1]), None
 
-    def _fill(self, piece, samples, sigma, holders=None):
+    def _fill(self, piece, samples, sigma, holders=None, curve=None):
+        """Add the scan's samples to ``piece``, with the label of each interval.
+
+        ``curve(x) -> (beta, d beta / dxi)``, if given, densifies intervals longer
+        than ``sample_step`` with points on the exact curve: the profile between
+        samples is read as constant ``u`` (the chord), which on a curved sliding
+        or MVC piece is off the curve by ``h^2 |beta''| / 8``; at the scan step
+        that could leave the convex hull of the stances holding the curve
+        (regression 1142: a 1.4 N dynamics residual), at ``sample_step`` it is
+        16 times smaller.
+        """
         for i, (x, beta, d_beta, label) in enumerate(samples):
             # The interval ending at sample i carries the stances of both its ends
             # (the holding stance or chatter pair can change inside a scan step).
@@ -751,9 +850,16 @@ class _Automaton:
                     names = {prev}
                 elif label in holders(samples[i - 1][0]):
                     names = {label}
+            joined = CHATTER_SEPARATOR.join(sorted(names))
+            if curve is not None and i > 0:
+                xa = samples[i - 1][0]
+                n = int(math.ceil(abs(x - xa) / self.sample_step))
+                for m in range(1, n):
+                    z = xa + (x - xa) * m / n
+                    c, dc = curve(z)
+                    piece.add(z, max(c, 0.0), dc, joined)
             # d_beta is in the travel direction; store d/dxi.
-            piece.add(x, max(beta, 0.0), sigma * d_beta,
-                      CHATTER_SEPARATOR.join(sorted(names)))
+            piece.add(x, max(beta, 0.0), sigma * d_beta, joined)
 
     # -- FF and SA ------------------------------------------------------------
     def _slices_lists(self, xi: float, b: float, j: int):
@@ -939,7 +1045,9 @@ class _Automaton:
 
             x_stop, idx = self._scan(x, x_end, 1, lambda z, f=ffm: f(z)[0], sub, ffm,
                                      skip_start=True, prefetch=prefetch,
-                                     holders=lambda z, j=j: self.ff_holders(z, j))
+                                     holders=lambda z, j=j: self.ff_holders(z, j),
+                                     curve=lambda z, j=j: (self.mvc(z, j),
+                                                           self.slope("mvc", -1, z, j)))
             for i in range(len(sub.xi)):
                 piece.add(sub.xi[i], sub.b[i], sub.db[i], sub.labels[i - 1] if i else
                           (sub.labels[0] if sub.labels else ""))
@@ -1036,27 +1144,48 @@ class _Automaton:
             state = "SA" if m[1] < 0 else "FF"
         sa_skip = False
         last_cp = None
+        # After a DB from a critical point on the MVC the plan continues in FF from
+        # the critical point; the DB starts _CP_OFFSET below it, so the forward run
+        # starts there too (a continuous profile) as a short AF that reaches the MVC
+        # within about (_CP_OFFSET b) / (2 (u_max - MVC'/2)): logged as FF.
+        bridge, b_cp = False, 0.0
         while True:
+            if state in ("AF", "FF"):
+                self.enter(state, x, b)
             if state == "AF":
+                x_start = x
                 pieces, outcome, x, b = self.extremal(x, b, 1, "AF")
+                if bridge and (outcome != "mvc" or x - x_start > self.scan_step):
+                    # Not a short climb back onto the curve: FF at the critical point
+                    # was forced to decelerate at once.
+                    self.event(x_start, b_cp, "FF", "AF", "forced deceleration")
+                    bridge = False
+                if bridge:
+                    for p in pieces:
+                        p.state = "FF"
                 self.record(pieces)
                 forward.extend(pieces)
+                source = "FF" if bridge else "AF"
                 if outcome == "end":
-                    self.event(x, b, "AF", "DB", "end of path reached")
+                    self.event(x, b, source, "DB", "end of path reached")
                     state = "DB_END"
                 elif outcome == "jump":
-                    self.event(x, b, "AF", "SA", "non-followable max speed")
+                    self.event(x, b, source, "SA", "forced acceleration" if bridge
+                               else "non-followable max speed")
                     state = "SA"
                 else:  # on the MVC
                     j = self.window(x, 1)
                     m, *_ = self.ff_margins(x, j)
                     if m[1] < 0:
-                        self.event(x, b, "AF", "SA", "non-followable max speed")
+                        self.event(x, b, source, "SA", "forced acceleration" if bridge
+                                   else "non-followable max speed")
                         state = "SA"
                     else:
-                        self.event(x, b, "AF", "FF", "followable max speed")
+                        if not bridge:
+                            self.event(x, b, "AF", "FF", "followable max speed")
                         state = "FF"
                         b = self.mvc(x, j)
+                bridge = False
             elif state == "FF":
                 piece, outcome, x, b = self.follow(x)
                 self.record([piece])
@@ -1076,6 +1205,7 @@ class _Automaton:
                 # was forced to accelerate again: a tangency of the margin) looks
                 # past it, or it would find the same point forever.
                 again = last_cp is not None and abs(x - last_cp) <= 1e-12 * max(1.0, self.L)
+                self.enter("SA+skip" if sa_skip or again else "SA", x, 0.0)
                 found = self.search(x, skip_first=sa_skip or again)
                 sa_skip = False
                 if found is None:
@@ -1087,6 +1217,7 @@ class _Automaton:
                 self.event(xc, bc, "SA", "DB", "critical point located")
                 b0 = bc * (1 - _CP_OFFSET) if bc > 0 else bc
                 ref = self.reference(forward)
+                self.enter("DB", xc, max(b0, 0.0))
                 try:
                     pieces, outcome, xi_i, b_i = self.extremal(xc, max(b0, 0.0), -1, "DB", ref)
                 except _Abort as exc:
@@ -1098,11 +1229,13 @@ class _Automaton:
                     self.event(xi_i, b_i, "DB", "FF", "intersection found")
                     jr = self.window(xc, 1)
                     x = xc
+                    # Continue from the DB's own start (xc, b0): the profile stays
+                    # continuous (a jump of _CP_OFFSET b at one sample is a huge u).
                     if bc < self.mvc(xc, jr) * (1 - 1e-7):
                         self.event(xc, bc, "FF", "AF", "forced deceleration")
-                        state, b = "AF", bc
                     else:
-                        state, b = "FF", self.mvc(xc, jr)
+                        bridge, b_cp = True, bc
+                    state, b = "AF", max(b0, 0.0)
                 elif outcome == "end":
                     self.event(0.0, b_i, "DB", "F", "no intersection")
                     raise _Abort(0.0, "no intersection: the start speed is too high to "
@@ -1114,18 +1247,38 @@ class _Automaton:
                 return self.finish(forward, b_end)
 
     def reference(self, forward: list[_Piece]):
-        xs, bs, ds = [], [], []
+        """The forward trajectory as ``(b_forward(xi), xi_lo, xi_hi)`` for DB's intersection test.
+
+        Piecewise, one interpolant per forward piece: an integrated (AF) piece
+        answers from its own dense output, a curve piece (FF, sliding) from the
+        cubic Hermite of its own samples, both capped at ``s_max^2``. One
+        interpolant through all spliced samples would overshoot at a splice's
+        slope discontinuity (onto the cap: regression 1114), and a DB meeting
+        the forward run there would not be recognised.
+        """
+        parts = []
         for p in forward:
-            for x, b, d in zip(p.xi, p.b, p.db, strict=False):
-                if xs and x <= xs[-1] + 1e-15:
-                    bs[-1], ds[-1] = b, d
-                    continue
-                xs.append(x)
-                bs.append(b)
-                ds.append(d)
-        if len(xs) < 2:
+            if len(p.xi) < 2:
+                continue
+            xs = np.array(p.xi)
+            if parts and xs[-1] <= parts[-1][1]:
+                continue
+            if p.fn is not None:
+                f = p.fn
+            else:
+                keep = np.concatenate([[True], np.diff(xs) > 0])
+                f = CubicHermiteSpline(xs[keep], np.array(p.b)[keep], np.array(p.db)[keep])
+            parts.append((float(xs[0]), float(xs[-1]), f))
+        if not parts:
             return None
-        return CubicHermiteSpline(np.array(xs), np.array(bs), np.array(ds)), xs[0], xs[-1]
+        starts = np.array([a for a, _, _ in parts])
+        cap = self.cap
+
+        def b_forward(x):
+            i = max(int(np.searchsorted(starts, x, side="right")) - 1, 0)
+            return min(float(np.asarray(parts[i][2](x))), cap)
+
+        return b_forward, parts[0][0], parts[-1][1]
 
     def splice(self, forward, db_pieces, xi_cut):
         kept = []
