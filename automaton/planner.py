@@ -97,7 +97,15 @@ from scipy.optimize import brentq
 from formulations.errors import MctoppError
 from formulations.model import Scenario
 from formulations.oracle import Oracle
-from formulations.plan import CHATTER_SEPARATOR, Event, Failure, Plan, PlanStatus, Segment
+from formulations.plan import (
+    CHATTER_SEPARATOR,
+    Event,
+    Failure,
+    Plan,
+    PlanStatus,
+    Segment,
+    check_tolerances,
+)
 
 from .engine import Engine, make_engine
 
@@ -106,6 +114,20 @@ _B_TOL = 1e-9
 # One-sided probe offset (relative, in b) just above / below a curve: above the
 # engine's 1e-9 inclusion tolerance so the probe really is on one side.
 _SIDE = 1e-8
+# Look-ahead (relative to max(1, L), m) of the best-stance probe past an event:
+# beyond the 1e-9 bands of the engine and of _arm, short of any real feature.
+_PROBE = 1e-8
+# Third entry of a stance mode: -1, or the names of the events that the caller
+# knows to be inward at the mode's start (armed past it, see _arm).
+_KEEP_BETTER = ("e_better",)
+_KEEP_TOP = ("e_top", "e_cap")
+_KEEP_BOT = ("e_bot",)
+# Defect control of the RK45 runs (_Automaton._solve): at most this many runs per
+# integration, probing each step at these fractions of its length.
+_DEFECT_RUNS = 200
+_DEFECT_AT = np.array([0.25, 0.5, 0.75])
+# Two stance curves within this (relative) of each other achieve the MVC together.
+_TIE = 1e-12
 # Step of the central finite difference of a curve beta(xi) (m).
 _FD_STEP = 1e-6
 # Margin tolerance (m/s^2, scaled by 1 + |value|) for followability tests.
@@ -162,6 +184,34 @@ class TraceRun:
     xi: np.ndarray
     speed: np.ndarray
     stance: tuple[str, ...]
+
+
+class _Composite:
+    """Consecutive solve_ivp runs as one solution (``t``, ``sol``, ``t_events``,
+    ``status``, ``y``): each run keeps its first ``n`` steps; the last one decides
+    how the integration ended."""
+
+    def __init__(self, parts: list[tuple]):
+        ts = [parts[0][0].t[:parts[0][1]]]
+        for sol, n in parts[1:]:
+            ts.append(sol.t[1:n])
+        self.t = np.concatenate(ts)
+        self._starts = np.array([float(sol.t[0]) for sol, _ in parts])
+        self._dense = [sol.sol for sol, _ in parts]
+        last = parts[-1][0]
+        self.t_events, self.status, self.y = last.t_events, last.status, last.y
+
+    def sol(self, eta):
+        if len(self._dense) == 1:
+            return self._dense[0](eta)
+        flat = np.atleast_1d(np.asarray(eta, dtype=float))
+        idx = np.clip(np.searchsorted(self._starts, flat, side="right") - 1, 0,
+                      len(self._dense) - 1)
+        out = np.empty(flat.shape)
+        for i in np.unique(idx).tolist():
+            sel = idx == i
+            out[sel] = self._dense[i](flat[sel])[0]
+        return out.reshape((1,) + np.shape(eta))
 
 
 @dataclass
@@ -237,6 +287,11 @@ class _Automaton:
         self.b_floor = 1e-14 * max(1.0, self.cap)
         self.transitions = 0
         self.visits: list[tuple[str, float, float]] = []  # (state, xi, b) entered
+        # Chord accuracy of the output samples (see _refine_chords): a tenth of the
+        # check's force tolerance per unit mass, and the path's largest curvature.
+        self.u_tol = 0.1 * check_tolerances(scenario)[0] / scenario.mass
+        xs = np.linspace(0.0, self.L, 513)
+        self.kappa = float(np.max(np.linalg.norm(scenario.path.evaluate(xs)[2], axis=-1)))
         self._no_many = False  # the engine declined many-xi queries (equality rows)
         # Plain-float views of the engine's queries where it has them (same values).
         self._b_lists = getattr(engine, "b_lists", engine.b_ranges)
@@ -291,8 +346,18 @@ class _Automaton:
         return float(bhi[k] if kind == "max" else blo[k])
 
     def slope(self, kind: str, k: int, xi: float, j: int) -> float:
-        """``d beta / d xi`` by central differences inside window ``j``."""
-        if kind == "mvc" and self.mvc(xi, j) >= self.cap * (1 - _B_TOL):
+        """``d beta / d xi`` by central differences inside window ``j``.
+
+        Below the cap the MVC's slope is that of the stance curve achieving it
+        (of the steepest one where two tie: the MVC's right derivative at a
+        kink), not a difference of the max itself: a central difference across a
+        kink of the MVC mixes the two slopes within ``_FD_STEP`` of it, which
+        moved critical points at V-kinks up to 1e-6 m past the kink (where the
+        DB from them cannot start below the MVC: random_s0_061).
+        """
+        if kind == "mvc":
+            if self.mvc(xi, j) < self.cap * (1 - _B_TOL):
+                return self._active_slope(xi, j)
             # On the s_max^2 cap (the min with the cap makes the slope 0 there unless
             # a stance's own curve dips below the cap right next to xi).
             lo_ok = self.mvc(max(xi - _FD_STEP, self.bps[j]), j) >= self.cap * (1 - _B_TOL)
@@ -312,6 +377,14 @@ class _Automaton:
                 return (f_c - f_x) / (c - xi)
             return 0.0
         return (f_c - f_a) / (c - a)
+
+    def _active_slope(self, xi: float, j: int) -> float:
+        """Slope of the stance curve ``b_max,k`` that achieves the MVC at ``xi`` (below the cap)."""
+        bhi = self._b_lists(xi)[1]
+        st = self.set_lists[j]
+        best = max([float(bhi[k]) for k in st])
+        tie = _TIE * max(1.0, abs(best))
+        return max(self.slope("max", k, xi, j) for k in st if bhi[k] >= best - tie)
 
     def slices(self, xi: float, b: float, j: int):
         """Per-stance exact slices restricted to window ``j``'s stances."""
@@ -412,7 +485,8 @@ class _Automaton:
                 raise _Abort(xi, "zero or min speed: no valid stance admits the speed "
                              f"{math.sqrt(max(b, 0)):.6g} m/s")
             if mode[0] == "stance":
-                piece, xi, b, what, info = self._integrate(xi, b, j, sigma, mode[1], state, ref)
+                piece, xi, b, what, info = self._integrate(xi, b, j, sigma, mode[1], state, ref,
+                                                           keep=mode[2] if mode[2] != -1 else ())
             else:
                 piece, xi, b, what, info = self._slide(xi, j, sigma, mode, state, ref)
             if piece is not None and len(piece.xi) > 1:
@@ -442,8 +516,14 @@ class _Automaton:
             return self.names[a] if a >= 0 else "(none)"
         return f"slide on {self.names[k]} b_{a}"
 
-    def _integrate(self, x0, b0, j, sigma, k, state, ref):
-        """One solve_ivp run in mode ``k`` until a terminal event or the window end."""
+    def _integrate(self, x0, b0, j, sigma, k, state, ref, keep=()):
+        """One solve_ivp run in mode ``k`` until a terminal event or the window end.
+
+        ``keep``: events the caller knows to be inward just past ``x0`` (stance
+        ``k`` confirmed best past a best-stance event; a sliding mode left inward
+        at a tangency), armed past the start even if they read as crossed at
+        ``x0`` by rounding.
+        """
         eng = self.eng
         x_end = self.window_end(j, sigma)
         span = abs(x_end - x0)
@@ -507,7 +587,8 @@ class _Automaton:
             events.append(e_int)
         if span <= 0:
             return None, x0, b0, "window", None
-        events, first_step, at_start = self._arm(events, rhs, b0, span)
+        events, first_step, at_start = self._arm(events, rhs, b0, span,
+                                                 keep=set(keep))
         if at_start is not None:
             # An event surface is crossed outward right at the start (the mode is
             # not admissible just past x0): no integration, the handler decides.
@@ -515,11 +596,7 @@ class _Automaton:
         for ev in events:
             ev.terminal = True
             ev.direction = 1
-        sol = solve_ivp(rhs, (0.0, span), [b0], method="RK45", rtol=self.rtol,
-                        atol=1e-15 * max(1.0, cap), events=events, dense_output=True,
-                        first_step=first_step)
-        if sol.status < 0:
-            raise _Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
+        sol = self._solve(rhs, span, b0, events, first_step, x0)
         eta_f = float(sol.t[-1])
         b_f = float(sol.y[0, -1])
         fired = [i for i, te in enumerate(sol.t_events)
@@ -570,6 +647,7 @@ class _Automaton:
                 extra.append(etas[i] + (levels - b_a) / (b_c - b_a) * (etas[i + 1] - etas[i]))
             etas = np.unique(np.clip(np.concatenate([etas] + extra), 0.0, span))
             bs, d_eta = sample(etas)
+        etas, bs, d_eta = self._refine_chords(etas, bs, d_eta, sample)
         bs[0], bs[-1] = b0, b_f
         piece = _Piece(state)
         dense = sol.sol
@@ -581,7 +659,95 @@ class _Automaton:
         names = [ev.__name__ for ev in events]
         return self._fired(piece, xi_f, b_f, j, sigma, k, {names[i] for i in fired})
 
-    def _arm(self, events, rhs, b0, span):
+    def _solve(self, rhs, span, b0, events, first_step, x0):
+        """solve_ivp (RK45, dense output, terminal events) with a posteriori defect control.
+
+        RK45's error estimate assumes a smooth right-hand side; ``u_max`` and
+        ``u_min`` have kinks in ``xi`` where the active half-planes of a polygon
+        change, and across a cluster of them a long step can pass the estimate
+        with ``b`` wrong by 4e-5 relative (random_s0_237: a DB 1e-4 m^2/s^2 above
+        the true one, a 0.9 N residual). After each run the defect
+        ``|db/deta / 2 - p|`` is measured at three points inside every step
+        (m/s^2); from the first step where it exceeds the output's chord
+        tolerance the run is redone across that step with a quarter of its
+        length as ``max_step`` (down to ``1e-6 L``), then continues with free
+        steps. Returns a :class:`_Composite` of the accepted runs.
+        """
+        cap = self.cap
+        parts: list[tuple] = []
+        t_a, b_a, fs, ms, until = 0.0, b0, first_step, math.inf, span
+        floor = 1e-6 * max(1.0, self.L)
+        for _ in range(_DEFECT_RUNS):
+            sol = solve_ivp(rhs, (t_a, until), [b_a], method="RK45", rtol=self.rtol,
+                            atol=1e-15 * max(1.0, cap), events=events, dense_output=True,
+                            first_step=fs, max_step=ms)
+            if sol.status < 0:
+                raise _Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
+            bad = self._first_defective_step(sol, rhs, floor)
+            if bad is None:
+                parts.append((sol, len(sol.t)))
+                if sol.status == 1 or sol.t[-1] >= span:
+                    break
+                # the redone stretch is behind: free steps again
+                t_a, b_a, fs, ms, until = float(sol.t[-1]), float(sol.y[0, -1]), None, \
+                    math.inf, span
+                continue
+            if bad > 0:
+                parts.append((sol, bad + 1))
+            t_a, b_a = float(sol.t[bad]), float(sol.y[0, bad])
+            ms = 0.25 * float(sol.t[bad + 1] - sol.t[bad])
+            until, fs = float(sol.t[bad + 1]), None
+        else:
+            parts.append((sol, len(sol.t)))
+        return _Composite(parts)
+
+    def _first_defective_step(self, sol, rhs, floor: float) -> int | None:
+        """Index of the first step of ``sol`` longer than ``floor`` whose dense output
+        misses the ODE by more than ``u_tol`` (see :meth:`_solve`), else ``None``."""
+        t = sol.t
+        if len(t) < 2:
+            return None
+        h = np.diff(t)
+        probes = (t[:-1, None] + h[:, None] * _DEFECT_AT[None, :]).ravel()
+        d = 1e-7 * max(1.0, float(t[-1]))
+        v = sol.sol(np.concatenate([probes, probes + d, probes - d]))[0]
+        m = len(probes)
+        slope = (v[m:2 * m] - v[2 * m:]) / (2 * d)
+        defect = np.array([abs(0.5 * g - 0.5 * rhs(e, [bb])[0])
+                           for e, bb, g in zip(probes.tolist(), v[:m].tolist(), slope.tolist(),
+                                               strict=True)]).reshape(len(h), -1).max(axis=1)
+        bad = np.flatnonzero((defect > self.u_tol) & (h > floor))
+        return int(bad[0]) if bad.size else None
+
+    def _refine_chords(self, etas, bs, d_eta, sample):
+        """Bisect sample intervals whose chord misses the exact profile.
+
+        A plan is read as constant ``u`` per interval (the chord) and checked at
+        the interval midpoint with the mean ``b``; an extremal rides its polygon's
+        boundary (``u = u_max`` or ``u_min``), so any chord error shows up as a
+        force residual of about ``m (|du| + kappa |db|)`` (``kappa`` the path's
+        largest curvature). Intervals where that exceeds a tenth of the check's
+        tolerance (:func:`formulations.plan.check_tolerances`) are bisected, up to
+        8 times (where ``u`` has a kink inside a step, e.g. an active half-plane
+        changing, or ``b`` varies fast).
+        """
+        for _ in range(8):
+            h = np.diff(etas)
+            mids = etas[:-1] + 0.5 * h
+            b_mid, d_mid = sample(mids)
+            b_mean = 0.5 * (bs[:-1] + bs[1:])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                slope = np.diff(bs) / h
+                du = 0.5 * np.abs(slope - d_mid)
+            db = np.abs(b_mean - b_mid)
+            bad = ((du + self.kappa * db) > self.u_tol) & (h > 1e-9 * max(1.0, self.L))
+            if not bad.any():
+                break
+            etas = np.sort(np.concatenate([etas, mids[bad]]))
+            bs, d_eta = sample(etas)
+        return etas, bs, d_eta
+
+    def _arm(self, events, rhs, b0, span, keep=frozenset()):
         """Events that start on or beyond their surface, armed so they mean a crossing.
 
         scipy fires a direction-+1 event on any sign change ``g <= 0 -> g >= 0``
@@ -611,12 +777,15 @@ class _Automaton:
                 armed.append(ev)
                 continue
             g_d = ev(delta, [b_d])
-            if g_d > g0 or (g_d == g0 and g0 > band):
+            outward = g_d > g0 or (g_d == g0 and g0 > band)
+            if outward and ev.__name__ not in keep:
                 return events, None, ev.__name__
-            offset = max(g0, 0.0)
+            # A kept event (confirmed false just past the start by the caller's
+            # probe) is armed from the probe's distance on, without offset.
+            offset, arm = (0.0, _PROBE * max(1.0, self.L)) if outward else (max(g0, 0.0), delta)
 
-            def late(eta, y, ev=ev, offset=offset):
-                return ev(eta, y) - offset if eta >= delta else -1.0
+            def late(eta, y, ev=ev, offset=offset, arm=arm):
+                return ev(eta, y) - offset if eta >= arm else -1.0
 
             late.__name__ = ev.__name__
             armed.append(late)
@@ -643,15 +812,26 @@ class _Automaton:
         if new == k:
             # The better stance's range was entered across its own b_max / b_min
             # curve and the event point lies on it to within rounding (its exact
-            # slice there is empty): decide just past the crossing, on the side the
-            # profile is moving to.
+            # slice there is empty): decide just past the crossing, where the
+            # profile goes -- ahead along it (the other stance's curve moves in xi
+            # as well as the profile in b), then on its side in b at xi_f.
             lo_k, hi_k = (eng.u_extended_one(xi_f, b_f, k) if one is not None else
                           tuple(float(v[k]) for v in eng.u_extended(xi_f, b_f)))
             p_k = hi_k if sigma > 0 else -lo_k
-            b_p = self.above(b_f) if p_k > 0 else self.below(b_f)
-            probe = self.pick_mode(xi_f, b_p, j, sigma)
-            if probe >= 0:
+            d = _PROBE * max(1.0, self.L)
+            x_p = xi_f + sigma * d
+            probe = -1
+            if self.bps[j] <= x_p <= self.bps[j + 1]:
+                probe = self.pick_mode(x_p, b_f + 2.0 * p_k * d, j, sigma)
+            if probe < 0 or probe == k:
+                b_p = self.above(b_f) if p_k > 0 else self.below(b_f)
+                probe = self.pick_mode(xi_f, b_p, j, sigma)
+            if probe >= 0 and probe != k:
                 new = probe
+            else:
+                # k stays best just past xi_f: the event was rounding; integrate on
+                # with it armed past the start.
+                return piece, xi_f, b_f, "mode", ("stance", k, _KEEP_BETTER)
         return piece, xi_f, b_f, "mode", ("stance", new, -1)
 
     def _leave(self, xi, b, j, sigma, k, kind):
@@ -740,7 +920,9 @@ class _Automaton:
             return piece, x_stop, b_stop, "mvc", None
         m, beta, d_beta, label, ji, jo = self._slide_margins(x_stop, j, sigma, kind, k)
         if idx == 0:  # the inner side no longer pushes into the curve: leave inward
-            return piece, x_stop, b_stop, "mode", ("stance", ji, -1)
+            # (tangent to the curve at x_stop: its own event is inward past it)
+            keep = (_KEEP_TOP if kind == "max" else _KEEP_BOT) if ji == k else -1
+            return piece, x_stop, b_stop, "mode", ("stance", ji, keep)
         if jo < 0:
             if kind == "max":
                 return piece, x_stop, b_stop, "mvc", None
@@ -989,10 +1171,19 @@ class _Automaton:
         beta, f_a, f_c = mv[:N], mv[N:2 * N], mv[2 * N:]
         capb = self.cap * (1 - _B_TOL)
         at_cap = (beta >= capb) & (f_a >= capb) & (f_c >= capb)
+        # Below the cap: the slope of the stance curve achieving the MVC (see slope).
+        b0, b_a, b_c = bhi[:N][:, st], bhi[N:2 * N][:, st], bhi[2 * N:][:, st]
+        best = b0.max(axis=1)
+        tied = b0 >= (best - _TIE * np.maximum(1.0, np.abs(best)))[:, None]
+        below = beta < capb
         with np.errstate(invalid="ignore", divide="ignore"):
-            d_beta = np.where(at_cap, 0.0, (f_c - f_a) / (c - a))
+            own = (b_c - b_a) / (c - a)[:, None]
+            active = np.where(tied, own, -np.inf).max(axis=1)
+            own_ok = np.where(tied, np.isfinite(b_a) & np.isfinite(b_c), True).all(axis=1)
+            d_beta = np.where(at_cap, 0.0, np.where(below, active, (f_c - f_a) / (c - a)))
         one_point = (~np.isfinite(beta) | (beta <= 0)
-                     | (~at_cap & ~(np.isfinite(f_a) & np.isfinite(f_c))))
+                     | (below & ~own_ok)
+                     | (~at_cap & ~below & ~(np.isfinite(f_a) & np.isfinite(f_c))))
         b_below = beta - _SIDE * np.maximum(1.0, beta)
         lo, hi = self.eng.many_u_ranges(tuple(v[:N] for v in rows), blo[:N], bhi[:N],
                                         np.where(one_point, 0.0, b_below))
@@ -1294,8 +1485,17 @@ class _Automaton:
                 # Close the cut piece at the splice point with its own label, so the
                 # interval up to the intersection keeps the forward stance.
                 w = (xi_cut - p.xi[n - 1]) / (p.xi[n] - p.xi[n - 1])
-                q.add(xi_cut, (1 - w) * p.b[n - 1] + w * p.b[n],
-                      (1 - w) * p.db[n - 1] + w * p.db[n], p.labels[n - 1])
+                # b from the piece's exact b(xi) where it has one: a chord between
+                # two samples is off a curved profile by up to h^2 |b''| / 8, a jump
+                # at the splice that reads as a huge u over the next, short, interval.
+                if p.fn is not None:
+                    b_cut = float(np.asarray(p.fn(np.array([xi_cut])))[0])
+                else:  # the cubic Hermite of the reference (a curve piece)
+                    h = p.xi[n] - p.xi[n - 1]
+                    b_cut = ((2 * w**3 - 3 * w**2 + 1) * p.b[n - 1]
+                             + (w**3 - 2 * w**2 + w) * h * p.db[n - 1]
+                             + (-2 * w**3 + 3 * w**2) * p.b[n] + (w**3 - w**2) * h * p.db[n])
+                q.add(xi_cut, b_cut, (1 - w) * p.db[n - 1] + w * p.db[n], p.labels[n - 1])
             if len(q.xi) >= 1:
                 kept.append(q)
             break
