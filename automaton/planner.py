@@ -117,6 +117,9 @@ _SIDE = 1e-8
 # Look-ahead (relative to max(1, L), m) of the best-stance probe past an event:
 # beyond the 1e-9 bands of the engine and of _arm, short of any real feature.
 _PROBE = 1e-8
+# Commitment (relative to max(1, L), m) of a mode chosen at a root of a sliding
+# mode's margins: the curve's own events are armed this far past the start.
+_COMMIT = 1e-6
 # Third entry of a stance mode: -1, or the names of the events that the caller
 # knows to be inward at the mode's start (armed past it, see _arm).
 _KEEP_BETTER = ("e_better",)
@@ -486,7 +489,7 @@ class _Automaton:
                              f"{math.sqrt(max(b, 0)):.6g} m/s")
             if mode[0] == "stance":
                 piece, xi, b, what, info = self._integrate(xi, b, j, sigma, mode[1], state, ref,
-                                                           keep=mode[2] if mode[2] != -1 else ())
+                                                           extra=mode[2])
             else:
                 piece, xi, b, what, info = self._slide(xi, j, sigma, mode, state, ref)
             if piece is not None and len(piece.xi) > 1:
@@ -516,18 +519,25 @@ class _Automaton:
             return self.names[a] if a >= 0 else "(none)"
         return f"slide on {self.names[k]} b_{a}"
 
-    def _integrate(self, x0, b0, j, sigma, k, state, ref, keep=()):
+    def _integrate(self, x0, b0, j, sigma, k, state, ref, extra=-1):
         """One solve_ivp run in mode ``k`` until a terminal event or the window end.
 
-        ``keep``: events the caller knows to be inward just past ``x0`` (stance
-        ``k`` confirmed best past a best-stance event; a sliding mode left inward
-        at a tangency), armed past the start even if they read as crossed at
-        ``x0`` by rounding.
+        ``extra`` (the mode's third entry): ``-1``; or the names of events the
+        caller knows to be inward just past ``x0`` (stance ``k`` confirmed best
+        past a best-stance event; a sliding mode left inward at a tangency),
+        armed past the start even if they read as crossed at ``x0`` by rounding;
+        or ``("x", k_left, kind)``: the profile has just left stance
+        ``k_left``'s own ``b_kind`` curve outward, so ``k_left`` takes no part in
+        the best-stance event (it is admissible at ``x0`` only by rounding, and
+        the two would swap at one point forever) until the profile crosses back
+        over that curve (event ``e_back``).
         """
+        keep = extra if isinstance(extra, tuple) and extra and extra[0] != "x" else ()
+        left = extra if isinstance(extra, tuple) and extra and extra[0] == "x" else None
         eng = self.eng
         x_end = self.window_end(j, sigma)
         span = abs(x_end - x0)
-        others = [i for i in self.sets[j] if i != k]
+        others = [i for i in self.sets[j] if i != k and (left is None or i != left[1])]
         cap = self.cap
 
         def xi_of(eta):
@@ -575,6 +585,15 @@ class _Automaton:
             return self.b_floor - y[0]
 
         events = [e_top, e_bot, e_cap, e_better, e_zero]
+        if left is not None:
+            _, k_left, kind_left = left
+
+            def e_back(eta, y):
+                blo, bhi = eng.b_ranges(xi_of(eta))
+                v = bhi[k_left] - y[0] if kind_left == "max" else y[0] - blo[k_left]
+                return v if np.isfinite(v) else -1.0
+
+            events.append(e_back)
         if ref is not None:
             f_ref, r_lo, r_hi = ref
 
@@ -588,7 +607,7 @@ class _Automaton:
         if span <= 0:
             return None, x0, b0, "window", None
         events, first_step, at_start = self._arm(events, rhs, b0, span,
-                                                 keep=set(keep))
+                                                 keep=self._keep_distances(keep, left))
         if at_start is not None:
             # An event surface is crossed outward right at the start (the mode is
             # not admissible just past x0): no integration, the handler decides.
@@ -747,7 +766,22 @@ class _Automaton:
             bs, d_eta = sample(etas)
         return etas, bs, d_eta
 
-    def _arm(self, events, rhs, b0, span, keep=frozenset()):
+    def _keep_distances(self, keep: tuple, left) -> dict[str, float]:
+        """Arming distance (m) of each event its caller knows to be inward at the start.
+
+        Past a best-stance event the caller probed ``_PROBE`` ahead; off a
+        sliding curve (inward or outward at a root of its margins) the profile
+        and the curve part at second order only, so the curve's events wait
+        ``_COMMIT``: the mode is admissible meanwhile (it is the new stance's
+        own extremal), and its choice costs at most O(_COMMIT^2) in ``b``.
+        """
+        scale = max(1.0, self.L)
+        out = {name: (_PROBE if name == "e_better" else _COMMIT) * scale for name in keep}
+        if left is not None:
+            out["e_back"] = _COMMIT * scale
+        return out
+
+    def _arm(self, events, rhs, b0, span, keep=None):
         """Events that start on or beyond their surface, armed so they mean a crossing.
 
         scipy fires a direction-+1 event on any sign change ``g <= 0 -> g >= 0``
@@ -778,11 +812,13 @@ class _Automaton:
                 continue
             g_d = ev(delta, [b_d])
             outward = g_d > g0 or (g_d == g0 and g0 > band)
+            keep = keep or {}
             if outward and ev.__name__ not in keep:
                 return events, None, ev.__name__
-            # A kept event (confirmed false just past the start by the caller's
-            # probe) is armed from the probe's distance on, without offset.
-            offset, arm = (0.0, _PROBE * max(1.0, self.L)) if outward else (max(g0, 0.0), delta)
+            # A kept event (known inward just past the start by the caller) is
+            # armed from its distance on, without offset if it reads as outward.
+            offset = 0.0 if outward else max(g0, 0.0)
+            arm = keep.get(ev.__name__, delta)
 
             def late(eta, y, ev=ev, offset=offset, arm=arm):
                 return ev(eta, y) - offset if eta >= arm else -1.0
@@ -807,7 +843,7 @@ class _Automaton:
             return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "max")
         if "e_bot" in fired_names:
             return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "min")
-        # Best-stance change (internal transition).
+        # Best-stance change (internal transition), or back over a curve left outward.
         new = self.pick_mode(xi_f, b_f, j, sigma)
         if new == k:
             # The better stance's range was entered across its own b_max / b_min
@@ -850,10 +886,10 @@ class _Automaton:
         tol = _M_TOL * (1 + abs(d_beta))
         if kind == "max":
             if f_out >= d_beta - tol:
-                return "mode", ("stance", jo, -1)
+                return "mode", ("stance", jo, ("x", k, kind))
             return "mode", ("slide", kind, k)
         if f_out <= d_beta + tol:
-            return "mode", ("stance", jo, -1)
+            return "mode", ("stance", jo, ("x", k, kind))
         return "mode", ("slide", kind, k)
 
     def _slide_margins(self, xi, j, sigma, kind, k):
@@ -927,7 +963,7 @@ class _Automaton:
             if kind == "max":
                 return piece, x_stop, b_stop, "mvc", None
             return piece, x_stop, b_stop, "fail", "zero or min speed"
-        return piece, x_stop, b_stop, "mode", ("stance", jo, -1)
+        return piece, x_stop, b_stop, "mode", ("stance", jo, ("x", k, kind))
 
     def _scan(self, x0, x_end, sigma, margin_fn, piece, sample_fn, skip_start=False,
               prefetch=None, holders=None, curve=None):
@@ -1537,7 +1573,8 @@ class _Automaton:
 
 def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: float | None = None,
                    sample_step: float | None = None, rtol: float = 1e-8,
-                   oracle: Oracle | None = None, engine: Engine | None = None) -> Plan:
+                   oracle: Oracle | None = None, engine: Engine | None = None,
+                   verify: bool = True) -> Plan:
     """Minimum-time speed profile by the hybrid bang-bang automaton (paper §IV, Fig. 7).
 
     Parameters
@@ -1552,6 +1589,12 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     oracle : reuse an already-built :class:`Oracle` (its build time is then not counted).
     engine : a custom slice engine (:class:`automaton.engine.Engine`: analytic
         polygons in tests); by default the fast path of the oracle's backend.
+    verify : run :meth:`Plan.check` on a success (one LP per output interval,
+        ~0.3-1 s; its report is kept on the plan) and return ``solver_error``
+        instead if it does not pass the standard tolerances
+        (:func:`formulations.plan.check_tolerances`): the automaton is the
+        reference of every bound, so it never reports an infeasible profile as
+        a success. ``False`` for timing the planner alone (the benchmarks).
 
     Returns
     -------
@@ -1600,6 +1643,20 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
                 solve_time=time.perf_counter() - t0, build_time=t_build,
                 backend=getattr(oracle, "backend", None),
                 extras={"oracle_evaluations": engine.evaluations, "trace": auto.trace})
+    if verify:
+        report = plan.check()
+        if not report.passes(scenario):
+            reason = (f"plan fails Plan.check(): dynamics residual {report.dynamics_residual:.3g}"
+                      f", cone violation {report.cone_violation:.3g}, speed excess "
+                      f"{report.speed_excess:.3g} m/s, {report.invalid_stance} invalid stance "
+                      f"intervals (worst at xi = {report.worst_xi:.6g} m)")
+            xi_bad = report.worst_xi if math.isfinite(report.worst_xi) else 0.0
+            return Plan(scenario=scenario, method="automaton", status=PlanStatus.SOLVER_ERROR,
+                        failure=Failure(float(xi_bad), reason), events=auto.events,
+                        solve_time=time.perf_counter() - t0, build_time=t_build,
+                        backend=getattr(oracle, "backend", None),
+                        extras={"oracle_evaluations": engine.evaluations, "trace": auto.trace,
+                                "rejected": plan})
     return plan
 
 

@@ -138,6 +138,9 @@ class Plan:
     grid: int | None = None
     backend: str | None = None
     extras: dict[str, Any] = field(default_factory=dict)
+    # Plan.check()'s report, computed once (a plan is not changed after it is made).
+    _report: FeasibilityReport | None = field(default=None, init=False, repr=False,
+                                              compare=False)
 
     def __post_init__(self) -> None:
         self.xi = np.asarray(self.xi, dtype=float)
@@ -219,7 +222,16 @@ class Plan:
 
     # -- verification -------------------------------------------------------
     def check(self) -> FeasibilityReport:
-        """Re-derive forces at interval midpoints and report the worst violations."""
+        """Re-derive forces at interval midpoints and report the worst violations.
+
+        One LP per interval (HiGHS, :func:`formulations.oracle.lp.admissible_residual`),
+        independent of the method that made the plan; computed once per plan.
+        """
+        if self._report is None:
+            self._report = self._check()
+        return self._report
+
+    def _check(self) -> FeasibilityReport:
         from .oracle.lp import admissible_residual
 
         sc = self.scenario
