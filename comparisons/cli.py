@@ -64,7 +64,11 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("scenarios", nargs="*")
     compare.add_argument("--grid", type=int, nargs="+", default=None)
     compare.add_argument("--quick", action="store_true")
-    compare.add_argument("--jobs", type=int, default=1)
+    compare.add_argument("--jobs", type=int, default=1,
+                         help="worker processes (Dask: LocalCluster workers)")
+    compare.add_argument("--dask", nargs="?", const=True, default=None, metavar="ADDRESS",
+                         help="run on Dask: a LocalCluster of --jobs workers, or the "
+                              "scheduler at ADDRESS (tcp://host:8786)")
     compare.add_argument("--random", type=int, default=0, help="number of random scenarios")
     compare.add_argument("--seed", type=int, default=0)
     compare.add_argument("--out", default="results")

@@ -40,8 +40,12 @@ discrete inequalities and carry only solver tolerances.
 
 Every run is isolated: a method whose import fails or that raises becomes a
 row with status ``solver_error`` and the message in ``notes``; nothing aborts
-the sweep. Runs are independent tasks, executed in-process (``--jobs 1``) or
-by a :class:`~concurrent.futures.ProcessPoolExecutor` (``--jobs J``).
+the sweep. Runs are independent tasks, each executed in a worker process that
+the harness owns (``--jobs`` of them), or as Dask tasks (``--dask [ADDRESS]``);
+a worker that crashes (segfault, abort, out of memory) turns its run into a
+``solver_error`` row and one that outlives the wall-clock limit is killed from
+outside, a ``time_limit`` row; the sweep goes on with a fresh worker
+(:mod:`comparisons.execution`).
 """
 
 from __future__ import annotations
@@ -58,7 +62,6 @@ import time
 import warnings
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 from typing import Any
@@ -415,40 +418,44 @@ def execute(source: str | dict, spec: RunSpec, timeout: float | None = None) -> 
     )
 
 
-def _execute_task(task: tuple[int, str | dict, RunSpec, float | None]) -> tuple[int, RunResult]:
-    index, source, spec, timeout = task
-    return index, execute(source, spec, timeout)
-
-
 def run_all(tasks: list[tuple[str | dict, RunSpec]], jobs: int = 1, progress: bool = True,
-            timeout: float | None = None) -> list[RunResult]:
-    """Execute every task (in order of submission), with a tqdm bar on stderr."""
+            timeout: float | None = None, *, dask: Any = None, isolate: bool = True,
+            kill_grace: float | None = None) -> list[RunResult]:
+    """Execute every task; the results in task order, with a tqdm bar on stderr.
+
+    Each run executes in a worker process (``jobs`` of them, or Dask workers when
+    ``dask`` is ``True`` for a LocalCluster of ``jobs`` workers, a scheduler address
+    or a ``distributed.Client``); ``isolate=False`` runs in this process instead.
+    ``timeout`` is the wall-clock limit per run (s): the in-process alarm stops Python
+    code at it, and a worker with no answer ``kill_grace`` s later (default
+    :data:`comparisons.execution.KILL_GRACE`) is killed. See :mod:`comparisons.execution`.
+    A task's source is a built-in scenario name or a scenario dict.
+    """
     from tqdm import tqdm
+
+    from comparisons.execution import KILL_GRACE, run_tasks
 
     results: list[RunResult | None] = [None] * len(tasks)
     bar = tqdm(total=len(tasks), file=sys.stderr, disable=not progress, unit="run",
                desc="mctopp compare", dynamic_ncols=True)
-    if jobs <= 1:
-        for i, (source, spec) in enumerate(tasks):
-            bar.set_postfix_str(_short(source, spec), refresh=False)
-            results[i] = execute(source, spec, timeout)
-            bar.update()
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(_execute_task, (i, s, sp, timeout))
-                       for i, (s, sp) in enumerate(tasks)]
-            for fut in as_completed(futures):
-                i, res = fut.result()
-                results[i] = res
-                bar.set_postfix_str(_short(tasks[i][0], tasks[i][1]), refresh=False)
-                bar.update()
-    bar.close()
+
+    def done(i: int, result: RunResult) -> None:
+        results[i] = result
+        bar.set_postfix_str(_short(tasks[i][0], tasks[i][1]), refresh=False)
+        bar.update()
+
+    try:
+        run_tasks(tasks, done, jobs=jobs, timeout=timeout, dask=dask, isolate=isolate,
+                  grace=KILL_GRACE if kill_grace is None else kill_grace)
+    finally:
+        bar.close()
     return [r for r in results if r is not None]
 
 
 def _short(source: str | dict, spec: RunSpec) -> str:
-    name = source if isinstance(source, str) else source.get("name", "random")
-    return f"{name}: {spec.label}"
+    from comparisons.execution import source_name
+
+    return f"{source_name(source)}: {spec.label}"
 
 
 # -- analysis --------------------------------------------------------------------
@@ -979,16 +986,25 @@ def settings_for(args: argparse.Namespace, random: bool = False) -> Settings:
 
 
 def compare(sources: list[str | dict], settings: Settings, jobs: int = 1,
-            progress: bool = True) -> tuple[list[RunResult], list[Check], float]:
-    """Plan, execute and analyse every run; returns results, checks and wall time."""
+            progress: bool = True, *, dask: Any = None,
+            isolate: bool = True) -> tuple[list[RunResult], list[Check], float]:
+    """Plan, execute and analyse every run; returns results, checks and wall time.
+
+    ``sources``: built-in names, TOML file paths (sent to the workers as their
+    contents) or scenario dicts; ``dask`` and ``isolate`` as in :func:`run_all`.
+    """
+    from comparisons.execution import portable_source
+
     start = time.perf_counter()
     tasks: list[tuple[str | dict, RunSpec]] = []
     caps: dict[str, float] = {}
     for source in sources:
         scenario = _load(source)
         caps[scenario.name] = scenario.b_cap
-        tasks += [(source, spec) for spec in plan_runs(scenario, settings)]
-    results = run_all(tasks, jobs=jobs, progress=progress, timeout=settings.run_timeout)
+        portable = portable_source(source)
+        tasks += [(portable, spec) for spec in plan_runs(scenario, settings)]
+    results = run_all(tasks, jobs=jobs, progress=progress, timeout=settings.run_timeout,
+                      dask=dask, isolate=isolate)
     checks: list[Check] = []
     by_scen: dict[str, list[RunResult]] = defaultdict(list)
     for r in results:
@@ -1004,6 +1020,7 @@ def main(args: argparse.Namespace) -> int:
     run failed, are reported but not counted), 1 otherwise."""
     from formulations.scenario_io import builtin_names
 
+    from .execution import dask_client
     from .random_scenarios import random_scenario_dicts
 
     out = FilePath(args.out)
@@ -1011,16 +1028,25 @@ def main(args: argparse.Namespace) -> int:
     versions = harness_versions()
     jobs = max(1, int(getattr(args, "jobs", 1) or 1))
     command = "mctopp compare " + " ".join(_argv_of(args))
-    status = 0
     runs_wanted = []
     if args.scenarios or not args.random:
         runs_wanted.append(("comparison", list(args.scenarios or builtin_names()), False))
     if args.random:
         runs_wanted.append(("comparison_random",
                             random_scenario_dicts(int(args.random), int(args.seed)), True))
+    dask = getattr(args, "dask", None)
+    if dask:  # one Dask client (and LocalCluster) for every sweep of this command
+        with dask_client(dask, jobs) as client:
+            return _sweeps(args, out, versions, jobs, command, runs_wanted, client)
+    return _sweeps(args, out, versions, jobs, command, runs_wanted, None)
+
+
+def _sweeps(args: argparse.Namespace, out: FilePath, versions: dict[str, str], jobs: int,
+            command: str, runs_wanted: list, client: Any) -> int:
+    status = 0
     for stem, sources, is_random in runs_wanted:
         settings = settings_for(args, random=is_random)
-        results, checks, elapsed = compare(sources, settings, jobs=jobs)
+        results, checks, elapsed = compare(sources, settings, jobs=jobs, dask=client)
         extra = []
         if is_random:
             extra.append(f"Random scenarios: {args.random} drawn with seed {args.seed} "
@@ -1066,6 +1092,9 @@ def _argv_of(args: argparse.Namespace) -> list[str]:
         parts += ["--jobs", str(args.jobs)]
     if args.random:
         parts += ["--random", str(args.random), "--seed", str(args.seed)]
+    dask = getattr(args, "dask", None)
+    if dask:
+        parts += ["--dask"] + ([] if dask is True else [str(dask)])
     return parts
 
 

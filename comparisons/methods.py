@@ -66,7 +66,19 @@ METHODS: dict[str, Callable[..., Plan]] = {
 
 
 def run_method(scenario: Scenario, method: str, **options: Any) -> Plan:
-    """Plan ``scenario`` with ``method`` (a key of :data:`METHODS`)."""
+    """Plan ``scenario`` with ``method`` (a key of :data:`METHODS`).
+
+    ``"fault:KIND"`` names a deliberate fault of :mod:`comparisons.faults` (a crash or
+    a hang, for the harness' isolation tests); the worker running the task resolves
+    it from the installed package, so it works in any worker process.
+    """
+    if method.startswith("fault:"):
+        from comparisons.faults import FAULTS
+
+        kind = method.removeprefix("fault:")
+        if kind not in FAULTS:
+            raise SolverNotFound(f"unknown fault {kind!r}; choose from {', '.join(FAULTS)}")
+        return FAULTS[kind](scenario, **options)
     if method not in METHODS:
         raise SolverNotFound(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
     return METHODS[method](scenario, **options)

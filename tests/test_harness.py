@@ -54,7 +54,9 @@ def test_a_failing_method_is_a_row_not_an_abort(monkeypatch, tmp_path):
     monkeypatch.setitem(methods.METHODS, "toppra", broken)
     settings = harness.random_settings([10, 20])
     settings.relaxation = False
-    results, checks, _ = harness.compare(["double_integrator"], settings, progress=False)
+    # in this process (isolate=False): the patch does not reach worker processes
+    results, checks, _ = harness.compare(["double_integrator"], settings, progress=False,
+                                         isolate=False)
     toppra = [r for r in results if r.spec.method == "toppra"]
     assert toppra and all(r.status == "solver_error" for r in toppra)
     assert all("deliberately broken" in r.notes for r in toppra)
