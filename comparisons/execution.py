@@ -450,8 +450,11 @@ def _run_dask(tasks: Sequence[Task], done: Done, client: Any, timeout: float | N
     futures = client.map(run_isolated, [s for s, _ in tasks], [sp for _, sp in tasks],
                          [timeout] * n, [grace] * n, key=keys, pure=False, retries=0)
     index = {f.key: i for i, f in enumerate(futures)}
-    allowed = client.run_on_scheduler(
-        lambda dask_scheduler: dask_scheduler.allowed_failures)
+    try:  # for the notes of a KilledWorker row
+        # a lambda travels by value: the scheduler needs no mctopp installed
+        allowed = client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.allowed_failures)
+    except Exception:  # noqa: BLE001 - a scheduler may refuse run_on_scheduler
+        allowed = None
     pending = set(index)
     try:
         for fut in as_completed(futures):
@@ -460,11 +463,12 @@ def _run_dask(tasks: Sequence[Task], done: Done, client: Any, timeout: float | N
             try:
                 result = fut.result()
             except KilledWorker as exc:
+                times = "" if allowed is None else f" {allowed + 1} time(s)"
                 result = RunResult(
                     source_name(source), spec, "solver_error",
-                    notes=f"worker died: the Dask worker running it died "
-                          f"{allowed + 1} time(s) (KilledWorker, allowed-failures = "
-                          f"{allowed}): {exc}".replace("\n", " ")[:300])
+                    notes=f"worker died: the Dask worker running it died{times} "
+                          f"(KilledWorker, allowed-failures = {allowed}): "
+                          f"{exc}".replace("\n", " ")[:300])
             except Exception as exc:  # noqa: BLE001 - e.g. cancelled, unpicklable
                 result = RunResult(source_name(source), spec, "solver_error",
                                    notes=f"dask task failed: {type(exc).__name__}: "
