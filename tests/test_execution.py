@@ -232,3 +232,15 @@ def test_cli_dask_address_must_be_an_address(capsys, tmp_path):
     code, _, err = run_cli(capsys, "compare", "--out", str(tmp_path), "--dask", "lipm")
     assert code == 2
     assert err.strip().count("\n") == 0 and "not a scheduler address" in err
+
+
+def test_runs_submitted_to_a_scheduler_address(client):
+    # what `--dask tcp://host:8786` does: a Client of its own on a running scheduler
+    address = client.scheduler.address
+    assert address.startswith("tcp://")
+    tasks = [("double_integrator", RunSpec("automaton", backend="faces")),
+             ("lipm", RunSpec("automaton", backend="faces"))]
+    results = harness.run_all(tasks, progress=False, dask=address)
+    assert [r.status for r in results] == ["success", "success"]
+    # T = 2 sqrt(L / a) = sqrt(2) s, to the automaton's root-finding tolerance 1e-6
+    assert results[0].duration == pytest.approx(2**0.5, rel=1e-6)
