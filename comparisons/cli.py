@@ -45,6 +45,14 @@ def build_parser() -> argparse.ArgumentParser:
     poly.add_argument("--backend", default="faces")
     poly.add_argument("--json", action="store_true")
 
+    stances = sub.add_parser("stances", help="contacts and stances with their windows "
+                             "(per limb for a terrain scenario)")
+    stances.add_argument("scenario")
+    stances.add_argument("--json", action="store_true")
+
+    export = sub.add_parser("export", help="the scenario as explicit-stance TOML on stdout")
+    export.add_argument("scenario")
+
     plan = sub.add_parser("plan", help="plan one scenario with one method")
     plan.add_argument("scenario")
     plan.add_argument("--method", default="automaton",
@@ -143,7 +151,31 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         plan = run_method(sc, args.method, backend=args.backend, schedule=args.schedule,
                           grid=args.grid, solver=args.solver, switch_cost=args.switch_cost,
                           min_dwell=args.min_dwell, time_limit=args.time_limit)
-    print(plan.to_json() if args.json else plan.summary())
+    if args.json:
+        out = plan.to_dict()
+        if sc.terrain is not None:
+            from formulations.timeline import timeline_or_none
+
+            out["timeline"] = timeline_or_none(plan)
+        print(json.dumps(out))
+    else:
+        print(plan.summary())
+    return EXIT_OK
+
+
+def _cmd_stances(args: argparse.Namespace) -> int:
+    from formulations import load_scenario
+    from formulations.terrain import stance_report, stance_report_text
+
+    report = stance_report(load_scenario(args.scenario))
+    print(json.dumps(report) if args.json else stance_report_text(report))
+    return EXIT_OK
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from formulations import load_scenario, scenario_to_toml
+
+    print(scenario_to_toml(load_scenario(args.scenario)), end="")
     return EXIT_OK
 
 
@@ -161,6 +193,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
 _COMMANDS = {
     "list": _cmd_list, "check": _cmd_check, "polygon": _cmd_polygon, "plan": _cmd_plan,
+    "stances": _cmd_stances, "export": _cmd_export,
     "compare": _cmd_compare, "figures": _cmd_figures,
 }
 

@@ -12,7 +12,7 @@ from typing import Any
 
 from formulations.errors import SolverNotFound
 from formulations.model import Scenario
-from formulations.plan import Plan
+from formulations.plan import Failure, Plan, PlanStatus
 
 
 def _automaton(scenario: Scenario, *, backend: str | None = None, **_: Any) -> Plan:
@@ -66,7 +66,18 @@ METHODS: dict[str, Callable[..., Plan]] = {
 
 
 def run_method(scenario: Scenario, method: str, **options: Any) -> Plan:
-    """Plan ``scenario`` with ``method`` (a key of :data:`METHODS`)."""
+    """Plan ``scenario`` with ``method`` (a key of :data:`METHODS`).
+
+    A terrain scenario whose body disc meets the terrain
+    (:attr:`formulations.terrain.TerrainModel.collision`) is untraversable
+    whatever the contacts allow: every method returns an infeasible plan at
+    the first collision ``xi`` without running.
+    """
     if method not in METHODS:
         raise SolverNotFound(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    terrain = scenario.terrain
+    if terrain is not None and terrain.collision is not None:
+        return Plan(scenario, method, PlanStatus.INFEASIBLE,
+                    failure=Failure(terrain.collision[0], terrain.collision_reason()),
+                    grid=options.get("grid"), extras={"body_collision": terrain.collision[1]})
     return METHODS[method](scenario, **options)

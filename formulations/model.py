@@ -17,6 +17,7 @@ import math
 from bisect import bisect_right
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
@@ -215,6 +216,9 @@ class Scenario:
     end_speed: float = 0.0
     description: str = ""
     source: dict = field(default_factory=dict, repr=False, compare=False)
+    # What formulations.terrain derived the contacts and stances from (limbs,
+    # per-limb windows, body collision), or None for an explicit scenario.
+    terrain: Any = field(default=None, repr=False, compare=False)
 
     @property
     def dim(self) -> int:

@@ -111,9 +111,8 @@ def _name(value: Any, field: str) -> str:
     return value
 
 
-def scenario_from_dict(data: Mapping[str, Any], default_name: str = "scenario") -> Scenario:
-    """Validate a parsed scenario table and build the model."""
-    _check_keys(data, _TOP_KEYS, _TOP_REQUIRED, "")
+def _header(data: Mapping[str, Any], default_name: str) -> dict[str, Any]:
+    """The fields every scenario has: name, description, mass, gravity, speeds, path."""
     name = _name(data.get("name", default_name), "name")
     description = data.get("description", "")
     if not isinstance(description, str):
@@ -141,7 +140,23 @@ def scenario_from_dict(data: Mapping[str, Any], default_name: str = "scenario") 
     gaps = np.linalg.norm(np.diff(points, axis=0), axis=1)
     for i in np.flatnonzero(gaps < _MIN_POINT_SPACING):
         raise ScenarioError(f"path.points[{i + 1}]", "repeats the previous point")
-    path = Path(points)
+    return {"name": name, "description": description, "mass": mass, "gravity": gravity,
+            "dim": dim, "max_speed": max_speed, "start_speed": start_speed,
+            "end_speed": end_speed, "path": Path(points)}
+
+
+def scenario_from_dict(data: Mapping[str, Any], default_name: str = "scenario") -> Scenario:
+    """Validate a parsed scenario table and build the model.
+
+    A table with ``[robot]`` / ``[[terrain]]`` instead of ``contacts`` /
+    ``stances`` is a terrain scenario: its contacts and stances are derived
+    by :func:`formulations.terrain.derive` (schema in :func:`_terrain_scenario`).
+    """
+    if "robot" in data or "terrain" in data:
+        return _terrain_scenario(data, default_name)
+    _check_keys(data, _TOP_KEYS, _TOP_REQUIRED, "")
+    head = _header(data, default_name)
+    path, dim = head["path"], head["dim"]
 
     contacts_raw = data["contacts"]
     if not isinstance(contacts_raw, list):
@@ -203,11 +218,16 @@ def scenario_from_dict(data: Mapping[str, Any], default_name: str = "scenario") 
         intervals = _intervals(raw_valid, f"{where}.valid", path.length)
         stances.append(Stance(name=sname, contacts=tuple(members), valid=intervals))
 
+    return _scenario(head, tuple(contacts.values()), tuple(stances), data)
+
+
+def _scenario(head: dict[str, Any], contacts: tuple, stances: tuple, data: Mapping,
+              terrain: Any = None) -> Scenario:
     return Scenario(
-        name=name, mass=mass, gravity=gravity, max_speed=max_speed, path=path,
-        contacts=tuple(contacts.values()), stances=tuple(stances),
-        start_speed=start_speed, end_speed=end_speed, description=description,
-        source=dict(data),
+        name=head["name"], mass=head["mass"], gravity=head["gravity"],
+        max_speed=head["max_speed"], path=head["path"], contacts=contacts, stances=stances,
+        start_speed=head["start_speed"], end_speed=head["end_speed"],
+        description=head["description"], source=dict(data), terrain=terrain,
     )
 
 
@@ -272,3 +292,177 @@ def scenario_to_toml(scenario: Scenario) -> str:
             f"valid = {_toml_value([list(v) for v in s.valid])}",
         ]
     return "\n".join(lines) + "\n"
+
+
+# -- terrain scenarios (formulations.terrain) -----------------------------------------
+_TERRAIN_TOP_KEYS = (_TOP_KEYS - {"contacts", "stances"}) | {"robot", "terrain"}
+_TERRAIN_TOP_REQUIRED = (_TOP_REQUIRED - {"contacts", "stances"}) | {"robot", "terrain"}
+_ROBOT_KEYS = {"body_radius", "flight", "min_contacts", "max_stances", "prune", "limbs"}
+_ROBOT_REQUIRED = {"body_radius", "limbs"}
+_LIMB_KEYS = {"name", "hip", "reach", "max_force", "generators", "swing_time"}
+_LIMB_REQUIRED = {"name", "hip", "reach", "max_force"}
+_PIECE_KEYS = {"name", "points", "friction", "spacing", "contacts"}
+_PIECE_REQUIRED = {"name", "points", "friction"}
+# Default cap on the derived stances (robot.max_stances): the mixed-integer
+# formulation has one binary per stance and grid interval.
+DEFAULT_MAX_STANCES = 16
+
+
+def _integer(value: Any, field: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ScenarioError(field, f"must be an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def _flag(value: Any, field: str) -> bool:
+    if not isinstance(value, bool):
+        raise ScenarioError(field, f"expected true or false, got {value!r}")
+    return value
+
+
+def _table_list(value: Any, field: str) -> list:
+    if not isinstance(value, list) or not value:
+        raise ScenarioError(field, f"expected at least one [[{field}]] table")
+    for i, table in enumerate(value):
+        if not isinstance(table, Mapping):
+            raise ScenarioError(f"{field}[{i}]", "expected a table")
+    return value
+
+
+def _terrain_scenario(data: Mapping[str, Any], default_name: str) -> Scenario:
+    """A scenario from ``[robot]`` and ``[[terrain]]`` (paper Fig. 2 a-f).
+
+    Schema (lengths in m, forces in N; ``dim`` entries per point)::
+
+        [robot]
+        body_radius = 0.12        # body disc / sphere around the CoM (>= 0)
+        flight = false            # allow the all-lifted stance (with min_contacts = 0)
+        min_contacts = 1          # drop stances with fewer contacts
+        max_stances = 16          # error if more stances remain after pruning
+        prune = true              # drop a stance where a superset of it is valid
+        [[robot.limbs]]
+        name = "front"
+        hip = [0.1, 0.0]          # hip offset from the CoM
+        reach = [0.15, 0.7]       # min / max hip-to-contact distance
+        max_force = 400.0         # force limit of the limb's contacts
+        generators = 4            # 3-D only: friction-cone edges (default 4)
+        swing_time = 0.1          # optional: minimum seconds between two contacts
+        [[terrain]]
+        name = "floor"
+        points = [[-0.5, 0.0], [2.2, 0.0]]   # 2-D polyline (solid on the right of
+                                             # travel) or 3-D convex polygon (normal
+                                             # by the right-hand rule)
+        friction = 0.7
+        spacing = 0.2             # candidate contacts every 0.2 m, or instead
+        contacts = [[0.3, 0.0]]   # explicit candidate points on the piece
+
+    ``contacts`` and ``stances`` are not allowed: they are derived
+    (:func:`formulations.terrain.derive`, whose docstring states exactly what
+    is checked).
+    """
+    from . import terrain as tr
+
+    for key in ("contacts", "stances"):
+        if key in data:
+            raise ScenarioError(key, "not allowed in a terrain scenario (contacts and stances "
+                                "are derived from [robot] and [[terrain]])")
+    _check_keys(data, _TERRAIN_TOP_KEYS, _TERRAIN_TOP_REQUIRED, "")
+    head = _header(data, default_name)
+    dim = head["dim"]
+
+    robot_table = data["robot"]
+    if not isinstance(robot_table, Mapping):
+        raise ScenarioError("robot", "expected a table [robot]")
+    _check_keys(robot_table, _ROBOT_KEYS, _ROBOT_REQUIRED, "robot")
+    limbs: list[tr.Limb] = []
+    for i, table in enumerate(_table_list(robot_table["limbs"], "robot.limbs")):
+        where = f"robot.limbs[{i}]"
+        _check_keys(table, _LIMB_KEYS, _LIMB_REQUIRED, where)
+        lname = _name(table["name"], f"{where}.name")
+        if any(limb.name == lname for limb in limbs):
+            raise ScenarioError(f"{where}.name", f"duplicate limb name {lname!r}")
+        reach = table["reach"]
+        if not isinstance(reach, list) or len(reach) != 2:
+            raise ScenarioError(f"{where}.reach", "expected [min, max]")
+        r_min = _nonnegative(reach[0], f"{where}.reach[0]")
+        r_max = _positive(reach[1], f"{where}.reach[1]")
+        if r_max <= r_min:
+            raise ScenarioError(f"{where}.reach", f"max {r_max} must exceed min {r_min}")
+        count = None
+        if "generators" in table:
+            if dim == 2:
+                raise ScenarioError(f"{where}.generators", "only for 3-D scenarios (2-D uses 2)")
+            count = _integer(table["generators"], f"{where}.generators", 3)
+        limbs.append(tr.Limb(
+            name=lname, hip=_vector(table["hip"], f"{where}.hip", dim), reach=(r_min, r_max),
+            max_force=_positive(table["max_force"], f"{where}.max_force"),
+            generators=count if count is not None else (4 if dim == 3 else None),
+            swing_time=_nonnegative(table.get("swing_time", 0.0), f"{where}.swing_time"),
+        ))
+    flight = _flag(robot_table.get("flight", False), "robot.flight")
+    min_contacts = _integer(robot_table.get("min_contacts", 1), "robot.min_contacts", 0)
+    if min_contacts == 0 and not flight:
+        min_contacts = 1  # without flight the all-lifted stance is dropped anyway
+    robot = tr.Robot(
+        body_radius=_nonnegative(robot_table["body_radius"], "robot.body_radius"),
+        limbs=tuple(limbs), flight=flight, min_contacts=min_contacts,
+        max_stances=_integer(robot_table.get("max_stances", DEFAULT_MAX_STANCES),
+                             "robot.max_stances", 1),
+        prune=_flag(robot_table.get("prune", True), "robot.prune"),
+    )
+    if min_contacts > len(limbs):
+        raise ScenarioError("robot.min_contacts",
+                            f"{min_contacts} exceeds the number of limbs {len(limbs)}")
+
+    pieces: list[tr.TerrainPiece] = []
+    for i, table in enumerate(_table_list(data["terrain"], "terrain")):
+        pieces.append(_terrain_piece(table, f"terrain[{i}]", dim, pieces))
+    contacts, stances, model = tr.derive(head["path"], robot, pieces)
+    return _scenario(head, tuple(contacts), tuple(stances), data, terrain=model)
+
+
+def _terrain_piece(table: Mapping, where: str, dim: int, earlier: list) -> Any:
+    from . import terrain as tr
+
+    _check_keys(table, _PIECE_KEYS, _PIECE_REQUIRED, where)
+    pname = _name(table["name"], f"{where}.name")
+    for bad in ("+", "@"):
+        if bad in pname:
+            raise ScenarioError(f"{where}.name", f"must not contain {bad!r} (it separates "
+                                "contact names in stance names)")
+    if any(p.name == pname for p in earlier):
+        raise ScenarioError(f"{where}.name", f"duplicate terrain name {pname!r}")
+    raw = table["points"]
+    need = 2 if dim == 2 else 3
+    if not isinstance(raw, list) or len(raw) < need:
+        raise ScenarioError(f"{where}.points", f"need at least {need} points")
+    points = np.array([_vector(p, f"{where}.points[{k}]", dim) for k, p in enumerate(raw)])
+    if dim == 2:
+        gaps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        for k in np.flatnonzero(gaps < _MIN_POINT_SPACING):
+            raise ScenarioError(f"{where}.points[{k + 1}]", "repeats the previous point")
+    else:
+        problem = tr.polygon_problem(points)
+        if problem:
+            raise ScenarioError(f"{where}.points", problem)
+    friction = _nonnegative(table["friction"], f"{where}.friction")
+    if ("spacing" in table) == ("contacts" in table):
+        raise ScenarioError(where, "give exactly one of 'spacing' and 'contacts'")
+    spacing = explicit = None
+    if "spacing" in table:
+        spacing = _positive(table["spacing"], f"{where}.spacing")
+    else:
+        listed = table["contacts"]
+        if not isinstance(listed, list) or not listed:
+            raise ScenarioError(f"{where}.contacts", "expected a non-empty list of points")
+        explicit = np.array([_vector(p, f"{where}.contacts[{k}]", dim)
+                             for k, p in enumerate(listed)])
+    piece = tr.TerrainPiece(pname, points, friction, spacing, explicit)
+    if explicit is not None:
+        for k, p in enumerate(explicit):
+            off = tr.on_piece(piece, p)
+            if off > tr.ON_SURFACE_TOL:
+                raise ScenarioError(f"{where}.contacts[{k}]",
+                                    f"lies {off:.3g} m off the piece (tolerance "
+                                    f"{tr.ON_SURFACE_TOL:g} m)")
+    return piece
