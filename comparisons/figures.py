@@ -11,7 +11,12 @@ Written to ``--out`` (default ``results/figures``):
   (Fig. 8; ``gap_hop.mp4`` too when ffmpeg is on the PATH);
 * ``speed_profiles.png``, ``gap_vs_grid.png``, ``work_precision.png`` --
   every method against the automaton;
-* ``scene3d_<scenario>.png`` -- a 3-D scenario rendered in 3-D.
+* ``scene3d_<scenario>.png`` -- a 3-D scenario rendered in 3-D;
+* ``terrain_<scenario>.png`` -- a terrain scenario as in Fig. 2 a-f: terrain,
+  path, swept body disc, limb workspaces, candidate contacts, each limb's
+  contact windows and the derived stances' validity;
+* ``timeline_<scenario>.png`` -- the per-limb Gantt chart of the automaton's
+  plan on a terrain scenario (Fig. 2 h).
 
 Figures are built on ``matplotlib.figure.Figure`` with an Agg canvas (no
 pyplot state, headless); nothing happens at import time.
@@ -279,8 +284,10 @@ def figure_frames(plan: Plan, times: Sequence[float], *, dpi: int = DPI, cols: i
         plotting.plot_robot_frame(ax, plan.scenario, states, i, labels[i], colors,
                                   force_scale=scale, accel=accel[i], bounds=(lo, hi),
                                   scale_legend=(i == 0))
-    fig.suptitle(f"{plan.scenario.name}: {plan.method} plan, T = {plan.duration:.3f} s; "
-                 "terrain drawn only as patches at the contacts", fontsize=9)
+    terrain = "" if plan.scenario.terrain is not None else \
+        "; terrain drawn only as patches at the contacts"
+    fig.suptitle(f"{plan.scenario.name}: {plan.method} plan, T = {plan.duration:.3f} s"
+                 f"{terrain}", fontsize=9)
     return fig
 
 
@@ -471,6 +478,52 @@ def figure_3d(plan: Plan, times: Sequence[float] | None = None, *, dpi: int = DP
     return fig
 
 
+# -- terrain scenarios (Fig. 2) ------------------------------------------------------
+def figure_terrain(sc: Scenario, *, dpi: int = DPI, workspaces: int = 3) -> Any:
+    """Fig. 2 a-f of a terrain scenario: the scene with limb workspaces at
+    ``workspaces`` evenly spaced ``xi``, each limb's contact windows and the stances."""
+    model = sc.terrain
+    n_rows = sum(len(w) for w in model.windows.values())
+    fig = _new_figure(9.0, 5.0 + 0.09 * (n_rows + len(sc.stances)), dpi)
+    grid = fig.add_gridspec(3, 1, height_ratios=(4.0, 0.1 * n_rows + 0.6,
+                                                 0.1 * len(sc.stances) + 0.6))
+    xis = np.linspace(0.0, sc.length, workspaces + 2)[1:-1]
+    if sc.dim == 2:
+        plotting.plot_terrain_scene(fig.add_subplot(grid[0]), sc, xis)
+    else:
+        plotting.plot_terrain_scene_3d(fig.add_subplot(grid[0], projection="3d"), sc, xis)
+    ax_w = fig.add_subplot(grid[1])
+    plotting.plot_limb_windows(ax_w, sc)
+    ax_s = fig.add_subplot(grid[2], sharex=ax_w)
+    plotting.plot_stance_windows(ax_s, sc)
+    for x in xis:  # where the workspaces are drawn
+        for ax in (ax_w, ax_s):
+            ax.axvline(x, color="0.5", lw=0.6, ls=":")
+    n = model.counts
+    ax_s.set_title(f"stances: {n['assignments']} limb assignments -> {n['merged']} contact "
+                   f"sets -> {n['stances']} after subset pruning", fontsize=8)
+    fig.suptitle(f"{sc.name}: stances from terrain and limb workspaces ({n['candidates']} "
+                 f"candidate contacts, {n['reachable']} reachable)", fontsize=9)
+    return fig
+
+
+def figure_timeline(plan: Plan, *, dpi: int = DPI) -> Any:
+    """Fig. 2 h: the per-limb contact timeline of a plan on a terrain scenario."""
+    from formulations.timeline import limb_timeline
+
+    tl = limb_timeline(plan)
+    fig = _new_figure(9.0, 1.2 + 0.45 * len(tl.limbs), dpi)
+    ax = fig.add_subplot()
+    plotting.plot_limb_timeline(ax, tl)
+    swing = {limb.name: limb.swing_time for limb in plan.scenario.terrain.robot.limbs}
+    rule = ", ".join(f"{k} {v:g} s" for k, v in swing.items() if v > 0)
+    note = f"; {len(tl.shortfalls)} swings shorter than swing_time ({rule}) in red" \
+        if rule else ""
+    ax.set_title(f"{plan.scenario.name}: contacts per limb, {plan.method} plan "
+                 f"(T = {tl.duration:.3f} s); hatched = swing{note}", fontsize=8)
+    return fig
+
+
 # -- the command ------------------------------------------------------------------
 def _frame_times(plan: Plan, count: int) -> np.ndarray:
     return np.linspace(0.0, float(plan.duration or 0.0), count)
@@ -516,6 +569,10 @@ def scenario_figures(sc: Scenario, out: FilePath, *, illustrate: bool = False,
 
     written: list[FilePath] = []
     plan = run_method(sc, "automaton")
+    if sc.terrain is not None:
+        written.append(_save(figure_terrain(sc), out / f"terrain_{sc.name}.png"))
+        if plan.ok:
+            written.append(_save(figure_timeline(plan), out / f"timeline_{sc.name}.png"))
     if sc.dim == 3:
         shown = plan
         if not plan.ok:

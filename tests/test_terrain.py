@@ -10,10 +10,11 @@ Tolerances:
 * polygon containment (subset pruning): 1e-7 (1 + |u|) m/s^2, far above the
   oracle's ~1e-10 relative agreement between backends and far below any
   real difference between two stances' polygons.
-* automaton durations with and without pruning: 1e-6 relative. Both plans
+* automaton durations with and without pruning: 1e-9 relative. Both plans
   integrate the same maximum over stances (the superset's polygon contains
-  the subset's), with the automaton's rtol 1e-8 and scan steps that may fall
-  differently on the two stance lists.
+  the subset's); what differs is the list of stances the automaton scans
+  and the validity ends it steps on (measured: 0 on triskelion, 8e-13 on
+  biped_rough), far inside the integration's rtol 1e-8.
 """
 
 from __future__ import annotations
@@ -345,7 +346,7 @@ def test_pruning_never_changes_the_automaton_duration(name):
     assert len(full.stances) > len(pruned.stances)
     a, b = plan_automaton(pruned), plan_automaton(full)
     assert a.status is b.status is PlanStatus.SUCCESS
-    assert abs(a.duration / b.duration - 1.0) <= 1e-6, (a.duration, b.duration)
+    assert abs(a.duration / b.duration - 1.0) <= 1e-9, (a.duration, b.duration)
 
 
 def test_stance_cap_is_an_error_naming_the_field():
@@ -591,3 +592,75 @@ spacing = 0.2
 """
     with pytest.raises(ScenarioError, match=rf"^terrain\[0\]\.points: .*{why}"):
         parse_scenario(text)
+
+
+# -- figures ------------------------------------------------------------------------------
+def _bars(ax):
+    """(x_start, width) of every broken_barh rectangle on ``ax``, per collection."""
+    from matplotlib.collections import PolyCollection
+
+    out = []
+    for coll in ax.collections:
+        if isinstance(coll, PolyCollection):
+            spans = []
+            for path in coll.get_paths():
+                xs = path.vertices[:, 0]
+                spans.append((float(xs.min()), float(xs.max() - xs.min())))
+            out.append(spans)
+    return out
+
+
+def test_terrain_figure_draws_every_window_and_stance():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from comparisons.figures import figure_terrain
+
+    sc = load_scenario("triskelion")
+    fig = figure_terrain(sc, dpi=40)
+    scene, windows_ax, stances_ax = fig.axes
+    expected = [w for limb in sc.terrain.limb_names
+                for w in sc.terrain.windows[limb].values()]
+    drawn = _bars(windows_ax)
+    assert len(drawn) == len(expected)
+    for spans, w in zip(drawn, expected, strict=True):
+        np.testing.assert_allclose(spans, [(lo, hi - lo) for lo, hi in w], atol=1e-12)
+    drawn = _bars(stances_ax)
+    assert len(drawn) == len(sc.stances)
+    for spans, st in zip(drawn, sc.stances, strict=True):
+        np.testing.assert_allclose(spans, [(lo, hi - lo) for lo, hi in st.valid], atol=1e-12)
+    labels = [t.get_text() for t in stances_ax.get_yticklabels()]
+    assert labels == [st.name for st in sc.stances]
+
+
+def test_timeline_figure_draws_every_phase_and_flags_short_swings():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from conftest import automaton_plan
+
+    from comparisons.figures import figure_timeline
+
+    plan = automaton_plan("biped_rough")
+    tl = limb_timeline(plan)
+    fig = figure_timeline(plan, dpi=40)
+    ax = fig.axes[0]
+    spans = sorted(s for coll in _bars(ax) for s in coll)
+    want = sorted([(p.t_down, p.t_up - p.t_down) for p in tl.phases]
+                  + [(s.t_start, s.duration) for s in tl.swings if s.duration > 0])
+    np.testing.assert_allclose(spans, want, atol=1e-12)
+    red_ticks = [ln for ln in ax.lines if ln.get_color() == "red"]
+    assert len(red_ticks) == sum(s.t_end == s.t_start for s in tl.shortfalls) > 0
+
+
+def test_scenario_figures_write_the_terrain_files(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from comparisons.figures import scenario_figures
+
+    written = scenario_figures(load_scenario("biped_rough"), tmp_path)
+    names = sorted(p.name for p in written)
+    assert names == ["phase_biped_rough.png", "terrain_biped_rough.png",
+                     "timeline_biped_rough.png"]
+    assert all(p.stat().st_size > 0 for p in written)
