@@ -1,7 +1,15 @@
 """Scenario files (TOML, DESIGN.md §5): loading, validation and writing.
 
 Every invalid field raises :class:`~formulations.errors.ScenarioError` whose
-message starts with the field's dotted name, e.g. ``contacts[1].friction``.
+message starts with the field's dotted name, e.g. ``contacts[1].friction``,
+``robot.limbs[1].reach`` or ``terrain[0].points``.
+
+Two kinds of file load into the same :class:`~formulations.model.Scenario`:
+explicit ones (``[[contacts]]`` and ``[[stances]]`` with validity windows)
+and terrain ones (``[robot]`` with ``[[robot.limbs]]``, and ``[[terrain]]``
+pieces), whose contacts and stances :func:`formulations.terrain.derive`
+computes (schema in :func:`_terrain_scenario`). :func:`scenario_to_toml`
+writes either as an explicit file.
 """
 
 from __future__ import annotations

@@ -108,6 +108,10 @@ def _assert_grid_ok(sc, g, n, slack=0.0):
 @pytest.mark.parametrize("n", [7, 50, 101])
 def test_validity_grid_builtins(n):
     for sc in _multi_stance_builtins():
+        if len(validity_ends(sc)) > n - 1:  # too few intervals for a node on every end
+            with pytest.raises(ScenarioError, match=r"^grid: \d+ stance validity ends"):
+                validity_grid(sc, n)
+            continue
         _assert_grid_ok(sc, validity_grid(sc, n), n)
 
 
