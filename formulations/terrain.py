@@ -72,8 +72,22 @@ world frame):
   so the subset can never be better. A stance left with no interval is
   removed. More than ``max_stances`` stances left is an error.
 
+* **Names.** Candidates are ``<piece>_<k>`` in placement order (a model
+  contact gets ``@<limb>`` appended when limbs with different force limits
+  use the same point); a stance is its contact names joined by ``+``, the
+  all-lifted one is ``flight`` (the oracle admits only ballistic motion
+  there). Stances are listed by the start of their validity, then name.
+
 All windows and validities are closed intervals in ``xi`` (m); adjacent
 pieces closer than ``WINDOW_TOL`` are merged.
+
+Limits: the body keeps its orientation (no body rotation along the path);
+the retraction workspace is the straight hip-to-contact segment, not a
+swept volume; swing feasibility (a collision-free swing between two
+contacts) is not checked, only the swing time in
+:mod:`formulations.timeline`; the body collision reaches the methods
+through :func:`comparisons.methods.run_method` (calling a formulation
+directly plans the derived stances as if the body were clear).
 """
 
 from __future__ import annotations
