@@ -176,6 +176,44 @@ contacts = [[0.3, 0.0], [1.0, {s}]]
     _assert_windows(w["ground_1"], [(0.0, 1.2)], "on the step")
 
 
+def test_wall_polygon_obstructs_the_straight_segment_3d():
+    """3-D version of the step test: a vertical wall polygon x = 0.5, 0 <= z <= s,
+    between a floor contact (0.3, 0, 0) and the hip (x, 0, h): usable while the
+    segment passes over the wall's top edge, x < 0.3 + 0.2 h / s."""
+    h, s = 0.6, 0.2
+    text = f"""
+name = "wall3d"
+mass = 30.0
+gravity = [0.0, 0.0, -9.81]
+max_speed = 2.0
+[path]
+points = [[0.0, 0.0, {h}], [1.2, 0.0, {h}]]
+[robot]
+body_radius = 0.1
+[[robot.limbs]]
+name = "leg"
+hip = [0.0, 0.0, 0.0]
+reach = [0.0, 5.0]
+max_force = 600.0
+[[terrain]]
+name = "floor"
+points = [[-1.0, -1.0, 0.0], [2.0, -1.0, 0.0], [2.0, 1.0, 0.0], [-1.0, 1.0, 0.0]]
+friction = 0.6
+contacts = [[0.3, 0.0, 0.0]]
+[[terrain]]
+name = "wall"
+points = [[0.5, -1.0, 0.0], [0.5, -1.0, {s}], [0.5, 1.0, {s}], [0.5, 1.0, 0.0]]
+friction = 0.6
+contacts = [[0.5, 0.5, 0.1]]
+"""
+    sc = parse_scenario(text)
+    np.testing.assert_allclose(sc.terrain.pieces[1].normal, [-1.0, 0.0, 0.0], atol=1e-15)
+    w = sc.terrain.windows["leg"]
+    _assert_windows(w["floor_0"], [(0.0, 0.3 + 0.2 * h / s)], "behind the wall")
+    # the wall's own foothold faces -x: usable only from the hip side x < 0.5
+    assert w["wall_0"][-1][1] <= 0.5 + WINDOW_ATOL
+
+
 def test_surface_orientation_from_point_order():
     """A bar above the path: drawn right to left it is a ceiling (solid above, normal
     down) that the hip below can use; drawn left to right its normal points up,
