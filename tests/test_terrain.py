@@ -403,6 +403,47 @@ def test_min_contacts_drops_smaller_stances():
     assert sc.stances and all(len(st.contacts) == 2 for st in sc.stances)
 
 
+def test_limbs_with_different_force_limits_get_their_own_contacts():
+    """The same floor point used by a 600 N leg and a 200 N arm is two model contacts,
+    each with its limb's force limit; the never-reachable candidates are no contacts."""
+    text = _flat(0.5, (0.0, 0.7), extra="""[[robot.limbs]]
+name = "arm"
+hip = [0.0, 0.0]
+reach = [0.0, 0.7]
+max_force = 200.0
+""")
+    sc = parse_scenario(text)
+    by_name = {c.name: c for c in sc.contacts}
+    shared = [n for n in by_name if n.endswith("@arm")]
+    assert shared
+    for name in shared:
+        leg_name = name.removesuffix("@arm") + "@leg"
+        assert by_name[name].max_force == 200.0 and by_name[leg_name].max_force == 600.0
+        np.testing.assert_array_equal(by_name[name].position, by_name[leg_name].position)
+    points = {sc.terrain.contact_point[c.name] for c in sc.contacts}
+    assert points == {c for c in sc.terrain.contact_point.values()}
+    assert len(points) == sc.terrain.counts["reachable"] < sc.terrain.counts["candidates"]
+    for st in sc.stances:  # no terrain point twice in one stance
+        pts = [sc.terrain.contact_point[c.name] for c in st.contacts]
+        assert len(set(pts)) == len(pts)
+
+
+def test_flight_stance_where_no_contact_is_usable():
+    """flight = true, min_contacts = 0: past the floor's end the only option is the
+    all-lifted stance 'flight' (no contacts); elsewhere a contact stance prunes it."""
+    text = _flat(0.5, (0.0, 0.7)).replace("[robot]", "[robot]\nflight = true\n"
+                                          "min_contacts = 0").replace(
+        "points = [[-1.0, 0.0], [2.0, 0.0]]", "points = [[-1.0, 0.0], [0.3, 0.0]]")
+    sc = parse_scenario(text)
+    flight = sc.stance("flight")
+    assert flight.contacts == ()
+    last = max(hi for w in sc.terrain.windows["leg"].values() for _, hi in w)
+    _assert_windows(list(flight.valid), [(last, 1.0)], "flight")
+    # the floor [-1, 0.3] gets round(1.3 / 0.25) = 5 parts: the last midpoint is x = 0.17,
+    # usable up to 0.17 + sqrt(r^2 - h^2)
+    assert abs(last - (0.17 + math.sqrt(0.7**2 - 0.5**2))) <= WINDOW_ATOL
+
+
 # -- built-ins ---------------------------------------------------------------------------
 def test_terrain_builtins_are_listed():
     assert set(TERRAIN_BUILTINS) <= set(builtin_names())
