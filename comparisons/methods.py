@@ -12,7 +12,7 @@ from typing import Any
 
 from formulations.errors import SolverNotFound
 from formulations.model import Scenario
-from formulations.plan import Plan
+from formulations.plan import Failure, Plan, PlanStatus
 
 
 def _automaton(scenario: Scenario, *, backend: str | None = None, **_: Any) -> Plan:
@@ -71,6 +71,11 @@ def run_method(scenario: Scenario, method: str, **options: Any) -> Plan:
     ``"fault:KIND"`` names a deliberate fault of :mod:`comparisons.faults` (a crash or
     a hang, for the harness' isolation tests); the worker running the task resolves
     it from the installed package, so it works in any worker process.
+
+    A terrain scenario whose body disc meets the terrain
+    (:attr:`formulations.terrain.TerrainModel.collision`) is untraversable
+    whatever the contacts allow: every method returns an infeasible plan at
+    the first collision ``xi`` without running.
     """
     if method.startswith("fault:"):
         from comparisons.faults import FAULTS
@@ -81,4 +86,9 @@ def run_method(scenario: Scenario, method: str, **options: Any) -> Plan:
         return FAULTS[kind](scenario, **options)
     if method not in METHODS:
         raise SolverNotFound(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    terrain = scenario.terrain
+    if terrain is not None and terrain.collision is not None:
+        return Plan(scenario, method, PlanStatus.INFEASIBLE,
+                    failure=Failure(terrain.collision[0], terrain.collision_reason()),
+                    grid=options.get("grid"), extras={"body_collision": terrain.collision[1]})
     return METHODS[method](scenario, **options)
