@@ -5,7 +5,7 @@ velocity curve), SA (search ahead along the MVC for the critical point that
 ends a forced-acceleration stretch), DB (decelerate backward with ``u_min``
 until the curve meets the forward trajectory, then splice), S, F.
 
-Semantics (DESIGN.md §2(a)): the answer is the pointwise-maximal solution of
+Semantics: the answer is the pointwise-maximal solution of
 the differential inclusion ``db/dxi = 2u``, ``u in conv U(xi, b)`` with
 ``U(xi, b) = union over valid S with b in [b_min,S, b_max,S] of
 [u_min,S(xi, b), u_max,S(xi, b)]`` and ``0 < b <= MVC(xi)``.
@@ -53,16 +53,56 @@ How events are found
   after a forced-acceleration stretch (Brent on the scan), or the bottom of
   an MVC jump at a window end.
 
-Robustness rules (each once a ``solver_error`` on seeded random scenarios):
-an SA that reaches the path end makes the end the final critical point, so
-the forward trajectory may stop short of ``L`` and the final DB must meet it
-before its last sample; an SA that starts at the critical point just handled
-searches past it (a tangent margin would return the same point forever); a
-scan's root is bracketed from its probe point and classified by the margin
-failing just past it (not at the step end); a polygon that empties inside
-its validity window (curve ``-inf``) gets one-sided slopes; a best-stance
-event on another stance's own speed limit (its exact slice empty by
-rounding) picks the stance on the side the profile moves to.
+Robustness rules (each once a loop, a stall or an infeasible success on seeded
+random terrains; the regression scenarios in ``tests/regressions`` and the
+fuzz corpus of :mod:`comparisons.fuzz` keep them): an SA that reaches the path
+end makes the end the final critical point, so the forward trajectory may stop
+short of ``L`` and the final DB must meet it before its last sample; an SA that
+starts at the critical point just handled searches past it; a scan's root is
+bracketed from its probe point and classified by the margin failing just past
+it; a polygon that empties inside its validity window gets one-sided slopes;
+and, for events and modes at one point:
+
+* an event that starts on or beyond its surface fires at the start only if the
+  profile moves outward (the handler then picks the next mode at that point);
+  one the profile moves away from is armed past ``1e-9 L`` and offset by its
+  start value, with a short first step so a dip narrower than a step is not
+  jumped (:meth:`_Automaton._arm`);
+* a best-stance event is confirmed by a probe ``_PROBE`` ahead along the
+  profile (the other stance's own curve moves in ``xi`` too), else by its side
+  in ``b``; if the current stance stays best, the event was rounding and is
+  armed past the probe;
+* a mode that leaves a stance's own curve outward excludes that stance (from the
+  best-stance event and from the far side of a curve that coincides with its
+  own) until the profile crosses back over that curve (``e_back``); a mode
+  chosen at a root of a sliding mode's margins (a tangency) commits ``_COMMIT``
+  before the curve's events are armed; stances whose curve lies on the sliding
+  curve do not count as its outside;
+* the MVC's slope is that of the stance curve achieving it, so critical points
+  at V-kinks of the MVC are exact (a central difference across the kink moved
+  them up to 1e-6 m);
+* the forward run restarts from the DB's own start below a critical point (a
+  continuous profile), the forward reference is one interpolant per piece (no
+  overshoot at a splice), and a splice cuts on the piece's exact ``b(xi)``;
+* RK45 runs are under a posteriori defect control and the output samples under
+  chord control (see :meth:`_Automaton._solve`, :meth:`_Automaton._refine_chords`).
+
+Termination
+-----------
+Every transition either advances ``xi`` or enters a (state, internal state,
+``xi``, ``b``) the run has not entered before, and a revisit is a
+``solver_error`` naming the cycle at once (:meth:`_Automaton.enter` for AF, FF,
+SA and DB; inside one extremal, a (mode, window) entered twice at one ``xi``).
+Why that terminates: the forward front (where the next AF, FF or SA starts)
+never moves back -- a DB starts at a critical point ahead of it and the forward
+run resumes there -- and at one front there are finitely many (state, mode, b)
+to enter (a mode per valid stance and curve, b from the curves and the start
+point), so a run either moves its front on or ends; each AF/DB integration,
+FF or SA scan or slide ends at an event, a window end or the path end, which
+are finitely many per unit length away unless they repeat at one point. The
+transition cap ``_MAX_TRANSITIONS`` is a backstop that no plan reaches.
+Every ``success`` passes :meth:`Plan.check` (``verify=True``, the default),
+otherwise it is reported as ``solver_error``.
 
 Chatter labels are ``"A|B"``: in FF the stance with the largest ``u_max``
 (accelerates relative to the MVC) and the one with the smallest ``u_min``
@@ -611,7 +651,7 @@ class _Automaton:
         if at_start is not None:
             # An event surface is crossed outward right at the start (the mode is
             # not admissible just past x0): no integration, the handler decides.
-            return self._fired(None, x0, b0, j, sigma, k, {at_start})
+            return self._fired(None, x0, b0, j, sigma, k, {at_start}, left)
         for ev in events:
             ev.terminal = True
             ev.direction = 1
@@ -676,7 +716,7 @@ class _Automaton:
         if not fired:
             return piece, (x_end if sol.status == 0 else xi_f), b_f, "window", None
         names = [ev.__name__ for ev in events]
-        return self._fired(piece, xi_f, b_f, j, sigma, k, {names[i] for i in fired})
+        return self._fired(piece, xi_f, b_f, j, sigma, k, {names[i] for i in fired}, left)
 
     def _solve(self, rhs, span, b0, events, first_step, x0):
         """solve_ivp (RK45, dense output, terminal events) with a posteriori defect control.
@@ -829,7 +869,7 @@ class _Automaton:
             short = short or ev.__name__ != "e_zero"
         return armed, (min(span, 1e-3 * self.scan_step) if short else None), None
 
-    def _fired(self, piece, xi_f, b_f, j, sigma, k, fired_names):
+    def _fired(self, piece, xi_f, b_f, j, sigma, k, fired_names, left=None):
         """Outcome of an integration that stopped on the events ``fired_names``."""
         eng = self.eng
         one = getattr(eng, "u_extended_one", None)
@@ -840,9 +880,9 @@ class _Automaton:
         if "e_cap" in fired_names:
             return piece, xi_f, b_f, "mvc", None
         if "e_top" in fired_names:
-            return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "max")
+            return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "max", left)
         if "e_bot" in fired_names:
-            return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "min")
+            return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "min", left)
         # Best-stance change (internal transition), or back over a curve left outward.
         new = self.pick_mode(xi_f, b_f, j, sigma)
         if new == k:
@@ -870,12 +910,21 @@ class _Automaton:
                 return piece, xi_f, b_f, "mode", ("stance", k, _KEEP_BETTER)
         return piece, xi_f, b_f, "mode", ("stance", new, -1)
 
-    def _leave(self, xi, b, j, sigma, k, kind):
-        """Stance ``k``'s own curve reached: cross it, slide along it, or stop."""
+    def _leave(self, xi, b, j, sigma, k, kind, left=None):
+        """Stance ``k``'s own curve reached: cross it, slide along it, or stop.
+
+        ``left = ("x", k_left, kind_left)``: the profile left ``k_left``'s own
+        ``kind_left`` curve outward just before; where that is the same side
+        (two stances' ``b_max`` curves meeting at the MVC) ``k_left`` is not an
+        option beyond ``k``'s curve either.
+        """
         outer_b = self.above(b) if kind == "max" else self.below(b)
         lo, hi = self.slices(xi, outer_b, j)
         p_out = self.push(lo, hi, sigma).copy()
         p_out[k] = -np.inf  # leaving k's own range
+        self._drop_on_curve(p_out, xi, b, kind)
+        if left is not None and left[2] == kind:
+            p_out[left[1]] = -np.inf
         if not np.isfinite(p_out).any():
             if kind == "max":
                 return "mvc", None
@@ -892,6 +941,23 @@ class _Automaton:
             return "mode", ("stance", jo, ("x", k, kind))
         return "mode", ("slide", kind, k)
 
+    def _drop_on_curve(self, p_out: np.ndarray, xi: float, beta: float, kind: str) -> None:
+        """Drop from ``p_out`` the stances whose own ``kind`` curve is on ``beta`` too.
+
+        Beyond a curve ``beta`` (a probe ``_SIDE`` past it) a stance whose own
+        ``b_max`` (``b_min``) lies within two probe steps of ``beta`` is admissible
+        by tolerance only: typically a stance and a superset of it whose extra
+        contact carries no force there, their curves coinciding. Counting it as
+        the outside's stance made the two hand the mode to each other at one
+        point forever (random_s1_184 on lp-warm).
+        """
+        blo, bhi = self.eng.b_ranges(xi)
+        if kind == "max":
+            near = bhi < self.above(self.above(beta))
+        else:
+            near = blo > self.below(self.below(beta))
+        p_out[near] = -np.inf
+
     def _slide_margins(self, xi, j, sigma, kind, k):
         """Margins (> 0 keeps sliding) and the chatter label on stance ``k``'s curve."""
         beta = self.curve(kind, k, xi, j)
@@ -907,6 +973,7 @@ class _Automaton:
         # Outside its own curve stance k is not admissible (an LP backend's
         # tolerance can still report a slice there), as in _leave.
         p_out[k] = -np.inf
+        self._drop_on_curve(p_out, xi, beta, kind)
         if not np.isfinite(p_in).any():
             return np.array([-1.0, -1.0]), beta, d_beta, "", -1, -1
         ji = int(np.argmax(p_in))
