@@ -478,10 +478,13 @@ class _Automaton:
     def push(self, lo: np.ndarray, hi: np.ndarray, sigma: int) -> np.ndarray:
         return hi if sigma > 0 else -lo
 
-    def pick_mode(self, xi: float, b: float, j: int, sigma: int) -> int:
-        """Best admissible stance at ``(xi, b)`` (ties broken a little ahead)."""
+    def pick_mode(self, xi: float, b: float, j: int, sigma: int, exclude=()) -> int:
+        """Best admissible stance at ``(xi, b)`` not in ``exclude`` (ties broken a little ahead)."""
         lo, hi = self.slices(xi, b, j)
         p = self.push(lo, hi, sigma)
+        if exclude:
+            p = p.copy()
+            p[list(exclude)] = -np.inf
         if not np.isfinite(p).any():
             return -1
         best = float(p.max())
@@ -577,7 +580,8 @@ class _Automaton:
         eng = self.eng
         x_end = self.window_end(j, sigma)
         span = abs(x_end - x0)
-        others = [i for i in self.sets[j] if i != k and (left is None or i != left[1])]
+        gone = self._left_set(x0, left)
+        others = [i for i in self.sets[j] if i != k and i not in gone]
         cap = self.cap
 
         def xi_of(eta):
@@ -884,7 +888,8 @@ class _Automaton:
         if "e_bot" in fired_names:
             return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "min", left)
         # Best-stance change (internal transition), or back over a curve left outward.
-        new = self.pick_mode(xi_f, b_f, j, sigma)
+        excl = self._left_set(xi_f, left) if "e_back" not in fired_names else set()
+        new = self.pick_mode(xi_f, b_f, j, sigma, excl)
         if new == k:
             # The better stance's range was entered across its own b_max / b_min
             # curve and the event point lies on it to within rounding (its exact
@@ -898,10 +903,10 @@ class _Automaton:
             x_p = xi_f + sigma * d
             probe = -1
             if self.bps[j] <= x_p <= self.bps[j + 1]:
-                probe = self.pick_mode(x_p, b_f + 2.0 * p_k * d, j, sigma)
+                probe = self.pick_mode(x_p, b_f + 2.0 * p_k * d, j, sigma, excl)
             if probe < 0 or probe == k:
                 b_p = self.above(b_f) if p_k > 0 else self.below(b_f)
-                probe = self.pick_mode(xi_f, b_p, j, sigma)
+                probe = self.pick_mode(xi_f, b_p, j, sigma, excl)
             if probe >= 0 and probe != k:
                 new = probe
             else:
@@ -940,6 +945,18 @@ class _Automaton:
         if f_out <= d_beta + tol:
             return "mode", ("stance", jo, ("x", k, kind))
         return "mode", ("slide", kind, k)
+
+    def _left_set(self, xi: float, left) -> set[int]:
+        """Stances a mode that just left ``left = ("x", k, kind)`` leaves behind at ``xi``:
+        ``k`` and every stance whose own ``kind`` curve lies on ``k``'s there."""
+        if left is None:
+            return set()
+        _, k, kind = left
+        p = np.zeros(len(self.names))
+        beta = self.curve(kind, k, xi, 0)
+        if np.isfinite(beta):
+            self._drop_on_curve(p, xi, beta, kind)
+        return {k} | {int(i) for i in np.flatnonzero(p == -np.inf)}
 
     def _drop_on_curve(self, p_out: np.ndarray, xi: float, beta: float, kind: str) -> None:
         """Drop from ``p_out`` the stances whose own ``kind`` curve is on ``beta`` too.

@@ -169,7 +169,7 @@ def breakdown(scenario, backend: str = "faces", repeat: int = 3):
     for _ in range(repeat):
         with _Breakdown() as bd:
             t0 = time.process_time()
-            plan_automaton(scenario, backend=backend)
+            plan_automaton(scenario, backend=backend, verify=False)
             bd.t["total"] = time.process_time() - t0
         if best is None or bd.t["total"] < best.t["total"]:
             best = bd
@@ -194,7 +194,8 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
 
     def time_automaton(sc, reps: int, **options):
         """CPU seconds and plan of the automaton with ``options``."""
-        return _cpu_time(lambda: plan_automaton(sc, **options), reps)
+        # verify=False: the planner alone (Plan.check() is one LP per interval)
+        return _cpu_time(lambda: plan_automaton(sc, verify=False, **options), reps)
 
     names = list(scenarios or builtin_names())
     rows: list[dict] = []

@@ -23,11 +23,13 @@ from comparisons import execution, harness
 from comparisons.harness import RunSpec
 from formulations.scenario_io import load_scenario
 
-# Wall-clock limit of the fault sweeps: an automaton run on a built-in takes < 0.2 s,
-# but the first one in a fresh worker (after every crash) also imports the automaton
-# inside the limit: 0.6 s on an idle machine, about three times that on a loaded one.
-# The grace (kill at limit + grace) only has to exceed the time to pickle a result back.
-LIMIT, GRACE = 4.0, 1.0
+# Wall-clock limit of the fault sweeps: an automaton run on the double integrator
+# takes ~0.8 s (0.01 s to plan, the rest its Plan.check(), one LP per interval), and
+# the first one in a fresh worker (after every crash) also imports the automaton and
+# HiGHS inside the limit: ~1.5 s on an idle machine, about three times that on a
+# loaded one. The grace (kill at limit + grace) only has to exceed the time to
+# pickle a result back.
+LIMIT, GRACE = 10.0, 1.0
 # "slow" (a sleep the in-process alarm interrupts) exercises the same code on every
 # executor; it runs in the local one-worker test only, to keep the module fast.
 FAULTS = ("abort", "segfault", "kill", "hang", "raise")
