@@ -154,6 +154,8 @@ _B_TOL = 1e-9
 # One-sided probe offset (relative, in b) just above / below a curve: above the
 # engine's 1e-9 inclusion tolerance so the probe really is on one side.
 _SIDE = 1e-8
+# Second, deeper probe (relative, in b) of a sliding mode's inner side.
+_DEEP = 1e-6
 # Look-ahead (relative to max(1, L), m) of the best-stance probe past an event:
 # beyond the 1e-9 bands of the engine and of _arm, short of any real feature.
 _PROBE = 1e-8
@@ -168,6 +170,8 @@ _KEEP_BOT = ("e_bot",)
 # Defect control of the RK45 runs (_Automaton._solve): at most this many runs per
 # integration, probing each step at these fractions of its length.
 _DEFECT_RUNS = 200
+# An RK45 run of more steps than this is retried with LSODA (stiff stretches).
+_STIFF_STEPS = 400
 _DEFECT_AT = np.array([0.25, 0.5, 0.75])
 # Two stance curves within this (relative) of each other achieve the MVC together.
 _TIE = 1e-12
@@ -711,6 +715,9 @@ class _Automaton:
             etas = np.unique(np.clip(np.concatenate([etas] + extra), 0.0, span))
             bs, d_eta = sample(etas)
         etas, bs, d_eta = self._refine_chords(etas, bs, d_eta, sample)
+        keep = self._resolvable(etas, bs)
+        if keep is not None:
+            etas, bs, d_eta = etas[keep], bs[keep], d_eta[keep]
         bs[0], bs[-1] = b0, b_f
         piece = _Piece(state)
         dense = sol.sol
@@ -744,6 +751,16 @@ class _Automaton:
             sol = solve_ivp(rhs, (t_a, until), [b_a], method="RK45", rtol=self.rtol,
                             atol=1e-15 * max(1.0, cap), events=events, dense_output=True,
                             first_step=fs, max_step=ms)
+            if len(sol.t) > _STIFF_STEPS and ms == math.inf:
+                # Stiff: near a sharp vertex of a polygon u_min (u_max) changes by
+                # ~1e5 m/s^2 per m^2/s^2 of b, RK45 creeps with steps of ~1e-9 m
+                # and can still leave the polygon (random_s1_087: a 13 N residual).
+                # LSODA switches to BDF there.
+                stiff = solve_ivp(rhs, (t_a, until), [b_a], method="LSODA", rtol=self.rtol,
+                                  atol=1e-15 * max(1.0, cap), events=events,
+                                  dense_output=True, max_step=ms)
+                if stiff.status >= 0 and len(stiff.t) < len(sol.t):
+                    sol = stiff
             if sol.status < 0:
                 raise _Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
             bad = self._first_defective_step(sol, rhs, floor)
@@ -782,6 +799,34 @@ class _Automaton:
         bad = np.flatnonzero((defect > self.u_tol) & (h > floor))
         return int(bad[0]) if bad.size else None
 
+    def _h_acc(self, b):
+        """Shortest sample interval (m) whose chord ``u`` the integration resolves.
+
+        RK45 keeps ``b`` to ``rtol b`` (its local error per step, and the dense
+        output's between steps), so a chord over ``h`` carries a ``u`` error up to
+        ``rtol b / h``; below ``4 rtol b / u_tol`` that exceeds the output's
+        chord tolerance (random_s1_282: samples 1e-9 m apart after a short first
+        step read u 0.4 m/s^2 off the profile, a 13 N residual). Not less than
+        ``1e-9 L`` (rounding of ``xi``).
+        """
+        return np.maximum(4.0 * self.rtol * np.abs(b) / self.u_tol, 1e-9 * max(1.0, self.L))
+
+    def _resolvable(self, etas, bs):
+        """Indices of the samples to keep so that no interval is shorter than
+        :meth:`_h_acc` (the first and last always kept), or ``None`` if all are."""
+        h_min = self._h_acc(bs)
+        if np.all(np.diff(etas) >= h_min[1:]):
+            return None
+        keep = [0]
+        for i in range(1, len(etas) - 1):
+            if etas[i] - etas[keep[-1]] >= h_min[i]:
+                keep.append(i)
+        last = len(etas) - 1
+        if len(keep) > 1 and etas[last] - etas[keep[-1]] < h_min[last]:
+            keep.pop()
+        keep.append(last)
+        return np.array(keep)
+
     def _refine_chords(self, etas, bs, d_eta, sample):
         """Bisect sample intervals whose chord misses the exact profile.
 
@@ -803,7 +848,7 @@ class _Automaton:
                 slope = np.diff(bs) / h
                 du = 0.5 * np.abs(slope - d_mid)
             db = np.abs(b_mean - b_mid)
-            bad = ((du + self.kappa * db) > self.u_tol) & (h > 1e-9 * max(1.0, self.L))
+            bad = ((du + self.kappa * db) > self.u_tol) & (h > 2.0 * self._h_acc(b_mean))
             if not bad.any():
                 break
             etas = np.sort(np.concatenate([etas, mids[bad]]))
@@ -986,6 +1031,14 @@ class _Automaton:
         lo_i, hi_i = self.slices(xi, b_in, j)
         lo_o, hi_o = self.slices(xi, b_out, j)
         p_in = self.push(lo_i, hi_i, sigma)
+        # The inner side also one _DEEP step further in: a polygon whose top (bottom)
+        # edge is nearly flat reaches its full slice only ~1e-7 b inside the curve,
+        # and the tip probed at _SIDE reads as not pushing into it (random_s1_087:
+        # a false exit from the sliding mode, then 13 N outside the polygon). A
+        # profile that close to the curve is on it for the check (m |x''| 1e-6 b N).
+        b_deep = beta - _DEEP * max(1.0, beta) if kind == "max" else beta + _DEEP * max(1.0, beta)
+        lo_d, hi_d = self.slices(xi, b_deep, j)
+        p_in = np.fmax(p_in, self.push(lo_d, hi_d, sigma))
         p_out = self.push(lo_o, hi_o, sigma).copy()
         # Outside its own curve stance k is not admissible (an LP backend's
         # tolerance can still report a slice there), as in _leave.
@@ -1154,14 +1207,41 @@ class _Automaton:
                     names = {label}
             joined = CHATTER_SEPARATOR.join(sorted(names))
             if curve is not None and i > 0:
-                xa = samples[i - 1][0]
+                xa, beta_a, d_a = samples[i - 1][:3]
                 n = int(math.ceil(abs(x - xa) / self.sample_step))
+                pts = [(xa, beta_a, sigma * d_a)]
                 for m in range(1, n):
                     z = xa + (x - xa) * m / n
-                    c, dc = curve(z)
+                    pts.append((z, *curve(z)))
+                pts.append((x, beta, sigma * d_beta))
+                for z, c, dc in self._refine_curve(pts, curve)[1:-1]:
                     piece.add(z, max(c, 0.0), dc, joined)
             # d_beta is in the travel direction; store d/dxi.
             piece.add(x, max(beta, 0.0), sigma * d_beta, joined)
+
+    def _refine_curve(self, pts: list, curve) -> list:
+        """Bisect the intervals of curve samples ``(x, beta, dbeta/dxi)`` whose chord
+        misses the curve (the rule of :meth:`_refine_chords`), up to 8 times: a
+        kink of a sliding curve or of the MVC between two samples (a vertex of the
+        polygon becoming the top) left a 0.5 N residual on its chord
+        (random_s1_087)."""
+        for _ in range(8):
+            out, split = [pts[0]], False
+            for (xa, ca, _), (xb, cb, db) in zip(pts[:-1], pts[1:], strict=True):
+                h = xb - xa
+                if abs(h) > 1e-9 * max(1.0, self.L):
+                    zm = 0.5 * (xa + xb)
+                    cm, dm = curve(zm)
+                    miss = (0.5 * abs((cb - ca) / h - dm)
+                            + self.kappa * abs(0.5 * (ca + cb) - cm))
+                    if math.isfinite(cm) and miss > self.u_tol:
+                        out.append((zm, cm, dm))
+                        split = True
+                out.append((xb, cb, db))
+            pts = out
+            if not split:
+                break
+        return sorted(pts) if pts[0][0] <= pts[-1][0] else sorted(pts, reverse=True)
 
     # -- FF and SA ------------------------------------------------------------
     def _slices_lists(self, xi: float, b: float, j: int):
