@@ -344,9 +344,14 @@ def test_fast_faces_path_matches_generic(name):
 
 @pytest.fixture(scope="module")
 def random_dicts():
-    from comparisons.random_scenarios import random_scenario_dicts
+    """Scenario tables by index, as the first generator drew them (seed 0), frozen in
+    tests/data/random_v1 (comparisons.random_scenarios has since changed)."""
+    import tomllib
+    from pathlib import Path
 
-    return random_scenario_dicts(200, 0)
+    folder = Path(__file__).parent / "data" / "random_v1"
+    return {int(p.stem.rsplit("_", 1)[1]): tomllib.loads(p.read_text(encoding="utf-8"))
+            for p in sorted(folder.glob("*.toml"))}
 
 
 @pytest.mark.parametrize("index", [50, 101, 126])

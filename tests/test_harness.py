@@ -11,7 +11,11 @@ import pytest
 
 from comparisons import harness
 from comparisons.harness import CSV_COLUMNS, RunResult, RunSpec, analyse
-from comparisons.random_scenarios import random_scenario_dicts, random_scenarios
+from comparisons.random_scenarios import (
+    random_scenario_dicts,
+    random_scenarios,
+    scenario_kind,
+)
 from formulations.scenario_io import scenario_from_dict
 
 
@@ -112,7 +116,7 @@ def test_infeasible_automaton_requires_infeasible_others():
 
 
 def test_random_generator_is_seeded_and_valid():
-    a, b = random_scenario_dicts(12, seed=3), random_scenario_dicts(12, seed=3)
+    a, b = random_scenario_dicts(40, seed=3), random_scenario_dicts(40, seed=3)
     assert a == b
     # scenario i does not depend on how many are drawn
     assert random_scenario_dicts(5, seed=3) == a[:5]
@@ -120,15 +124,15 @@ def test_random_generator_is_seeded_and_valid():
     kinds = set()
     for table in a:
         sc = scenario_from_dict(table, table["name"])  # validated like a file
-        kinds.add(sc.description.split("(")[1].split(")")[0])
+        kinds.add(scenario_kind(sc.description))
         xi = np.linspace(0.0, sc.length, 2001)
         covered = sc.valid_mask(xi).any(axis=0)
-        if "coverage_gap" in sc.description:
+        if scenario_kind(sc.description) == "coverage_gap":
             assert not covered.all(), f"{sc.name}: no uncovered stretch"
         else:
             assert covered.all(), f"{sc.name}: a stretch without a valid stance"
-            # consecutive windows overlap (a transition is possible)
-            ends = [s.valid[0] for s in sc.stances]
+            # consecutive strides' windows overlap (a transition is possible)
+            ends = [s.valid[0] for s in sc.stances if "h0" not in s.name]
             assert all(lo2 < hi1 for (_, hi1), (lo2, _) in zip(ends, ends[1:], strict=False))
     assert {"traversable", "coverage_gap", "weak"} <= kinds
     assert len(random_scenarios(3, seed=0)) == 3
