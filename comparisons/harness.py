@@ -96,6 +96,7 @@ class RunSpec:
     grid: int | None = None
     switch_cost: float = 0.0
     time_limit: float | None = None
+    check: bool = False            # also run Plan.check() on a success (mctopp fuzz)
 
     def options(self) -> dict[str, Any]:
         opts: dict[str, Any] = {"grid": self.grid}
@@ -142,6 +143,11 @@ class RunResult:
     wall_time: float = 0.0
     notes: str = ""
     mip_gap: float | None = None
+    failure_xi: float | None = None   # Plan.failure, when the method reports one
+    failure_reason: str = ""
+    check: dict[str, Any] | None = None  # FeasibilityReport.to_dict() (spec.check, success)
+    check_time: float = 0.0
+    exception: str = ""  # type name when the run raised (the row is then solver_error)
     # filled by the analysis
     gap: float | None = None
     gap_rel: float | None = None
@@ -378,10 +384,11 @@ def execute(source: str | dict, spec: RunSpec, timeout: float | None = None) -> 
                          notes=f"stopped by the harness' wall-clock limit of {timeout:g} s")
     except ImportError as exc:
         return RunResult(name, spec, "solver_error", wall_time=time.perf_counter() - start,
-                         notes=f"not available: {exc}")
+                         notes=f"not available: {exc}", exception=type(exc).__name__)
     except Exception as exc:  # noqa: BLE001 - any failure is a row, never an abort
         return RunResult(name, spec, "solver_error", wall_time=time.perf_counter() - start,
-                         notes=f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300])
+                         notes=f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300],
+                         exception=type(exc).__name__)
     finally:
         if alarm:
             signal.signal(signal.SIGALRM, previous)
@@ -405,6 +412,14 @@ def execute(source: str | dict, spec: RunSpec, timeout: float | None = None) -> 
         notes = (notes + "; " if notes else "") + "warning: " + "; ".join(texts)
     gap = extras.get("mip_gap", extras.get("gap"))
     has_profile = duration is not None and len(plan.xi) > 1
+    check, check_time = None, 0.0
+    if spec.check and status == "success" and has_profile:
+        tick = time.perf_counter()
+        try:
+            check = plan.check().to_dict(scenario)
+        except Exception as exc:  # noqa: BLE001 - a failing check is a note, not an abort
+            notes = (notes + "; " if notes else "") + f"check failed: {type(exc).__name__}: {exc}"
+        check_time = time.perf_counter() - tick
     return RunResult(
         name, spec, status, duration=duration,
         xi=np.asarray(plan.xi, float) if has_profile else None,
@@ -412,6 +427,9 @@ def execute(source: str | dict, spec: RunSpec, timeout: float | None = None) -> 
         build_time=float(plan.build_time or 0.0), solve_time=float(plan.solve_time or 0.0),
         wall_time=wall, notes=notes,
         mip_gap=float(gap) if isinstance(gap, int | float) and math.isfinite(gap) else None,
+        failure_xi=float(plan.failure.xi) if plan.failure is not None else None,
+        failure_reason=plan.failure.reason if plan.failure is not None else "",
+        check=check, check_time=check_time,
     )
 
 
