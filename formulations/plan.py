@@ -247,9 +247,14 @@ class Plan:
         return FeasibilityReport(worst[0], worst[1], max(excess, 0.0), invalid, worst_xi)
 
     # -- output ---------------------------------------------------------------
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON object of DESIGN.md §6."""
-        return {
+    def to_dict(self, check: bool = False) -> dict[str, Any]:
+        """The JSON object of ``mctopp plan --json``.
+
+        ``check=True`` adds ``"check"``: :meth:`check` as
+        :meth:`FeasibilityReport.to_dict` (one LP per interval, so not free), or
+        ``None`` when the plan is not a success.
+        """
+        out = {
             "scenario": self.scenario.name,
             "method": self.method,
             "status": self.status.value,
@@ -262,9 +267,13 @@ class Plan:
             "solve_time": self.solve_time,
             "grid": self.grid,
         }
+        if check:
+            out["check"] = (self.check().to_dict(self.scenario)
+                            if self.ok and len(self.xi) > 1 else None)
+        return out
 
-    def to_json(self) -> str:
-        return json.dumps(self.to_dict())
+    def to_json(self, check: bool = False) -> str:
+        return json.dumps(self.to_dict(check=check))
 
     def summary(self) -> str:
         """A short human-readable account (used by ``mctopp plan``)."""

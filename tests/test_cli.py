@@ -185,3 +185,49 @@ def test_plan_json_stdout_is_one_object_despite_solver_banners():
     assert proc.returncode == 0, proc.stderr
     plan = json.loads(proc.stdout)  # raises if anything but the one object is on stdout
     assert plan["status"] == "success" and plan["method"] == "automaton"
+
+
+CHECK_KEYS = {"dynamics_residual", "cone_violation", "speed_excess", "invalid_stance",
+              "worst_xi", "ok"}
+
+
+@pytest.mark.parametrize("method, extra", [
+    ("automaton", []), ("socp", ["--grid", "40"]), ("toppra", ["--grid", "40"]),
+    ("mi", ["--grid", "20"]), ("relaxation", ["--grid", "20"]),
+])
+def test_plan_json_check_object_every_method(capsys, method, extra):
+    """``"check"`` is Plan.check() of the very plan printed, with ``ok`` by the standard
+    tolerances; recomputed here from the JSON profile (same xi, speed, stances), so the
+    numbers must agree to rounding (1e-9 N: the same LPs on the same inputs)."""
+    from formulations.plan import Plan, PlanStatus
+
+    code, out, _ = run_cli(capsys, "plan", "double_integrator_capped", "--method", method,
+                           *extra, "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["status"] == "success"
+    check = data["check"]
+    assert set(check) == CHECK_KEYS
+    sc = load_scenario("double_integrator_capped")
+    plan = Plan(sc, method, PlanStatus.SUCCESS, xi=data["xi"], speed=data["speed"],
+                stance=data["stance"])
+    report = plan.check()
+    assert check["dynamics_residual"] == pytest.approx(report.dynamics_residual, abs=1e-9)
+    assert check["cone_violation"] == pytest.approx(report.cone_violation, abs=1e-9)
+    assert check["speed_excess"] == pytest.approx(report.speed_excess, abs=1e-12)
+    assert check["invalid_stance"] == report.invalid_stance == 0
+    assert check["ok"] is report.passes(sc) is True
+
+
+def test_plan_json_check_null_when_not_a_success(capsys, tmp_path):
+    """The LIPM conserves its orbital energy: end speed 1.5 m/s is unreachable from 1.2."""
+    from conftest import lipm_flight_text
+
+    file = tmp_path / "lipm_unreachable.toml"
+    file.write_text(lipm_flight_text(end_speed=1.5))
+    for method in ("automaton", "relaxation"):
+        code, out, _ = run_cli(capsys, "plan", str(file), "--method", method, "--grid", "20",
+                               "--json")
+        data = json.loads(out)
+        assert code == 0 and data["status"] == "infeasible", method
+        assert "check" in data and data["check"] is None, method
