@@ -69,6 +69,20 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--seed", type=int, default=0)
     compare.add_argument("--out", default="results")
 
+    fuzz = sub.add_parser("fuzz", help="the automaton against every method on random scenarios")
+    fuzz.add_argument("--n", type=int, default=100, help="number of random scenarios")
+    fuzz.add_argument("--seed", type=int, default=0)
+    fuzz.add_argument("--start", type=int, default=0, help="index of the first scenario")
+    fuzz.add_argument("--jobs", type=int, default=1)
+    fuzz.add_argument("--grid", type=int, nargs="+", default=None,
+                      help="relaxation and HiGHS MI grids (default 50 100)")
+    fuzz.add_argument("--lp-cold-fraction", type=float, default=None,
+                      help="seeded share of scenarios that also run lp-cold (default 0.2)")
+    fuzz.add_argument("--timeout", type=float, default=None, help="wall-clock limit per run (s)")
+    fuzz.add_argument("--out", default="results")
+    fuzz.add_argument("--failures", default=None,
+                      help="also write failing scenarios as TOML and INDEX.txt to this directory")
+
     figures = sub.add_parser("figures", help="regenerate the figures")
     figures.add_argument("--scenario", default=None)
     figures.add_argument("--out", default="results/figures")
@@ -143,7 +157,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         plan = run_method(sc, args.method, backend=args.backend, schedule=args.schedule,
                           grid=args.grid, solver=args.solver, switch_cost=args.switch_cost,
                           min_dwell=args.min_dwell, time_limit=args.time_limit)
-    print(plan.to_json() if args.json else plan.summary())
+        text = plan.to_json(check=True) if args.json else plan.summary()
+    print(text)
     return EXIT_OK
 
 
@@ -151,6 +166,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from comparisons.harness import main as harness_main
 
     return harness_main(args)
+
+
+def _cmd_fuzz(args: argparse.Namespace) -> int:
+    from comparisons.fuzz import main as fuzz_main
+
+    return fuzz_main(args)
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
@@ -161,7 +182,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
 _COMMANDS = {
     "list": _cmd_list, "check": _cmd_check, "polygon": _cmd_polygon, "plan": _cmd_plan,
-    "compare": _cmd_compare, "figures": _cmd_figures,
+    "compare": _cmd_compare, "fuzz": _cmd_fuzz, "figures": _cmd_figures,
 }
 
 

@@ -1,0 +1,234 @@
+"""The fuzz corpus (comparisons/fuzz.py) on a fast slice, and its scenario generator.
+
+The slice is scenarios 0..59 of seed 0 (the first 60 of ``mctopp fuzz --seed 0``):
+the automaton on ``faces`` (every success checked by ``Plan.check()``) and on
+``lp-warm`` for a seeded quarter of them, the relaxation and the HiGHS MI on two
+grids (30 and 60 intervals: the smallest that keep a node on every stance validity
+end of these gaits with room to spare, and a pair so that the harness can derive
+its Richardson tolerances). It runs once per module (about 40 s of CPU, most of it
+``Plan.check()``: one LP per interval of each automaton plan).
+"""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+from conftest import run_cli
+
+from comparisons.fuzz import (
+    BACKEND_REL_TOL,
+    FUZZ_COLUMNS,
+    FuzzSettings,
+    fuzz,
+    fuzz_specs,
+    scenario_sources,
+)
+from comparisons.random_scenarios import (
+    U_MARGIN,
+    end_holdability,
+    random_scenario_dicts,
+    scenario_kind,
+)
+from formulations.oracle import Oracle
+from formulations.scenario_io import scenario_from_dict
+
+SLICE_SEED, SLICE_N = 0, 60
+SLICE_SETTINGS = FuzzSettings(grids=[30, 60], mi_grids=[30, 60], backends=["faces", "lp-warm"],
+                              backend_fractions={"lp-warm": 0.25}, run_timeout=20.0,
+                              mi_time_limit=10.0)
+
+
+def _describe(checks) -> str:
+    return "\n".join(f"  {c.scenario}: {c.name}: {c.lhs} vs {c.rhs} (N={c.grid}): "
+                     f"lhs {c.lhs_value}, rhs {c.rhs_value}, tol {c.tol}. {c.message}"
+                     for c in checks)
+
+
+@pytest.fixture(scope="module")
+def sources():
+    return scenario_sources(SLICE_N, SLICE_SEED)
+
+
+@pytest.fixture(scope="module")
+def run(sources):
+    return fuzz(sources, SLICE_SETTINGS, seed=SLICE_SEED, progress=False)
+
+
+def _automaton(run, backend=None):
+    return [r for r in run.results if r.spec.method == "automaton"
+            and (backend is None or r.spec.backend == backend)]
+
+
+def test_slice_runs_everything_without_an_exception(run):
+    expected = sum(len(fuzz_specs(SLICE_SETTINGS, SLICE_SEED, i)) for i in range(SLICE_N))
+    assert len(run.results) == expected
+    assert len({r.scenario for r in run.results}) == SLICE_N
+    # lp-warm ran on a seeded subset of about a quarter (binomial: 6..24 of 60 is > 4 sigma)
+    assert 6 <= len(_automaton(run, "lp-warm")) <= 24
+    raised = [f"{r.scenario} {r.spec.label}: {r.notes}" for r in run.results if r.exception]
+    assert not raised, "\n".join(raised)
+
+
+def test_automaton_never_ends_in_solver_error_or_time_limit(run):
+    bad = [f"{r.scenario} ({run.kinds[r.scenario]}) {r.spec.backend}: {r.status} at xi = "
+           f"{r.failure_xi}: {r.failure_reason or r.notes} ({r.wall_time:.2f} s)"
+           for r in _automaton(run) if r.status not in ("success", "infeasible")]
+    assert not bad, "\n".join(bad)
+
+
+def test_every_automaton_success_passes_plan_check(run, sources):
+    """Plan.check() re-derives forces by LP at interval midpoints; the bar is
+    FeasibilityReport.passes (1e-3 m|g| on forces: an exact profile sampled at L/512
+    leaves O(m h^2 b'') residuals measured <= 8e-4 m|g| on the built-ins)."""
+    checked = [r for r in _automaton(run, "faces") if r.status == "success"]
+    assert checked and all(r.check is not None for r in checked)
+    bad = [f"{r.scenario}: {r.check}" for r in checked if not r.check["ok"]]
+    assert not bad, "\n".join(bad)
+    # the dict is FeasibilityReport.to_dict: ok agrees with passes() on a recomputation
+    from automaton import plan_automaton
+
+    first = checked[0]
+    sc = scenario_from_dict(next(s for s in sources if s["name"] == first.scenario))
+    report = plan_automaton(sc).check()
+    assert report.passes(sc) is first.check["ok"]
+    assert report.dynamics_residual == pytest.approx(first.check["dynamics_residual"],
+                                                     rel=1e-6, abs=1e-9)
+
+
+def test_oracle_backends_agree_on_status_and_duration(run):
+    """Same verdict, and durations within BACKEND_REL_TOL = 1e-6 relative: the backends
+    answer the same polygon queries to ~1e-9 and the automaton integrates at rtol 1e-8,
+    so equal decisions give durations within ~1e-8; 1e-6 is the automaton's own
+    backend test on the built-ins. A larger difference means different decisions."""
+    faces = {r.scenario: r for r in _automaton(run, "faces")}
+    warm = _automaton(run, "lp-warm")
+    assert warm
+    bad = []
+    for r in warm:
+        f = faces[r.scenario]
+        if r.status != f.status:
+            bad.append(f"{r.scenario}: faces {f.status}, lp-warm {r.status} {r.notes}")
+        elif r.ok and abs(r.duration - f.duration) > BACKEND_REL_TOL * f.duration:
+            bad.append(f"{r.scenario}: T faces {f.duration!r}, lp-warm {r.duration!r}")
+    assert not bad, "\n".join(bad)
+    failed = [c for c in run.checks if c.name in ("automaton_backends_agree",
+                                                  "automaton_backends_duration") and not c.holds]
+    assert not failed, _describe(failed)
+
+
+def test_feasibility_and_bounds_agree_with_relaxation_and_mi(run):
+    """Automaton infeasible <=> the HiGHS MI infeasible on every grid (the relaxation may
+    bridge speed ranges no stance admits, so it only counts the other way: automaton
+    success => relaxation feasible), and the harness' bounds T_relax <= T_auto <= T_MI
+    (+ its Richardson tolerances from the 30/60 pair), same-grid relax <= MI and the
+    pointwise speed bound all hold."""
+    names = {"feasible_consistent", "infeasible_consistent", "relax_le_automaton",
+             "automaton_le_mi", "relax_le_mi", "speed_pointwise", "automaton_available"}
+    failed = [c for c in run.checks if c.name in names and c.holds is False]
+    assert not failed, _describe(failed)
+    # the checks are really there: each feasible scenario contributes both bounds
+    feasible = {r.scenario for r in _automaton(run, "faces") if r.ok}
+    for name in ("relax_le_automaton", "automaton_le_mi"):
+        assert {c.scenario for c in run.checks if c.name == name} == feasible, name
+
+
+def test_at_least_80_percent_of_the_slice_is_feasible(run):
+    faces = _automaton(run, "faces")
+    feasible = sum(r.status == "success" for r in faces)
+    assert feasible >= 0.8 * len(faces), f"{feasible} of {len(faces)} feasible"
+
+
+def test_coverage_gaps_fail_inside_their_gap(run, sources):
+    """Known answer: the automaton stops where no stance is valid."""
+    gaps = [s for s in sources if scenario_kind(s["description"]) == "coverage_gap"]
+    assert gaps  # the slice draws some (5 % of kinds)
+    faces = {r.scenario: r for r in _automaton(run, "faces")}
+    for s in gaps:
+        r = faces[s["name"]]
+        assert r.status == "infeasible", (s["name"], r.notes)
+        sc = scenario_from_dict(s)
+        assert r.failure_xi is not None
+        assert not sc.valid_mask(np.array([r.failure_xi])).any(), (s["name"], r.failure_xi)
+
+
+# -- the generator ---------------------------------------------------------------------
+def test_generator_is_seeded_per_scenario():
+    a = random_scenario_dicts(8, seed=5)
+    assert random_scenario_dicts(8, seed=5) == a
+    assert random_scenario_dicts(3, seed=5, start=4) == a[4:7]  # only (seed, i) matters
+    assert random_scenario_dicts(8, seed=6) != a
+
+
+def test_traversable_ends_are_holdable_by_an_independent_backend():
+    """At xi = 0 some valid stance admits b = v0^2 with u >= 0 (u >= U_MARGIN from rest);
+    at xi = L some admits v1^2 with u <= 0 (<= -U_MARGIN to stop). The generator checks
+    it with the faces backend while drawing; here the LP backend (HiGHS on the force
+    LP, no shared code with the faces half-spaces) confirms it, on every kind (the
+    broken ones fail in the middle, not at the ends)."""
+    tables = random_scenario_dicts(100, seed=11)
+    kinds = [scenario_kind(t["description"]) for t in tables]
+    assert "unholdable" not in kinds
+    assert kinds.count("traversable") >= 0.8 * len(tables)
+    for t in tables:
+        sc = scenario_from_dict(t)
+        assert end_holdability(sc, backend="lp-cold") == (True, True), t["name"]
+        # and by hand at the start, on the LP polygon of every valid stance
+        oracle = Oracle(sc, "lp-cold")
+        b0 = sc.start_speed**2
+        ok = False
+        for k, so in enumerate(oracle.stances):
+            if not sc.stances[k].is_valid(0.0):
+                continue
+            lo, hi = so.u_range(0.0, b0)
+            b_lo, b_hi = so.b_range(0.0)
+            need = U_MARGIN if sc.start_speed == 0.0 else 0.0
+            ok |= bool(b_lo[0] <= b0 <= b_hi[0] and lo[0] <= hi[0] and hi[0] >= need)
+        assert ok, t["name"]
+
+
+def test_generator_labels_kinds_and_features():
+    tables = random_scenario_dicts(150, seed=2)
+    kinds = {scenario_kind(t["description"]) for t in tables}
+    assert kinds == {"traversable", "coverage_gap", "weak"}
+    text = " ".join(t["description"] for t in tables)
+    for feature in ("steps", "gap", "hill", "ceiling", "narrow_overlap", "kink_change", "wall"):
+        assert feature in text, feature
+    for t in tables:
+        sc = scenario_from_dict(t)
+        covered = sc.valid_mask(np.linspace(0.0, sc.length, 4001)).any(axis=0)
+        if scenario_kind(t["description"]) == "coverage_gap":
+            assert not covered.all(), t["name"]
+        else:
+            assert covered.all(), t["name"]
+
+
+# -- the command line ------------------------------------------------------------------
+def test_fuzz_cli_writes_csv_and_markdown(capsys, tmp_path):
+    code, _, err = run_cli(capsys, "fuzz", "--n", "2", "--seed", "0", "--grid", "30", "60",
+                           "--lp-cold-fraction", "0", "--out", str(tmp_path),
+                           "--failures", str(tmp_path / "failures"))
+    assert "mctopp fuzz: " in err
+    with open(tmp_path / "fuzz.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows and list(rows[0]) == FUZZ_COLUMNS
+    assert {r["scenario"] for r in rows} == {"random_s0_000", "random_s0_001"}
+    methods = {(r["method"], r["backend"], r["grid"]) for r in rows}
+    assert {("automaton", "faces", ""), ("automaton", "lp-warm", ""), ("relaxation", "", "30"),
+            ("relaxation", "", "60"), ("mi", "highs", "30"), ("mi", "highs", "60")} == methods
+    faces = [r for r in rows if r["backend"] == "faces"]
+    for r in faces:
+        assert r["kind"] in ("traversable", "coverage_gap", "weak")
+        if r["status"] == "success":  # the checked plan carries the check fields
+            assert r["check_ok"] in ("true", "false") and float(r["dynamics_residual"]) >= 0
+        else:
+            assert r["failure_xi"] and r["failure_reason"]
+    md = (tmp_path / "fuzz.md").read_text(encoding="utf-8")
+    for heading in ("# mctopp fuzz", "- date: ", "- machine: ", "- packages: ",
+                    "## Statuses by method", "## Automaton failures", "## Timings"):
+        assert heading in md, heading
+    assert (tmp_path / "failures" / "INDEX.txt").read_text().startswith("# mctopp fuzz")
+    # exit status 1 exactly when a check failed ("... N checks, K fail; wrote ...")
+    n_fail = int(err.split(" checks, ")[1].split(" fail")[0])
+    assert code == (1 if n_fail else 0)
