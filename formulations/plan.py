@@ -11,6 +11,7 @@ time law follows as ``dt_k = 2 dxi_k / (s_k + s_{k+1})``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -220,12 +221,23 @@ class Plan:
     # -- verification -------------------------------------------------------
     def check(self) -> FeasibilityReport:
         """Re-derive forces at interval midpoints and report the worst violations."""
+        from .discretize import interval_dynamics
         from .oracle.lp import admissible_residual
 
         sc = self.scenario
         mid = 0.5 * (self.xi[:-1] + self.xi[1:])
         b_mid = 0.5 * (self.b[:-1] + self.b[1:])
         u = self.accelerations()
+        # eqs. (4), (5) of every used stance at all its midpoints in one vectorised
+        # call (a path evaluation per interval was a third of the check's time)
+        rows: dict[str, list[int]] = {}
+        for k in range(len(mid)):
+            for name in self.stance[k].split(CHATTER_SEPARATOR) if k < len(self.stance) \
+                    and self.stance[k] else ():
+                rows.setdefault(name, []).append(k)
+        dyn = {name: (interval_dynamics(sc, sc.stance(name), mid[ks]), {k: i for i, k in
+                                                                         enumerate(ks)})
+               for name, ks in rows.items()}
         worst = (0.0, 0.0)
         worst_xi = float("nan")
         invalid = 0
@@ -237,7 +249,8 @@ class Plan:
             if not all(bool(s.is_valid(mid[k])) for s in stances):
                 invalid += 1
             residual, phi = admissible_residual(
-                sc, stances, float(mid[k]), float(u[k]), float(b_mid[k])
+                sc, stances, float(mid[k]), float(u[k]), float(b_mid[k]),
+                dynamics=[_dynamics_row(*dyn[s.name], k) for s in stances],
             )
             cone = _cone_violation(stances, phi)
             if max(residual, cone) > max(worst):
@@ -293,6 +306,13 @@ class Plan:
                          f"speed {e.speed:.4f} m/s: {e.reason}")
         lines.append(f"  solve time {self.solve_time * 1e3:.2f} ms")
         return "\n".join(lines)
+
+
+def _dynamics_row(dyn: Any, index: dict[int, int], k: int) -> Any:
+    """Interval ``k`` of a stance's :class:`IntervalDynamics` over several midpoints."""
+    i = index[k]
+    return dataclasses.replace(dyn, arm=dyn.arm[i:i + 1], tangent=dyn.tangent[i:i + 1],
+                               normal=dyn.normal[i:i + 1])
 
 
 def _finite_or_none(value: float | None) -> float | None:

@@ -321,7 +321,8 @@ class LPStanceOracle(StanceOracle):
 
 
 def admissible_residual(
-    scenario: Scenario, stances: list[Stance], xi: float, u: float, b: float
+    scenario: Scenario, stances: list[Stance], xi: float, u: float, b: float,
+    dynamics: list | None = None,
 ) -> tuple[float, np.ndarray | None]:
     """Smallest dynamics residual of ``(u, b)`` at ``xi`` with the given stances.
 
@@ -331,11 +332,13 @@ def admissible_residual(
     ``theta_s >= 0`` summing to 1, per-stance accelerations ``v_s`` with
     ``sum v_s = u`` and homogenised forces ``sum phi_i <= theta_s``. Returns
     ``(max |r|, phi_per_generator)`` where the forces are the sum over stances
-    (N = newtons for force rows, N m for moment rows).
+    (N = newtons for force rows, N m for moment rows). ``dynamics``: the stances'
+    :class:`~formulations.discretize.IntervalDynamics` at ``xi`` when the caller has
+    them (Plan.check() assembles them for all midpoints at once).
     """
     d = scenario.dim
     nm = 1 if d == 2 else 3
-    dyns = [interval_dynamics(scenario, s, np.array([xi])) for s in stances]
+    dyns = dynamics or [interval_dynamics(scenario, s, np.array([xi])) for s in stances]
     # Columns per stance: phi (n_s), v_s, theta_s; then residual slacks (+,-).
     sizes = [dyn.n_generators + 2 for dyn in dyns]
     starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
