@@ -463,16 +463,22 @@ def write_failures(directory: FilePath, run: FuzzRun, sources: Sequence[dict[str
             r.failure_reason or r.notes or "-",
             f"xi {_fmt(r.failure_xi)}" if r.failure_xi is not None else "xi -",
             f"{r.wall_time:.2f} s", residual, f"[{run.kinds.get(r.scenario, '')}]"]))
-    # bound / consistency failures (e.g. automaton infeasible while the MI finds a plan)
+    # bound / consistency failures (e.g. automaton infeasible while the MI finds a plan);
+    # those that only restate an automaton failure listed above are left out
+    listed = {line.split("\t", 1)[0] for line in lines}
     for c in run.checks:
-        if c.holds is False and c.name not in ("automaton_terminates", "automaton_plan_check"):
+        if c.holds is False and c.name not in ("automaton_terminates", "automaton_plan_check",
+                                               "automaton_available") \
+                and not (c.name == "automaton_backends_agree" and c.scenario in listed):
             source = by_name[c.scenario]
             (directory / f"{c.scenario}.toml").write_text(
                 scenario_to_toml(scenario_from_dict(source, c.scenario)), encoding="utf-8")
             lines.append("\t".join([
                 c.scenario, f"{c.lhs} vs {c.rhs}" + (f" N={c.grid}" if c.grid else ""),
                 f"CHECK {c.name}", c.message or "-", "xi -", "-",
-                f"lhs {_fmt(c.lhs_value)} rhs {_fmt(c.rhs_value)} tol {_fmt(c.tol, '.3g')}",
+                " ".join(f"{k} {_fmt(v, '.6g')}" for k, v in (
+                    ("lhs", c.lhs_value), ("rhs", c.rhs_value), ("tol", c.tol))
+                    if v is not None) or "-",
                 f"[{run.kinds.get(c.scenario, '')}]"]))
     now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     header = [f"# {command} ({now}; automaton runs slower than {slow:g} s are listed too)",

@@ -31,9 +31,10 @@ Kinds (the label is the first word after ``random`` in the description, see
 
 ``traversable``   as above. Checked when drawing: at ``xi = 0`` some valid stance
                   admits ``b = start_speed^2`` (``b_min <= b <= b_max``) with an
-                  acceleration ``u >= 0`` (``u >= U_MARGIN`` = 0.5 m/s^2 from rest, to get going);
-                  at ``xi = L`` some valid stance admits ``end_speed^2`` with
-                  ``u <= 0`` (``u <= -U_MARGIN`` to come to rest). The draw is
+                  acceleration ``u >= 0`` (``u >= U_MARGIN`` = 0.5 m/s^2 from rest, to
+                  get going); at ``xi = L`` some valid stance admits ``end_speed^2``
+                  with ``u <= 0`` (``u <= -U_MARGIN`` to come to rest); both over the
+                  first / last 3 % of the path (:data:`END_ZONE`). The draw is
                   repeated with the same generator until both hold. This makes the
                   ends holdable, not the whole path: whether it is traversable is
                   decided by the automaton, and the harness checks that every
@@ -71,6 +72,11 @@ KIND_PROBABILITIES = (0.9, 0.05, 0.05)
 # an order p ~ 0.3 that the harness' Richardson tolerances (p >= 0.5) do not
 # cover. That exercises the grids, not the automaton; 0.5 m/s^2 (5 % of g) avoids it.
 U_MARGIN = 0.5
+# The margin holds over the first and last 3 % of the path (9 points each), not
+# just at its ends: a stance whose u_min(xi, 0) drops from -2 to -0.2 m/s^2 one
+# centimetre before the end gives the same slow creep to a stop (a drawn case: MI
+# T(50, 100, 200) = 2.19, 2.30, 2.38 s against the automaton's 2.47 s).
+END_ZONE, END_SAMPLES = 0.03, 9
 MAX_DRAWS = 200  # redraws until the ends are holdable (typically 1-3 draws)
 
 
@@ -271,28 +277,29 @@ def _draw(rng: np.random.Generator, name: str, kind: str) -> dict[str, Any]:
 def end_holdability(scenario: Scenario, backend: str = "faces") -> tuple[bool, bool]:
     """Whether the start and the end of the path are holdable (module docstring).
 
-    Start: some stance valid at ``xi = 0`` has ``b_min <= v0^2 <= b_max`` and
-    ``u_max(0, v0^2) >= 0`` (``>= U_MARGIN`` when ``v0 = 0``). End: the same at
-    ``xi = L`` with the end speed and ``u_min(L, v1^2) <= 0`` (``<= -U_MARGIN`` at rest).
+    Start: at ``xi = 0`` some valid stance has ``b_min <= v0^2 <= b_max`` and
+    ``u_max(xi, v0^2) >= 0`` (``>= U_MARGIN`` when ``v0 = 0``), and so at every point
+    of the first :data:`END_ZONE` of the path. End: the same over the last
+    ``END_ZONE`` with the end speed and ``u_min(xi, v1^2) <= 0`` (``<= -U_MARGIN`` at
+    rest).
     """
     from formulations.oracle import Oracle
 
     oracle = Oracle(scenario, backend)
+    zone = END_ZONE * scenario.length
 
-    def holdable(xi: float, speed: float, sign: float) -> bool:
-        b = speed**2
+    def holdable(xi: np.ndarray, speed: float, sign: float) -> bool:
+        b = np.full(xi.shape, speed**2)
         b_lo, b_hi = oracle.stance_b_ranges(xi)
         u_lo, u_hi = oracle.stance_u_ranges(xi, b)
         need = U_MARGIN if speed == 0.0 else 0.0
-        for k in range(len(oracle)):
-            if not b_lo[k, 0] <= b <= b_hi[k, 0] or u_lo[k, 0] > u_hi[k, 0]:
-                continue
-            if (u_hi[k, 0] >= need) if sign > 0 else (u_lo[k, 0] <= -need):
-                return True
-        return False
+        ok = (b_lo <= b) & (b <= b_hi) & (u_lo <= u_hi)
+        ok &= (u_hi >= need) if sign > 0 else (u_lo <= -need)
+        return bool(ok.any(axis=0).all())  # some stance at every point
 
-    return (holdable(0.0, scenario.start_speed, +1.0),
-            holdable(scenario.length, scenario.end_speed, -1.0))
+    return (holdable(np.linspace(0.0, zone, END_SAMPLES), scenario.start_speed, +1.0),
+            holdable(scenario.length - np.linspace(0.0, zone, END_SAMPLES),
+                     scenario.end_speed, -1.0))
 
 
 def random_scenario_dict(rng: np.random.Generator, name: str,
