@@ -222,7 +222,7 @@ class Plan:
     def check(self) -> FeasibilityReport:
         """Re-derive forces at interval midpoints and report the worst violations."""
         from .discretize import interval_dynamics
-        from .oracle.lp import admissible_residual
+        from .oracle.lp import admissible_residual, residual_highs
 
         sc = self.scenario
         mid = 0.5 * (self.xi[:-1] + self.xi[1:])
@@ -238,6 +238,7 @@ class Plan:
         dyn = {name: (interval_dynamics(sc, sc.stance(name), mid[ks]), {k: i for i, k in
                                                                          enumerate(ks)})
                for name, ks in rows.items()}
+        highs = residual_highs()  # one solver, cleared per interval (not rebuilt)
         worst = (0.0, 0.0)
         worst_xi = float("nan")
         invalid = 0
@@ -250,7 +251,7 @@ class Plan:
                 invalid += 1
             residual, phi = admissible_residual(
                 sc, stances, float(mid[k]), float(u[k]), float(b_mid[k]),
-                dynamics=[_dynamics_row(*dyn[s.name], k) for s in stances],
+                dynamics=[_dynamics_row(*dyn[s.name], k) for s in stances], highs=highs,
             )
             cone = _cone_violation(stances, phi)
             if max(residual, cone) > max(worst):

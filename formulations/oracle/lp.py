@@ -320,9 +320,14 @@ class LPStanceOracle(StanceOracle):
         return verts
 
 
+def residual_highs() -> highspy.Highs:
+    """A HiGHS instance for :func:`admissible_residual`'s ``highs`` argument."""
+    return _new_highs()
+
+
 def admissible_residual(
     scenario: Scenario, stances: list[Stance], xi: float, u: float, b: float,
-    dynamics: list | None = None,
+    dynamics: list | None = None, highs: highspy.Highs | None = None,
 ) -> tuple[float, np.ndarray | None]:
     """Smallest dynamics residual of ``(u, b)`` at ``xi`` with the given stances.
 
@@ -334,7 +339,9 @@ def admissible_residual(
     ``(max |r|, phi_per_generator)`` where the forces are the sum over stances
     (N = newtons for force rows, N m for moment rows). ``dynamics``: the stances'
     :class:`~formulations.discretize.IntervalDynamics` at ``xi`` when the caller has
-    them (Plan.check() assembles them for all midpoints at once).
+    them (Plan.check() assembles them for all midpoints at once); ``highs``: a
+    :func:`residual_highs` instance to clear and reuse (creating one per call was a fifth
+    of Plan.check()'s time).
     """
     d = scenario.dim
     nm = 1 if d == 2 else 3
@@ -381,7 +388,11 @@ def admissible_residual(
     row[[c + 1 for c in v_cols]] = 1.0
     rows.append((row, 1.0, 1.0))
 
-    h = _new_highs()
+    if highs is None:
+        h = _new_highs()
+    else:
+        h = highs
+        h.clearModel()
     lower = np.zeros(n_col)
     upper = np.full(n_col, _INF)
     lower[v_cols] = -_INF  # v_s free
