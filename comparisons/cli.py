@@ -75,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     fuzz.add_argument("--start", type=int, default=0, help="index of the first scenario")
     fuzz.add_argument("--jobs", type=int, default=1)
     fuzz.add_argument("--grid", type=int, nargs="+", default=None,
-                      help="relaxation and HiGHS MI grids (default 50 100)")
+                      help="relaxation and HiGHS MI grids (default 25 50 100)")
     fuzz.add_argument("--lp-cold-fraction", type=float, default=None,
                       help="seeded share of scenarios that also run lp-cold (default 0.2)")
     fuzz.add_argument("--timeout", type=float, default=None, help="wall-clock limit per run (s)")

@@ -6,12 +6,10 @@ with steps, gaps, hills, short ceilings, narrow overlaps and stance changes unde
 MVC kinks; some deliberately broken, labelled by ``kind``). On each scenario it runs
 
 * the automaton with every oracle backend (``formulations.oracle.available_backends()``;
-  ``lp-cold``, the slowest, on a seeded subset: scenario ``i`` runs a backend of share
-  ``f`` (:attr:`FuzzSettings.backend_fractions`, ``--lp-cold-fraction``) when
-  ``default_rng([S, i, 1]).random() < f``),
-  with :meth:`Plan.check` on the plans of :attr:`FuzzSettings.check_backends`
-  (one LP per interval, ~0.5-1 s per automaton plan, so by default only ``faces``:
-  the other backends are held to the faces plan by their durations, see below),
+  ``lp-cold``, the slowest, on a seeded subset: scenario ``i`` runs a backend or method
+  of share ``f`` (:attr:`FuzzSettings.fractions`, ``--lp-cold-fraction``) when
+  ``default_rng([S, i, 1]).random() < f``), with :meth:`Plan.check` on every success
+  (one LP per interval, ~0.2 s per automaton plan),
 * the relaxation and the HiGHS MI (``solver="highs"``) on the grids of the settings,
 
 through the harness (:func:`comparisons.harness.run_all`, one isolated task per run
@@ -88,12 +86,18 @@ FUZZ_COLUMNS = [
 class FuzzSettings:
     """What runs on each scenario (defaults sized for 1000 scenarios in 40 min on 2 cores)."""
 
-    grids: list[int] = field(default_factory=lambda: [50, 100])        # relaxation
-    mi_grids: list[int] = field(default_factory=lambda: [50, 100])     # HiGHS MI
+    # Three grids, so that the harness' tolerances use the observed order and the
+    # first-order envelope C/N: with two (50/100, 30/60, 40/80) a stalled pair
+    # (T(N) ~ T(2N) while T(4N) still moves) gave tolerances of 1e-4..1e-2 s on 2-6 of
+    # 100 scenarios whose MI converges to the automaton from below; 25/50/100 flagged
+    # none of six such cases and costs about as much as 50/100 (N = 100 dominates).
+    grids: list[int] = field(default_factory=lambda: [25, 50, 100])     # relaxation
+    mi_grids: list[int] = field(default_factory=lambda: [25, 50, 100])  # HiGHS MI
     backends: list[str] | None = None       # None: formulations.oracle.available_backends()
-    check_backends: tuple[str, ...] = ("faces",)
-    # share of scenarios (a seeded subset) that run a backend; 1 when not listed
-    backend_fractions: dict[str, float] = field(default_factory=lambda: {"lp-cold": 0.2})
+    check_backends: tuple[str, ...] | None = None  # Plan.check() on these; None: all
+    # share of scenarios (a seeded subset) that run an automaton backend or a method
+    # ("relaxation", "mi"); 1 when not listed
+    fractions: dict[str, float] = field(default_factory=lambda: {"lp-cold": 0.2})
     # harness wall-clock limit per run (s): a looping automaton (seen: up to 80 s on
     # faces, minutes on lp-warm) becomes time_limit without eating the sweep's budget
     run_timeout: float = 20.0
@@ -106,15 +110,20 @@ class FuzzSettings:
 
         return available_backends()
 
-    def fraction(self, backend: str) -> float:
-        return float(self.backend_fractions.get(backend, 1.0))
+    def fraction(self, name: str) -> float:
+        return float(self.fractions.get(name, 1.0))
+
+    def checked(self, backend: str) -> bool:
+        return self.check_backends is None or backend in self.check_backends
 
     def describe(self) -> str:
         subsets = ", ".join(f"{b} on a seeded {self.fraction(b):.0%} subset"
-                            for b in self.oracle_backends() if self.fraction(b) < 1.0)
+                            for b in [*self.oracle_backends(), "relaxation", "mi"]
+                            if self.fraction(b) < 1.0)
+        checked = "all" if self.check_backends is None else list(self.check_backends)
         return (f"automaton backends {self.oracle_backends()}"
                 + (f" ({subsets})" if subsets else "")
-                + f", Plan.check() on {list(self.check_backends)}; "
+                + f", Plan.check() on every success of {checked}; "
                 f"relaxation N = {self.grids}; HiGHS MI N = {self.mi_grids} (time limit "
                 f"{self.mi_time_limit:g} s); wall-clock limit {self.run_timeout:g} s per run")
 
@@ -135,12 +144,14 @@ def in_subset(seed: int, index: int, fraction: float) -> bool:
 
 def fuzz_specs(settings: FuzzSettings, seed: int = 0, index: int = 0) -> list[RunSpec]:
     """The runs of scenario ``index`` of ``seed`` (sorted, deterministic)."""
-    specs = [RunSpec("automaton", backend=b, check=b in settings.check_backends)
+    specs = [RunSpec("automaton", backend=b, check=settings.checked(b))
              for b in settings.oracle_backends()
              if in_subset(seed, index, settings.fraction(b))]
-    specs += [RunSpec("relaxation", grid=n) for n in settings.grids]
-    specs += [RunSpec("mi", backend="highs", grid=n, time_limit=settings.mi_time_limit)
-              for n in settings.mi_grids]
+    if in_subset(seed, index, settings.fraction("relaxation")):
+        specs += [RunSpec("relaxation", grid=n) for n in settings.grids]
+    if in_subset(seed, index, settings.fraction("mi")):
+        specs += [RunSpec("mi", backend="highs", grid=n, time_limit=settings.mi_time_limit)
+                  for n in settings.mi_grids]
     return specs
 
 
@@ -421,7 +432,7 @@ def _timing_tables(results: list[RunResult]) -> list[str]:
     faces = {r.scenario: r for r in results if r.spec.method == "automaton"
              and r.spec.backend == "faces" and r.ok}
     lines += ["", "Automaton backends against faces on scenarios both solved "
-              "(the faces plan is the one checked by Plan.check()):", "",
+              "(the reference of the backend checks):", "",
               "| backend | scenarios | max abs(T / T_faces - 1) | median solve time ratio |",
               "|---|---:|---:|---:|"]
     for backend in sorted({r.spec.backend for r in results if r.spec.method == "automaton"}):
@@ -493,7 +504,7 @@ def settings_from_args(args: argparse.Namespace) -> FuzzSettings:
     if getattr(args, "grid", None):
         s.grids = s.mi_grids = sorted({int(n) for n in args.grid})
     if getattr(args, "lp_cold_fraction", None) is not None:
-        s.backend_fractions["lp-cold"] = float(args.lp_cold_fraction)
+        s.fractions["lp-cold"] = float(args.lp_cold_fraction)
     if getattr(args, "timeout", None):
         s.run_timeout = float(args.timeout)
     return s

@@ -1,12 +1,11 @@
 """The fuzz corpus (comparisons/fuzz.py) on a fast slice, and its scenario generator.
 
 The slice is scenarios 0..59 of seed 0 (the first 60 of ``mctopp fuzz --seed 0``):
-the automaton on ``faces`` (every success checked by ``Plan.check()``) and on
-``lp-warm`` for a seeded quarter of them, the relaxation and the HiGHS MI on two
-grids (30 and 60 intervals: the smallest that keep a node on every stance validity
-end of these gaits with room to spare, and a pair so that the harness can derive
-its Richardson tolerances). It runs once per module (about 40 s of CPU, most of it
-``Plan.check()``: one LP per interval of each automaton plan).
+the automaton on ``faces`` and, for a seeded quarter of them, on ``lp-warm``, with
+``Plan.check()`` on every success; on a seeded 30 %, the relaxation and the HiGHS MI
+on the sweep's grids (25, 50, 100: three, so that the harness' tolerances use the
+observed order and the first-order envelope). It runs once per module (about 40 s
+of CPU).
 """
 
 from __future__ import annotations
@@ -35,9 +34,8 @@ from formulations.oracle import Oracle
 from formulations.scenario_io import scenario_from_dict
 
 SLICE_SEED, SLICE_N = 0, 60
-SLICE_SETTINGS = FuzzSettings(grids=[30, 60], mi_grids=[30, 60], backends=["faces", "lp-warm"],
-                              backend_fractions={"lp-warm": 0.25}, run_timeout=20.0,
-                              mi_time_limit=10.0)
+SLICE_SETTINGS = FuzzSettings(backends=["faces", "lp-warm"], run_timeout=20.0,
+                              fractions={"lp-warm": 0.25, "relaxation": 0.3, "mi": 0.3})
 
 
 def _describe(checks) -> str:
@@ -65,8 +63,10 @@ def test_slice_runs_everything_without_an_exception(run):
     expected = sum(len(fuzz_specs(SLICE_SETTINGS, SLICE_SEED, i)) for i in range(SLICE_N))
     assert len(run.results) == expected
     assert len({r.scenario for r in run.results}) == SLICE_N
-    # lp-warm ran on a seeded subset of about a quarter (binomial: 6..24 of 60 is > 4 sigma)
+    # lp-warm ran on a seeded subset of about a quarter, the cross-checks on about a
+    # third (binomial: outside 6..24 and 6..30 of 60 is beyond 4 sigma)
     assert 6 <= len(_automaton(run, "lp-warm")) <= 24
+    assert 6 <= len({r.scenario for r in run.results if r.spec.method == "mi"}) <= 30
     raised = [f"{r.scenario} {r.spec.label}: {r.notes}" for r in run.results if r.exception]
     assert not raised, "\n".join(raised)
 
@@ -82,16 +82,16 @@ def test_every_automaton_success_passes_plan_check(run, sources):
     """Plan.check() re-derives forces by LP at interval midpoints; the bar is
     FeasibilityReport.passes (1e-3 m|g| on forces: an exact profile sampled at L/512
     leaves O(m h^2 b'') residuals measured <= 8e-4 m|g| on the built-ins)."""
-    checked = [r for r in _automaton(run, "faces") if r.status == "success"]
+    checked = [r for r in _automaton(run) if r.status == "success"]
     assert checked and all(r.check is not None for r in checked)
     bad = [f"{r.scenario}: {r.check}" for r in checked if not r.check["ok"]]
     assert not bad, "\n".join(bad)
     # the dict is FeasibilityReport.to_dict: ok agrees with passes() on a recomputation
     from automaton import plan_automaton
 
-    first = checked[0]
+    first = next(r for r in checked if r.spec.backend == "faces")
     sc = scenario_from_dict(next(s for s in sources if s["name"] == first.scenario))
-    report = plan_automaton(sc).check()
+    report = plan_automaton(sc, backend="faces").check()
     assert report.passes(sc) is first.check["ok"]
     assert report.dynamics_residual == pytest.approx(first.check["dynamics_residual"],
                                                      rel=1e-6, abs=1e-9)
@@ -122,14 +122,16 @@ def test_feasibility_and_bounds_agree_with_relaxation_and_mi(run):
     """Automaton infeasible <=> the HiGHS MI infeasible on every grid (the relaxation may
     bridge speed ranges no stance admits, so it only counts the other way: automaton
     success => relaxation feasible), and the harness' bounds T_relax <= T_auto <= T_MI
-    (+ its Richardson tolerances from the 30/60 pair), same-grid relax <= MI and the
+    (+ its Richardson tolerances from the 25/50/100 series), same-grid relax <= MI and the
     pointwise speed bound all hold."""
     names = {"feasible_consistent", "infeasible_consistent", "relax_le_automaton",
              "automaton_le_mi", "relax_le_mi", "speed_pointwise", "automaton_available"}
     failed = [c for c in run.checks if c.name in names and c.holds is False]
     assert not failed, _describe(failed)
-    # the checks are really there: each feasible scenario contributes both bounds
-    feasible = {r.scenario for r in _automaton(run, "faces") if r.ok}
+    # the checks are really there: each cross-checked feasible scenario has both bounds
+    crossed = {r.scenario for r in run.results if r.spec.method == "mi"}
+    feasible = {r.scenario for r in _automaton(run, "faces") if r.ok} & crossed
+    assert feasible
     for name in ("relax_le_automaton", "automaton_le_mi"):
         assert {c.scenario for c in run.checks if c.name == name} == feasible, name
 
@@ -206,7 +208,7 @@ def test_generator_labels_kinds_and_features():
 
 # -- the command line ------------------------------------------------------------------
 def test_fuzz_cli_writes_csv_and_markdown(capsys, tmp_path):
-    code, _, err = run_cli(capsys, "fuzz", "--n", "2", "--seed", "0", "--grid", "30", "60",
+    code, _, err = run_cli(capsys, "fuzz", "--n", "2", "--seed", "0", "--grid", "25", "50",
                            "--lp-cold-fraction", "0", "--out", str(tmp_path),
                            "--failures", str(tmp_path / "failures"))
     assert "mctopp fuzz: " in err
@@ -215,10 +217,9 @@ def test_fuzz_cli_writes_csv_and_markdown(capsys, tmp_path):
     assert rows and list(rows[0]) == FUZZ_COLUMNS
     assert {r["scenario"] for r in rows} == {"random_s0_000", "random_s0_001"}
     methods = {(r["method"], r["backend"], r["grid"]) for r in rows}
-    assert {("automaton", "faces", ""), ("automaton", "lp-warm", ""), ("relaxation", "", "30"),
-            ("relaxation", "", "60"), ("mi", "highs", "30"), ("mi", "highs", "60")} == methods
-    faces = [r for r in rows if r["backend"] == "faces"]
-    for r in faces:
+    assert {("automaton", "faces", ""), ("automaton", "lp-warm", ""), ("relaxation", "", "25"),
+            ("relaxation", "", "50"), ("mi", "highs", "25"), ("mi", "highs", "50")} == methods
+    for r in (r for r in rows if r["method"] == "automaton"):
         assert r["kind"] in ("traversable", "coverage_gap", "weak")
         if r["status"] == "success":  # the checked plan carries the check fields
             assert r["check_ok"] in ("true", "false") and float(r["dynamics_residual"]) >= 0
