@@ -11,6 +11,7 @@ time law follows as ``dt_k = 2 dxi_k / (s_k + s_{k+1})``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -232,12 +233,24 @@ class Plan:
         return self._report
 
     def _check(self) -> FeasibilityReport:
-        from .oracle.lp import admissible_residual
+        from .discretize import interval_dynamics
+        from .oracle.lp import admissible_residual, residual_highs
 
         sc = self.scenario
         mid = 0.5 * (self.xi[:-1] + self.xi[1:])
         b_mid = 0.5 * (self.b[:-1] + self.b[1:])
         u = self.accelerations()
+        # eqs. (4), (5) of every used stance at all its midpoints in one vectorised
+        # call (a path evaluation per interval was a third of the check's time)
+        rows: dict[str, list[int]] = {}
+        for k in range(len(mid)):
+            for name in self.stance[k].split(CHATTER_SEPARATOR) if k < len(self.stance) \
+                    and self.stance[k] else ():
+                rows.setdefault(name, []).append(k)
+        dyn = {name: (interval_dynamics(sc, sc.stance(name), mid[ks]), {k: i for i, k in
+                                                                         enumerate(ks)})
+               for name, ks in rows.items()}
+        highs = residual_highs()  # one solver, cleared per interval (not rebuilt)
         worst = (0.0, 0.0)
         worst_xi = float("nan")
         invalid = 0
@@ -249,7 +262,8 @@ class Plan:
             if not all(bool(s.is_valid(mid[k])) for s in stances):
                 invalid += 1
             residual, phi = admissible_residual(
-                sc, stances, float(mid[k]), float(u[k]), float(b_mid[k])
+                sc, stances, float(mid[k]), float(u[k]), float(b_mid[k]),
+                dynamics=[_dynamics_row(*dyn[s.name], k) for s in stances], highs=highs,
             )
             cone = _cone_violation(stances, phi)
             if max(residual, cone) > max(worst):
@@ -259,9 +273,14 @@ class Plan:
         return FeasibilityReport(worst[0], worst[1], max(excess, 0.0), invalid, worst_xi)
 
     # -- output ---------------------------------------------------------------
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON object of DESIGN.md §6."""
-        return {
+    def to_dict(self, check: bool = False) -> dict[str, Any]:
+        """The JSON object of ``mctopp plan --json``.
+
+        ``check=True`` adds ``"check"``: :meth:`check` as
+        :meth:`FeasibilityReport.to_dict` (one LP per interval, so not free), or
+        ``None`` when the plan is not a success.
+        """
+        out = {
             "scenario": self.scenario.name,
             "method": self.method,
             "status": self.status.value,
@@ -274,9 +293,13 @@ class Plan:
             "solve_time": self.solve_time,
             "grid": self.grid,
         }
+        if check:
+            out["check"] = (self.check().to_dict(self.scenario)
+                            if self.ok and len(self.xi) > 1 else None)
+        return out
 
-    def to_json(self) -> str:
-        return json.dumps(self.to_dict())
+    def to_json(self, check: bool = False) -> str:
+        return json.dumps(self.to_dict(check=check))
 
     def summary(self) -> str:
         """A short human-readable account (used by ``mctopp plan``)."""
@@ -296,6 +319,13 @@ class Plan:
                          f"speed {e.speed:.4f} m/s: {e.reason}")
         lines.append(f"  solve time {self.solve_time * 1e3:.2f} ms")
         return "\n".join(lines)
+
+
+def _dynamics_row(dyn: Any, index: dict[int, int], k: int) -> Any:
+    """Interval ``k`` of a stance's :class:`IntervalDynamics` over several midpoints."""
+    i = index[k]
+    return dataclasses.replace(dyn, arm=dyn.arm[i:i + 1], tangent=dyn.tangent[i:i + 1],
+                               normal=dyn.normal[i:i + 1])
 
 
 def _finite_or_none(value: float | None) -> float | None:
