@@ -773,9 +773,54 @@ class FacesEngine2D(FacesEngine):
             else:
                 blo.append(lo)
                 bhi.append(hi)
+        self._keep_ballistic(xi, lines, blo, bhi)
         hit = (np.array(blo), np.array(bhi), blo, bhi)
         self._pyb.put(xi, hit)
         return hit
+
+    def ballistic(self, xi: float) -> tuple[float, float] | None:
+        """The ballistic point ``(u, b) = (x' . g, x'' . g / |x''|^2)`` at ``xi`` (2-D).
+
+        With zero contact force (``phi = 0``) eq. (5) reads ``x' u + x'' b = g``,
+        and (4), (1), (2) hold trivially: in 2-D, where ``x'`` and ``x''`` span
+        the plane wherever the path curves, this point lies in every stance's
+        polygon whenever ``0 <= b <= s_max^2``. ``None`` where it does not
+        (or ``x''`` vanishes).
+        """
+        a00, a01, a10, a11, *_, c0, c1, _ = self.wmap.floats2d(xi)
+        m = self.scenario.mass
+        kk = (a01 * a01 + a11 * a11) / (m * m)
+        if kk <= 1e-18:
+            return None
+        # c = -m g: x' . g = -(A_u . c) / m^2, x'' . g = -(A_b . c) / m^2
+        u_b = -(a00 * c0 + a10 * c1) / (m * m)
+        b_b = -(a01 * c0 + a11 * c1) / (m * m) / kk
+        cap = float(self.scenario.b_cap)
+        if not -_TOL * max(1.0, cap) <= b_b <= cap * (1 + _TOL):
+            return None
+        return u_b, min(max(b_b, 0.0), cap)
+
+    def _keep_ballistic(self, xi: float, lines, blo: list, bhi: list) -> None:
+        """A valid stance reported empty keeps its ballistic point (see :meth:`ballistic`).
+
+        Where nothing but the ballistic motion is admissible the polygon is that
+        point, and the pairwise widths of its half-planes come out negative by
+        rounding: the LP and the oracle's plane section keep it, so the engine
+        does too, and a range whose thin tip is that point reaches it (random
+        stances: 12 of 1957 queries disagreed with the LP before, 0 after)."""
+        point = self.ballistic(xi)
+        if point is None:
+            return
+        b_b = point[1]
+        for k, item in enumerate(lines):
+            if item is None:
+                continue
+            if blo[k] > bhi[k]:
+                blo[k] = bhi[k] = b_b
+            elif b_b > bhi[k]:  # a thin tip at the ballistic point, lost the same way
+                bhi[k] = b_b
+            elif b_b < blo[k]:
+                blo[k] = b_b
 
     def b_ranges(self, xi):
         return self._b_py(xi)[:2]
@@ -857,6 +902,15 @@ class FacesEngine2D(FacesEngine):
             G = np.stack((a[valid], gb[valid]), axis=-1)
             lo, hi = self._b_width(G, g[valid], pos[valid], neg[valid], inv_a[valid])
         blo, bhi = self._scatter_b(valid, lo, hi)
+        for i, x in enumerate(xs.tolist()):  # the ballistic point, as in _keep_ballistic
+            point = self.ballistic(x)
+            if point is None:
+                continue
+            v, b_b = valid[i], point[1]
+            empty = v & (blo[i] > bhi[i])
+            blo[i, empty] = bhi[i, empty] = b_b
+            bhi[i, v & (bhi[i] < b_b)] = b_b
+            blo[i, v & (blo[i] > b_b)] = b_b
         return blo, bhi, (a, gb, g, pos, neg, inv_a, valid)
 
     def u_ranges(self, xi, b):

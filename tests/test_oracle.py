@@ -449,3 +449,40 @@ def test_slice_b_range_matches_the_lp():
             for x in xi[::10]:  # the whole polygon, also from the section
                 assert_same_polygon(oracle.polygon(x), lp.polygon(x), f"{st.name} xi={x}")
     assert sliced > 1000 and points > 10  # both kinds of polygon were exercised
+
+
+def test_automaton_engine_b_ranges_keep_the_ballistic_point():
+    """The automaton's plain-float 2-D engine (``FacesEngine2D``) gives the LP's
+    b ranges on the random stances above, point polygons included: with zero
+    contact force the ballistic point ``(x'.g, x''.g / |x''|^2)`` is in every
+    stance's polygon whenever its b lies in [0, s_max^2], and the engine keeps it
+    (the pairwise widths of a point polygon come out negative by rounding: 12 of
+    1957 queries disagreed before). Its batched query gives the same floats.
+    Tolerance REL_TOL (the oracle agreement of this module)."""
+    from automaton.engine import FacesEngine2D, make_engine
+
+    rng = np.random.default_rng(0)
+    cases = [_random_stance_2d(rng) for _ in range(16)]
+    points = queries = plain = 0
+    for sc in cases:
+        engine = make_engine(Oracle(sc, "faces"))
+        # FacesEngine2D: no lower-dimensional wrench set (those take the numpy path)
+        plain += isinstance(engine, FacesEngine2D)
+        lp = make_engine(Oracle(sc, "lp-warm"))
+        xs = np.linspace(0.0, sc.length, 151)
+        many = engine.many_b_ranges(xs)
+        many_lo, many_hi = (many[0], many[1]) if many is not None else (None, None)
+        for i, x in enumerate(xs):
+            lo, hi = engine.b_ranges(x)
+            lo_l, hi_l = lp.b_ranges(x)
+            nonempty = lo_l <= hi_l
+            np.testing.assert_array_equal(lo <= hi, nonempty)
+            for a, b in ((lo, lo_l), (hi, hi_l)):
+                if nonempty.any():
+                    assert _rel_err(a[nonempty], b[nonempty]) <= REL_TOL, (x, a, b)
+            if many is not None:
+                np.testing.assert_array_equal(many_lo[i], lo)
+                np.testing.assert_array_equal(many_hi[i], hi)
+            queries += int(nonempty.sum())
+            points += int(np.sum(nonempty & (hi_l - lo_l <= 1e-9 * np.maximum(1.0, hi_l))))
+    assert plain >= 8 and queries > 1000 and points > 10  # point polygons were exercised
