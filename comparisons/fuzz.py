@@ -322,7 +322,7 @@ def write_markdown(path: FilePath, run: FuzzRun, command: str, jobs: int) -> Non
         "",
         "Scenarios: comparisons/random_scenarios.py (scenario i from default_rng([seed, i])). "
         "Checks: comparisons/fuzz.py; bound checks and their tolerances: "
-        "comparisons/harness.py (Richardson estimates from the grid pair plus "
+        "comparisons/harness.py (Richardson estimates from each grid series plus "
         f"{SOLVER_REL_TOL:g} relative). Backend durations must agree with faces within "
         f"{BACKEND_REL_TOL:g} relative; Plan.check() uses the standard tolerances "
         "(1e-3 m max(|g|, 1) N on forces, 1e-9 s_max on speed).",
