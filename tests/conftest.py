@@ -22,6 +22,18 @@ def automaton_plan(name: str, fine: bool = False):
     return plan_automaton(sc, scan_step=sc.length / 512, sample_step=sc.length / 1024)
 
 
+def random_v1_tables(indices) -> dict[int, dict]:
+    """Scenario tables ``random_s0_<i>`` as the first random generator drew them
+    (seed 0), frozen in tests/data/random_v1: the regression cases found on them
+    stay reproducible now that comparisons.random_scenarios draws other terrains."""
+    import tomllib
+    from pathlib import Path
+
+    folder = Path(__file__).parent / "data" / "random_v1"
+    return {i: tomllib.loads((folder / f"random_s0_{i:03d}.toml").read_text(encoding="utf-8"))
+            for i in indices}
+
+
 def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
     """``mctopp ARGV`` in-process: its exit code, stdout and stderr (pytest's capsys)."""
     from comparisons.cli import main

@@ -344,14 +344,9 @@ def test_fast_faces_path_matches_generic(name):
 
 @pytest.fixture(scope="module")
 def random_dicts():
-    """Scenario tables by index, as the first generator drew them (seed 0), frozen in
-    tests/data/random_v1 (comparisons.random_scenarios has since changed)."""
-    import tomllib
-    from pathlib import Path
+    from conftest import random_v1_tables
 
-    folder = Path(__file__).parent / "data" / "random_v1"
-    return {int(p.stem.rsplit("_", 1)[1]): tomllib.loads(p.read_text(encoding="utf-8"))
-            for p in sorted(folder.glob("*.toml"))}
+    return random_v1_tables([16, 47, 50, 72, 101, 126, 151, 177])
 
 
 @pytest.mark.parametrize("index", [50, 101, 126])

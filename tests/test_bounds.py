@@ -15,9 +15,9 @@ gate requires its rows to succeed and its checks to be present.
 from __future__ import annotations
 
 import pytest
+from conftest import random_v1_tables
 
 from comparisons import harness
-from comparisons.random_scenarios import random_scenario_dicts
 from formulations import builtin_names, load_scenario
 
 # the checks each method contributes on a traversable scenario; missing => fail
@@ -27,7 +27,7 @@ REQUIRED_CHECKS = {
     "socp": "automaton_le_socp",
     "toppra": "automaton_le_toppra",
 }
-RANDOM_SEED, RANDOM_COUNT = 0, 10
+RANDOM_COUNT = 10  # scenarios random_s0_000 .. 009 of tests/data/random_v1
 # Known, explained verdicts of an upper-bound method on a traversable scenario.
 # An infeasible upper-bound method is consistent with the chain (T = +inf), so
 # these are asserted to stay infeasible rather than skipped: if the method
@@ -89,7 +89,9 @@ def test_bound_chain_on_builtin(name):
 
 @pytest.mark.slow
 def test_bound_chain_on_random_scenarios():
-    sources = random_scenario_dicts(RANDOM_COUNT, RANDOM_SEED)
+    # the first generator's scenarios 0..9 (tests/data/random_v1); the current one's are
+    # exercised by tests/test_fuzz.py
+    sources = list(random_v1_tables(range(RANDOM_COUNT)).values())
     results, checks, _ = harness.compare(sources, harness.random_settings(), progress=False)
     _gate(results, checks, {k: v for k, v in REQUIRED_CHECKS.items() if k != "mi"})
     verdicts = {r.scenario: r.status for r in results if r.spec.method == "automaton"}

@@ -115,7 +115,8 @@ def test_validity_grid_random_scenarios():
     from comparisons.random_scenarios import random_scenarios
 
     for sc in random_scenarios(40, seed=0):
-        for n in (10, 50, 200):
+        # the smallest admissible N (one more interval than interior ends) and two more
+        for n in (len(validity_ends(sc)) + 1, 50, 200):
             _assert_grid_ok(sc, validity_grid(sc, n), n)
 
 
@@ -228,11 +229,12 @@ def test_fixed_schedule_through_a_flight_stretch():
 def test_random_s0_175_mi_agrees_with_automaton():
     """The harness case: only the weak stance s1 (empty polygon) is valid on
     0.5390 .. 0.5466 m; the HiGHS MI at N = 50 on the uniform grid skipped it."""
+    from conftest import random_v1_tables
+
     from automaton import plan_automaton
-    from comparisons.random_scenarios import random_scenario_dicts
     from formulations.scenario_io import scenario_from_dict
 
-    d = random_scenario_dicts(176, seed=0)[175]
+    d = random_v1_tables([175])[175]  # the first generator's draw (tests/data/random_v1)
     sc = scenario_from_dict(d, d["name"])
     auto = plan_automaton(sc)
     assert auto.status is PlanStatus.INFEASIBLE
