@@ -62,6 +62,18 @@ class Engine:
         self.scenario = oracle.scenario
         self.n = len(oracle)
         self.evaluations = 0
+        # The engines' validity rule: closed intervals with a 1e-9 L slack, so a
+        # stage or event abscissa that rounds past a window end keeps the window's
+        # stances (the LP engine without it reported a stance empty at its own
+        # validity end, and AF read that as crossing its b_max: random_s0_243).
+        slack = 1e-9 * max(1.0, float(self.scenario.length))
+        self.valid_iv = [[(float(lo) - slack, float(hi) + slack) for lo, hi in st.valid]
+                         for st in self.scenario.stances]
+
+    def valid_at(self, xi: float) -> list[int]:
+        """Stances valid at ``xi`` by the engines' rule (see ``valid_iv``)."""
+        return [k for k, ivs in enumerate(self.valid_iv)
+                if any(lo <= xi <= hi for lo, hi in ivs)]
 
     def b_ranges(self, xi: float) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
@@ -94,9 +106,8 @@ class OracleEngine(Engine):
             self.evaluations += 1
             lo = np.full(self.n, EMPTY_LO)
             hi = np.full(self.n, EMPTY_HI)
-            # Only stances valid at xi (closed intervals; a window's stances are
-            # valid all over it), as Oracle itself does: fewer LPs, and no LP on
-            # geometry where a stance is meaningless.
+            # Only stances valid at xi (the engines' rule, valid_iv): fewer LPs,
+            # and no LP on geometry where a stance is meaningless.
             for k in self._valid(xi):
                 lo[k], hi[k] = self._b_range_of(xi, int(k))
             hit = (lo, hi)
@@ -115,7 +126,7 @@ class OracleEngine(Engine):
         """Stance ``k`` alone (the ODE's right-hand side): its b range and one
         u slice, not every valid stance's LPs."""
         self.evaluations += 1
-        if not self.scenario.valid_mask(np.array([xi]))[k, 0]:
+        if not any(lo <= xi <= hi for lo, hi in self.valid_iv[k]):
             return EMPTY_LO, EMPTY_HI
         return self._u_clamped(xi, b, k)
 
@@ -138,8 +149,8 @@ class OracleEngine(Engine):
             lo[k], hi[k] = a[0], c[0]
         return lo, hi
 
-    def _valid(self, xi: float) -> np.ndarray:
-        return np.flatnonzero(self.scenario.valid_mask(np.array([xi]))[:, 0])
+    def _valid(self, xi: float) -> list[int]:
+        return self.valid_at(xi)
 
     def u_extended(self, xi, b):
         self.b_ranges(xi)  # all valid stances' b ranges at once (cached per xi)
@@ -195,9 +206,6 @@ class FacesEngine(Engine):
         self.kind0 = np.zeros(n, int)
         self.pair_i, self.pair_j = np.triu_indices(K, 1)
         self.a_eps = 1e-12 * sc.mass * (1.0 + float(np.abs(sc.path.points).max()))
-        slack = 1e-9 * max(1.0, float(sc.length))
-        self.valid_iv = [[(float(lo) - slack, float(hi) + slack) for lo, hi in st.valid]
-                         for st in sc.stances]
         self.H_c = [np.ascontiguousarray(f.H) for f in faces]
         self.h_c = [np.asarray(f.h, float) for f in faces]
         self.u_box = float(u_box)

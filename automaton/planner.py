@@ -627,6 +627,8 @@ class _Automaton:
             best = max(p[i] for i in others)
             if not np.isfinite(best):
                 return -1.0
+            if not math.isfinite(pk):  # k's own extension empty (+1) or unbounded (-1)
+                return 1.0 if pk < 0 else -1.0
             return best - pk - _M_TOL * (1 + abs(pk))
 
         def e_zero(eta, y):
