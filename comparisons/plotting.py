@@ -19,6 +19,7 @@ import numpy as np
 
 from formulations.model import Scenario
 from formulations.plan import CHATTER_SEPARATOR, Plan
+from formulations.timeline import label_runs
 
 # Matplotlib's qualitative "tab10" cycle, written out so that a colour map is
 # not looked up at import time; stances beyond ten wrap around.
@@ -40,17 +41,6 @@ def stance_colors(scenario: Scenario) -> dict[str, str]:
     """One colour per stance name, in scenario order."""
     return {s.name: _STANCE_PALETTE[k % len(_STANCE_PALETTE)]
             for k, s in enumerate(scenario.stances)}
-
-
-def label_runs(labels: Sequence[str]) -> list[tuple[int, int, str]]:
-    """Maximal runs ``(k_start, k_end, label)`` of equal labels (``k_end`` exclusive)."""
-    runs: list[tuple[int, int, str]] = []
-    start = 0
-    for k in range(1, len(labels) + 1):
-        if k == len(labels) or labels[k] != labels[start]:
-            runs.append((start, k, labels[start]))
-            start = k
-    return runs
 
 
 # -- phase plane --------------------------------------------------------------

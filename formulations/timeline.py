@@ -154,12 +154,12 @@ def limb_timeline(plan: Plan) -> Timeline:
         raise ValueError("a timeline needs a successful plan with finite times")
     per_interval = interval_assignments(plan)
     tl = Timeline([limb.name for limb in limbs], duration=float(times[-1]))
-    for k0, k1, label in _runs(list(plan.stance)):
+    for k0, k1, label in label_runs(list(plan.stance)):
         if CHATTER_SEPARATOR in label:
             tl.chatter.append((float(times[k0]), float(times[k1]), label))
     for i, limb in enumerate(limbs):
         states = [a[i] for a in per_interval]
-        runs = [r for r in _runs(states) if r[2] is not None]
+        runs = [r for r in label_runs(states) if r[2] is not None]
         for k0, k1, contact in runs:
             tl.phases.append(ContactPhase(limb.name, contact, float(times[k0]),
                                           float(times[k1]), float(plan.xi[k0]),
@@ -181,8 +181,9 @@ def limb_timeline(plan: Plan) -> Timeline:
     return tl
 
 
-def _runs(values: list) -> list[tuple[int, int, Any]]:
-    """Maximal runs ``(k_start, k_end, value)`` of equal values (``k_end`` exclusive)."""
+def label_runs(values: list) -> list[tuple[int, int, Any]]:
+    """Maximal runs ``(k_start, k_end, value)`` of equal values (``k_end`` exclusive):
+    per-interval stance labels or states (also the plots' segments)."""
     out = []
     start = 0
     for k in range(1, len(values) + 1):
