@@ -829,6 +829,12 @@ class _Automaton:
         keep.append(last)
         return np.array(keep)
 
+    def _chord_miss(self, slope, d_mid, b_mean, b_mid):
+        """How far a chord misses the profile, as an acceleration (m/s^2; arrays or floats):
+        ``|slope - db/dxi(mid)| / 2 + kappa |b_mean - b(mid)|``, about the force residual
+        per unit mass that :meth:`Plan.check` reads at the interval's midpoint."""
+        return 0.5 * abs(slope - d_mid) + self.kappa * abs(b_mean - b_mid)
+
     def _refine_chords(self, etas, bs, d_eta, sample):
         """Bisect sample intervals whose chord misses the exact profile.
 
@@ -847,10 +853,8 @@ class _Automaton:
             b_mid, d_mid = sample(mids)
             b_mean = 0.5 * (bs[:-1] + bs[1:])
             with np.errstate(divide="ignore", invalid="ignore"):
-                slope = np.diff(bs) / h
-                du = 0.5 * np.abs(slope - d_mid)
-            db = np.abs(b_mean - b_mid)
-            bad = ((du + self.kappa * db) > self.u_tol) & (h > 2.0 * self._h_acc(b_mean))
+                miss = self._chord_miss(np.diff(bs) / h, d_mid, b_mean, b_mid)
+            bad = (miss > self.u_tol) & (h > 2.0 * self._h_acc(b_mean))
             if not bad.any():
                 break
             etas = np.sort(np.concatenate([etas, mids[bad]]))
@@ -1234,8 +1238,7 @@ class _Automaton:
                 if abs(h) > 1e-9 * max(1.0, self.L):
                     zm = 0.5 * (xa + xb)
                     cm, dm = curve(zm)
-                    miss = (0.5 * abs((cb - ca) / h - dm)
-                            + self.kappa * abs(0.5 * (ca + cb) - cm))
+                    miss = self._chord_miss((cb - ca) / h, dm, 0.5 * (ca + cb), cm)
                     if math.isfinite(cm) and miss > self.u_tol:
                         out.append((zm, cm, dm))
                         split = True
