@@ -934,6 +934,10 @@ class _Automaton:
             return piece, xi_f, b_f, "fail", "zero or min speed: the speed reaches zero"
         if "e_cap" in fired_names:
             return piece, xi_f, b_f, "mvc", None
+        if "e_top" in fired_names or "e_bot" in fired_names:
+            ended = self._vanished(xi_f, b_f, j, sigma, k)
+            if ended is not None:
+                return (piece, xi_f, b_f) + ended
         if "e_top" in fired_names:
             return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "max", left)
         if "e_bot" in fired_names:
@@ -965,6 +969,35 @@ class _Automaton:
                 # with it armed past the start.
                 return piece, xi_f, b_f, "mode", ("stance", k, _KEEP_BETTER)
         return piece, xi_f, b_f, "mode", ("stance", new, -1)
+
+    def _vanished(self, xi, b, j, sigma, k):
+        """Stance ``k``'s polygon ends at ``xi`` inside its window: hand over, or stop.
+
+        A polygon can shrink to nothing inside its validity window (a contact
+        whose cone can no longer balance the others). Its ``b_min`` / ``b_max``
+        events then fire at the edge although the profile crosses neither curve
+        (empty reads as ``b_min = +inf``, ``b_max = -inf``), and neither crossing
+        nor sliding along a curve that ends is meaningful: an LP backend's
+        degenerate answer at the edge itself sent DB sliding along a ``b_min``
+        of 2.38 at a point where faces reads 0 (random_s0_518: 2.6e5 N residual).
+        Returns ``None`` if ``k`` is non-empty a probe ``_PROBE L`` past ``xi``;
+        else the best other stance at ``b`` there, or ``mvc`` above every other
+        stance's range, ``fail`` below.
+        """
+        x_p = xi + sigma * _PROBE * max(1.0, self.L)
+        if not self.bps[j] <= x_p <= self.bps[j + 1]:
+            return None
+        blo, bhi = self.eng.b_ranges(x_p)
+        if blo[k] <= bhi[k]:
+            return None
+        new = self.pick_mode(x_p, b, j, sigma, {k})
+        if new >= 0:
+            return "mode", ("stance", new, -1)
+        top = max((float(bhi[i]) for i in self.sets[j] if i != k and blo[i] <= bhi[i]),
+                  default=-math.inf)
+        if b > top:
+            return "mvc", None
+        return "fail", "zero or min speed: below the minimum speed of every valid stance"
 
     def _leave(self, xi, b, j, sigma, k, kind, left=None):
         """Stance ``k``'s own curve reached: cross it, slide along it, or stop.
@@ -1097,6 +1130,9 @@ class _Automaton:
             return piece, x_stop, b_stop, "intersection", None
         if idx == 2:
             return piece, x_stop, b_stop, "mvc", None
+        ended = self._vanished(x_stop, b_stop, j, sigma, k) if math.isfinite(b_stop) else None
+        if ended is not None:
+            return (piece, x_stop, b_stop) + ended
         m, beta, d_beta, label, ji, jo = self._slide_margins(x_stop, j, sigma, kind, k)
         if idx == 0:  # the inner side no longer pushes into the curve: leave inward
             # (tangent to the curve at x_stop: its own event is inward past it)
