@@ -665,7 +665,13 @@ class _Automaton:
         for ev in events:
             ev.terminal = True
             ev.direction = 1
-        sol = self._solve(rhs, span, b0, events, first_step, x0)
+        # A curve left outward (e_back armed) is typically re-entered and, where both
+        # curves run onto the s_max^2 cap, met again within one long RK45 step: the
+        # event's two sign changes cancel at the step ends and the better stance inside
+        # is missed (random_s0_175: DB 2e-5 s slow on faces, right on lp-warm). Such an
+        # arc is stepped at most sample_step, the resolution of the plan's output.
+        max_step = self.sample_step if left is not None else math.inf
+        sol = self._solve(rhs, span, b0, events, first_step, x0, max_step)
         eta_f = float(sol.t[-1])
         b_f = float(sol.y[0, -1])
         fired = [i for i, te in enumerate(sol.t_events)
@@ -731,7 +737,7 @@ class _Automaton:
         names = [ev.__name__ for ev in events]
         return self._fired(piece, xi_f, b_f, j, sigma, k, {names[i] for i in fired}, left)
 
-    def _solve(self, rhs, span, b0, events, first_step, x0):
+    def _solve(self, rhs, span, b0, events, first_step, x0, max_step=math.inf):
         """solve_ivp (RK45, dense output, terminal events) with a posteriori defect control.
 
         RK45's error estimate assumes a smooth right-hand side; ``u_max`` and
@@ -743,17 +749,17 @@ class _Automaton:
         (m/s^2); from the first step where it exceeds the output's chord
         tolerance the run is redone across that step with a quarter of its
         length as ``max_step`` (down to ``1e-6 L``), then continues with free
-        steps. Returns a :class:`_Composite` of the accepted runs.
+        steps (at most ``max_step``). Returns a :class:`_Composite` of the accepted runs.
         """
         cap = self.cap
         parts: list[tuple] = []
-        t_a, b_a, fs, ms, until = 0.0, b0, first_step, math.inf, span
+        t_a, b_a, fs, ms, until = 0.0, b0, first_step, max_step, span
         floor = 1e-6 * max(1.0, self.L)
         for _ in range(_DEFECT_RUNS):
             sol = solve_ivp(rhs, (t_a, until), [b_a], method="RK45", rtol=self.rtol,
                             atol=1e-15 * max(1.0, cap), events=events, dense_output=True,
                             first_step=fs, max_step=ms)
-            if len(sol.t) > _STIFF_STEPS and ms == math.inf:
+            if len(sol.t) > _STIFF_STEPS and ms == max_step:
                 # Stiff: near a sharp vertex of a polygon u_min (u_max) changes by
                 # ~1e5 m/s^2 per m^2/s^2 of b, RK45 creeps with steps of ~1e-9 m
                 # and can still leave the polygon (random_s1_087: a 13 N residual).
@@ -772,12 +778,12 @@ class _Automaton:
                     break
                 # the redone stretch is behind: free steps again
                 t_a, b_a, fs, ms, until = float(sol.t[-1]), float(sol.y[0, -1]), None, \
-                    math.inf, span
+                    max_step, span
                 continue
             if bad > 0:
                 parts.append((sol, bad + 1))
             t_a, b_a = float(sol.t[bad]), float(sol.y[0, bad])
-            ms = 0.25 * float(sol.t[bad + 1] - sol.t[bad])
+            ms = min(max_step, 0.25 * float(sol.t[bad + 1] - sol.t[bad]))
             until, fs = float(sol.t[bad + 1]), None
         else:
             parts.append((sol, len(sol.t)))
