@@ -101,6 +101,10 @@ class FuzzSettings:
     # harness wall-clock limit per run (s): a looping automaton (seen: up to 80 s on
     # faces, minutes on lp-warm) becomes time_limit without eating the sweep's budget
     run_timeout: float = 20.0
+    # per-backend limits above run_timeout: lp-cold solves every polygon query as a
+    # fresh LP (~100x faces); its plans take 3-20 s alone and up to ~40 s on a loaded
+    # machine, so 20 s cut a slow tail (6 of 221 in the first 1000-scenario run)
+    backend_timeouts: dict[str, float] = field(default_factory=lambda: {"lp-cold": 120.0})
     mi_time_limit: float = 20.0             # HiGHS' own limit (it cannot be interrupted)
 
     def oracle_backends(self) -> list[str]:
@@ -109,6 +113,12 @@ class FuzzSettings:
         from formulations.oracle import available_backends
 
         return available_backends()
+
+    def timeout(self, spec: RunSpec) -> float:
+        """Wall-clock limit (s) of one run."""
+        if spec.method == "automaton" and spec.backend in self.backend_timeouts:
+            return max(self.run_timeout, float(self.backend_timeouts[spec.backend]))
+        return self.run_timeout
 
     def fraction(self, name: str) -> float:
         return float(self.fractions.get(name, 1.0))
@@ -125,7 +135,9 @@ class FuzzSettings:
                 + (f" ({subsets})" if subsets else "")
                 + f", Plan.check() on every success of {checked}; "
                 f"relaxation N = {self.grids}; HiGHS MI N = {self.mi_grids} (time limit "
-                f"{self.mi_time_limit:g} s); wall-clock limit {self.run_timeout:g} s per run")
+                f"{self.mi_time_limit:g} s); wall-clock limit {self.run_timeout:g} s per run"
+                + "".join(f" ({b}: {t:g} s)" for b, t in sorted(self.backend_timeouts.items())
+                          if b in self.oracle_backends()))
 
 
 def scenario_sources(n: int, seed: int, start: int = 0) -> list[dict[str, Any]]:
@@ -183,8 +195,13 @@ def fuzz(sources: Sequence[dict[str, Any]], settings: FuzzSettings, seed: int = 
         kinds[name] = scenario_kind(str(source.get("description", "")))
         caps[name] = scenario_from_dict(source, name).b_cap
         tasks += [(source, spec) for spec in fuzz_specs(settings, seed, start + k)]
-    results = run_all(tasks, jobs=jobs, progress=progress, timeout=settings.run_timeout,
-                      dask=dask)
+    # one sweep per wall-clock limit (the harness takes one limit per sweep)
+    groups: dict[float, list[tuple[dict, RunSpec]]] = defaultdict(list)
+    for task in tasks:
+        groups[settings.timeout(task[1])].append(task)
+    results = []
+    for limit in sorted(groups):
+        results += run_all(groups[limit], jobs=jobs, progress=progress, timeout=limit, dask=dask)
     by_scen: dict[str, list[RunResult]] = defaultdict(list)
     for r in results:
         by_scen[r.scenario].append(r)
