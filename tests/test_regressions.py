@@ -21,6 +21,23 @@ What failed, and what must hold now:
   outer side kept its own stance), and a 1.4 N residual on a sliding interval
   sampled only at the scan step.
 
+Two scenarios of the 1000-scenario fuzz (gait corpus, seed 0) where the
+oracle backends disagreed, ``fuzz_s0_518`` and ``fuzz_s0_175``:
+
+* ``fuzz_s0_518``: a stance's polygon ends inside its validity window (empty
+  for ``xi`` < 0.659606); DB reached that edge, lp-warm's degenerate answer
+  there (``b_min = b_max = 2.38``) sent it sliding along a ``b_min`` curve that
+  ends, and its plan failed the check by 2.6e5 N;
+* ``fuzz_s0_175``: a DB that left a stance's ``b_max`` outward re-entered its
+  range and met it again on the speed cap within one RK45 step; the event's two
+  sign changes cancelled and faces missed the better stance (2e-5 s slower
+  than lp-warm).
+
+For these the answer is backend agreement: every backend succeeds, passes the
+check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
+answer the same polygon queries to ~1e-9 and the integration is at rtol 1e-8;
+see :mod:`comparisons.fuzz`).
+
 Tolerances: the duration agrees with the reference to the digits it is known
 to (see ``REFERENCE``); every success passes ``Plan.check()`` with the standard
 tolerances (:func:`formulations.plan.check_tolerances`).
@@ -35,6 +52,7 @@ import pytest
 
 from automaton import plan_automaton
 from automaton import planner as planner_module
+from comparisons.fuzz import BACKEND_REL_TOL
 from formulations.plan import PlanStatus
 from formulations.scenario_io import load_scenario
 
@@ -62,6 +80,40 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
     assert plan.duration == pytest.approx(limit, abs=tol)
     report = plan.check()
     assert report.passes(sc), report
+
+
+@pytest.mark.parametrize("name", ["fuzz_s0_175", "fuzz_s0_518"])
+def test_fuzz_disagreement_backends_agree(name: str) -> None:
+    sc = load_scenario(str(HERE / f"{name}.toml"))
+    durations = {}
+    for backend in ("faces", "lp-warm"):
+        plan = plan_automaton(sc, backend=backend)
+        assert plan.status is PlanStatus.SUCCESS, (backend, plan.failure)
+        report = plan.check()
+        assert report.passes(sc), (backend, report)
+        durations[backend] = plan.duration
+    assert durations["lp-warm"] == pytest.approx(durations["faces"], rel=BACKEND_REL_TOL)
+
+
+def test_a_polygon_ending_inside_its_window_is_handed_over() -> None:
+    """fuzz_s0_518's premise: stance f3f4 is valid from 0.659554 but its polygon is
+    empty until ~0.659606 (every backend), and DB crosses that edge at b ~ 0.503."""
+    import numpy as np
+
+    from formulations.oracle import Oracle
+
+    sc = load_scenario(str(HERE / "fuzz_s0_518.toml"))
+    k = [s.name for s in sc.stances].index("f3f4")
+    assert sc.stances[k].valid[0][0] < 0.65958
+    for backend in ("faces", "lp-warm"):
+        lo, hi = Oracle(sc, backend=backend).stances[k].b_range(np.array([0.65958, 0.6597]))
+        assert not lo[0] <= hi[0] and lo[1] <= 0.503 <= hi[1]
+    plan = plan_automaton(sc, backend="lp-warm")
+    assert plan.status is PlanStatus.SUCCESS, plan.failure
+    # where f3f4 is empty the plan is in another stance (the hand-over)
+    i = int(np.searchsorted(plan.xi, 0.65958)) - 1
+    assert plan.xi[i] <= 0.65958 < plan.xi[i + 1]
+    assert "f3f4" not in plan.stance[i].split("|"), plan.stance[i]
 
 
 def test_a_revisit_is_a_solver_error_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
