@@ -95,6 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
     fuzz.add_argument("--lp-cold-fraction", type=float, default=None,
                       help="seeded share of scenarios that also run lp-cold (default 0.2)")
     fuzz.add_argument("--timeout", type=float, default=None, help="wall-clock limit per run (s)")
+    fuzz.add_argument("--diagnose", action="store_true",
+                      help="refine every failed automaton-vs-discretisation check (finer MI grids, "
+                           "finer automaton steps) and add 'which side is wrong' to fuzz.md")
     fuzz.add_argument("--out", default="results")
     fuzz.add_argument("--failures", default=None,
                       help="also write failing scenarios as TOML and INDEX.txt to this directory")

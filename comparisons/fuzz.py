@@ -552,6 +552,12 @@ def main(args: argparse.Namespace) -> int:
     command = "mctopp fuzz " + " ".join(_argv_of(args))
     write_csv(out / "fuzz.csv", run)
     write_markdown(out / "fuzz.md", run, command, jobs)
+    if getattr(args, "diagnose", False):
+        from .fuzz_diagnosis import diagnose, diagnosis_markdown
+
+        rows = diagnose(run.results, run.checks, sources, jobs=jobs)
+        with (out / "fuzz.md").open("a", encoding="utf-8") as fh:
+            fh.write("\n" + "\n".join(diagnosis_markdown(rows)))
     if getattr(args, "failures", None):
         write_failures(FilePath(args.failures), run, sources, command=command)
     failed = [c for c in run.checks if c.holds is False]
@@ -579,6 +585,8 @@ def _argv_of(args: argparse.Namespace) -> list[str]:
         parts += ["--lp-cold-fraction", f"{args.lp_cold_fraction:g}"]
     if getattr(args, "timeout", None):
         parts += ["--timeout", f"{args.timeout:g}"]
+    if getattr(args, "diagnose", False):
+        parts += ["--diagnose"]
     return parts
 
 
