@@ -84,6 +84,12 @@ and, for events and modes at one point:
 * the forward run restarts from the DB's own start below a critical point (a
   continuous profile), the forward reference is one interpolant per piece (no
   overshoot at a splice), and a splice cuts on the piece's exact ``b(xi)``;
+* a stance whose polygon ends inside its validity window (empty just past the
+  point) is neither crossed nor slid along: its ``b_min`` / ``b_max`` events fire
+  at the edge, and the mode hands over to the best other stance at the same
+  ``(xi, b)`` (:meth:`_Automaton._vanished`);
+* an arc that left a curve outward is stepped at most ``sample_step``, so that
+  re-entering and leaving that stance's range within one step is not missed;
 * RK45 runs are under a posteriori defect control and the output samples under
   chord control (see :meth:`_Automaton._solve`, :meth:`_Automaton._refine_chords`).
 
