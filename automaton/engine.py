@@ -34,6 +34,8 @@ from formulations.model import ScalarWrenchMap
 from formulations.oracle import EMPTY_HI, EMPTY_LO, Oracle
 from formulations.oracle.faces import _interval_on_line
 
+from . import kernels
+
 # Relative feasibility tolerance (same order as the faces backend's).
 _TOL = 1e-9
 _CACHE_SIZE = 4096
@@ -597,6 +599,17 @@ class FacesEngine2D(FacesEngine):
         self.box_a = np.array([1.0, -1.0, 0.0, 0.0])
         self.box_gb = np.array([0.0, 0.0, 1.0, -1.0])
         self.box_g = np.array([u_box, u_box, float(sc.b_cap), 0.0])
+        # The compiled kernels' arguments (automaton.kernels): the spline's pieces
+        # and every stance's rows as contiguous arrays.
+        wm = self.wmap
+        self.k_path = (float(wm.L), np.array(wm.tx_list), np.array(wm.tx_coef),
+                       np.array(wm.c_list), np.array(wm.c_coef, float),
+                       float(sc.mass), float(sc.gravity[0]), float(sc.gravity[1]))
+        self.k_H = np.ascontiguousarray(self.H_all, dtype=float)
+        self.k_offsets = np.array(self.h_off, np.int64)
+        self.k_counts = np.array(self.counts, np.int64)
+        self.u_box = u_box
+        self.cap = float(sc.b_cap)
 
     @staticmethod
     def eligible(oracle: Oracle) -> bool:
@@ -604,80 +617,55 @@ class FacesEngine2D(FacesEngine):
         return (oracle.scenario.dim == 2 and bool(faces)
                 and max(f.H.shape[0] for f in faces) + 4 <= _PAIR_ROWS)
 
+    def _M(self, xi: float) -> np.ndarray:
+        """``[A | c]`` (3 x 3) of eq. (5) at ``xi`` (:func:`automaton.kernels.wrench_2d`)."""
+        return kernels.wrench_2d(xi, *self.k_path)
+
     def _lines(self, xi: float):
+        """Envelope lines of every stance at ``xi`` (:func:`automaton.kernels.lines_2d`)
+        and the mask of stances that have them, or ``False`` where an equality row is
+        non-trivial (the numpy path then answers this ``xi``)."""
         hit = self._py.get(xi)
         if hit is not None:
             return hit
         self.evaluations += 1
-        a00, a01, a10, a11, a20, a21, c0, c1, c2 = self.wmap.floats2d(xi)
-        M = np.array(((a00, a01, c0), (a10, a11, c1), (a20, a21, c2)))
+        M = self._M(xi)
+        active = np.array([any(lo <= xi <= hi for lo, hi in ivs) for ivs in self.valid_iv])
         if self.E_all.shape[0]:
-            # Equalities (M_u, M_b) z = e - E c per stance: all trivial (kind 0 of
-            # FacesEngine) keeps the plain path, a trivially infeasible one empties
-            # its stance; a real line (kind 1) or more (kind 2) hands this xi to
-            # the numpy path (False).
+            # Equalities (M_u, M_b) z = e - E c per stance: all trivial keeps the
+            # plain path, a trivially infeasible one empties its stance; a real
+            # line or more hands this xi to the numpy path (False).
             eq = (self.E_all @ M).tolist()
             e_all = self.e_all
             j = 0
-            empty = []
-            for ne, tol in zip(self.e_counts, self.tols, strict=True):
-                trivial, feasible = True, True
+            for k, (ne, tol) in enumerate(zip(self.e_counts, self.tols, strict=True)):
                 for r in range(j, j + ne):
                     mu, mb, ec = eq[r]
                     if abs(mu) > tol or abs(mb) > tol:
-                        trivial = False
+                        self._py.put(xi, False)
+                        return False
                     if abs(e_all[r] - ec) > tol:
-                        feasible = False
+                        active[k] = False
                 j += ne
-                if not trivial:
-                    self._py.put(xi, False)
-                    return False
-                empty.append(not feasible)
-        else:
-            empty = [False] * self.n
-        prod = (self.H_all @ M).tolist()  # rows (a, G_b, H c)
-        out = []
-        i = 0
-        for count, void, ivs in zip(self.counts, empty, self.valid_iv, strict=True):
-            # Stances not valid at xi are reported empty, as OracleEngine does (the
-            # planner only uses the stances valid on the current window; the slack
-            # keeps them when a stage abscissa rounds past a window end).
-            valid = any(lo <= xi <= hi for lo, hi in ivs)
-            out.append(None if void or not valid else self._classify(prod[i:i + count], i))
-            i += count
-        self._py.put(xi, out)
-        return out
-
-    def _classify(self, rows: list, i: int):
-        """Envelope lines of one stance from its rows ``(a, G_b, H c)`` (offsets ``h_all[i:]``)."""
-        eps = self.eps
-        h_all = self.h_all
-        up = list(self.box_up)
-        lw = list(self.box_lw)
-        zero = list(self.box_zero)
-        for r, (a, gb, hc) in enumerate(rows, i):
-            g = h_all[r] - hc
-            if a > eps:
-                inv = 1.0 / a
-                up.append((g * inv, gb * inv))
-            elif a < -eps:
-                inv = 1.0 / a
-                lw.append((g * inv, gb * inv))
-            else:
-                zero.append((gb, g))
-        return up, lw, zero
+        # Stances not valid at xi are reported empty, as OracleEngine does (the
+        # planner only uses the stances valid on the current window; the slack
+        # keeps them when a stage abscissa rounds past a window end).
+        lines = kernels.lines_2d(M, self.k_H, self.h_arr, self.k_offsets, self.k_counts,
+                                 active, self.eps, self.u_box, self.cap)
+        hit = (lines, active, M)
+        self._py.put(xi, hit)
+        return hit
 
     def u_extended_one(self, xi, b, k):
         """Stance ``k``'s entry of :meth:`u_extended` only (the ODE right-hand side).
 
         A Runge-Kutta stage abscissa is new, so only stance ``k``'s rows are
-        formed (not cached); the same arithmetic as :meth:`_lines`.
+        formed (not cached; :func:`automaton.kernels.u_one_2d`).
         """
         hit = self._py.get(xi)
         if hit is None:
             self.evaluations += 1
-            a00, a01, a10, a11, a20, a21, c0, c1, c2 = self.wmap.floats2d(xi)
-            M = np.array(((a00, a01, c0), (a10, a11, c1), (a20, a21, c2)))
+            M = self._M(xi)
             ne = self.e_counts[k]
             if ne:
                 j = self.e_off[k]
@@ -688,101 +676,32 @@ class FacesEngine2D(FacesEngine):
                     return float(lo[k]), float(hi[k])
                 if any(abs(self.e_all[j + r] - ec) > tol for r, (_, _, ec) in enumerate(eq)):
                     return EMPTY_LO, EMPTY_HI
-            i, count = self.h_off[k], self.counts[k]
-            # _classify and the min / max of the envelope lines, fused (same
-            # arithmetic, no intermediate lists).
-            eps, h_all = self.eps, self.h_all
-            (hi_c, hi_s), = self.box_up
-            (lo_c, lo_s), = self.box_lw
-            hi, lo = hi_c - hi_s * b, lo_c - lo_s * b
-            for r, (a, gb, hc) in enumerate((self.H_all[i:i + count] @ M).tolist(), i):
-                if a > eps:
-                    inv = 1.0 / a
-                    v = (h_all[r] - hc) * inv - (gb * inv) * b
-                    if v < hi:
-                        hi = v
-                elif a < -eps:
-                    inv = 1.0 / a
-                    v = (h_all[r] - hc) * inv - (gb * inv) * b
-                    if v > lo:
-                        lo = v
-            return lo, hi
-        elif hit is False:
+            return kernels.u_one_2d(M, self.k_H, self.h_arr, self.h_off[k], self.counts[k],
+                                    self.eps, self.u_box, b)
+        if hit is False:
             lo, hi = FacesEngine.u_extended(self, xi, b)
             return float(lo[k]), float(hi[k])
-        else:
-            item = hit[k]
-            if item is None:
-                return EMPTY_LO, EMPTY_HI
-            up, lw, _ = item
-        return max([c - s * b for c, s in lw]), min([c - s * b for c, s in up])
+        lines, active, _ = hit
+        if not active[k]:
+            return EMPTY_LO, EMPTY_HI
+        up_c, up_s, n_up, lw_c, lw_s, n_lw = lines[:6]
+        return kernels.slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k, b)
 
     def _b_py(self, xi: float):
         hit = self._pyb.get(xi)
         if hit is not None:
             return hit
-        lines = self._lines(xi)
-        if lines is False:
+        got = self._lines(xi)
+        if got is False:
             a, c = FacesEngine._b_data(self, xi)
             hit = (a, c, a.tolist(), c.tolist())
             self._pyb.put(xi, hit)
             return hit
-        tol_r = _TOL
-        blo, bhi = [], []
-        for item in lines:
-            if item is None:  # infeasible equality
-                blo.append(EMPTY_LO)
-                bhi.append(EMPTY_HI)
-                continue
-            up, lw, zero = item
-            lo, hi, bad = -math.inf, math.inf, False
-            # Width of the slice between upper line j and lower line k:
-            # alpha + beta b with alpha = c_j - c_k, beta = s_k - s_j.
-            # (Conditional expressions instead of abs/max calls: this double loop
-            # is the engine's hot spot.)
-            for cj, sj in up:
-                for ck, sk in lw:
-                    alpha = cj - ck
-                    beta = sk - sj
-                    scale = alpha if alpha > 1.0 else (-alpha if alpha < -1.0 else 1.0)
-                    if (beta if beta >= 0.0 else -beta) <= 1e-15 * scale:
-                        if alpha < -tol_r * scale:
-                            bad = True
-                    elif beta < 0.0:
-                        r = -alpha / beta
-                        if r < hi:
-                            hi = r
-                    else:
-                        r = -alpha / beta
-                        if r > lo:
-                            lo = r
-            for gb, g in zero:
-                if gb > 0.0:
-                    r = g / gb
-                    if r < hi:
-                        hi = r
-                elif gb < 0.0:
-                    r = g / gb
-                    if r > lo:
-                        lo = r
-                elif g < -tol_r * max(1.0, abs(g)):
-                    bad = True
-            if lo > hi + tol_r * max(1.0, abs(hi) if math.isfinite(hi) else 0.0):
-                bad = True
-            hi = max(hi, lo)
-            if bad:
-                blo.append(EMPTY_LO)
-                bhi.append(EMPTY_HI)
-                continue
-            lo = max(lo, 0.0)
-            if lo > hi:
-                blo.append(EMPTY_LO)
-                bhi.append(EMPTY_HI)
-            else:
-                blo.append(lo)
-                bhi.append(hi)
-        self._keep_ballistic(xi, lines, blo, bhi)
-        hit = (np.array(blo), np.array(bhi), blo, bhi)
+        lines, active, M = got
+        # The ballistic point is kept by every valid stance (see ballistic()).
+        b_b = kernels.ballistic_2d(M, float(self.scenario.mass), self.cap, _TOL)[1]
+        blo, bhi = kernels.b_ranges_2d(*lines, active, _TOL, b_b)
+        hit = (blo, bhi, blo.tolist(), bhi.tolist())
         self._pyb.put(xi, hit)
         return hit
 
@@ -793,60 +712,26 @@ class FacesEngine2D(FacesEngine):
         and (4), (1), (2) hold trivially: in 2-D, where ``x'`` and ``x''`` span
         the plane wherever the path curves, this point lies in every stance's
         polygon whenever ``0 <= b <= s_max^2``. ``None`` where it does not
-        (or ``x''`` vanishes).
+        (or ``x''`` vanishes). Where nothing but the ballistic motion is
+        admissible the polygon is that point, and the pairwise widths of its
+        half-planes come out negative by rounding: the LP and the oracle's plane
+        section keep it, so the b-ranges do too (random stances: 12 of 1957
+        queries disagreed with the LP before, 0 after).
         """
-        a00, a01, a10, a11, *_, c0, c1, _ = self.wmap.floats2d(xi)
-        m = self.scenario.mass
-        kk = (a01 * a01 + a11 * a11) / (m * m)
-        if kk <= 1e-18:
-            return None
-        # c = -m g: x' . g = -(A_u . c) / m^2, x'' . g = -(A_b . c) / m^2
-        u_b = -(a00 * c0 + a10 * c1) / (m * m)
-        b_b = -(a01 * c0 + a11 * c1) / (m * m) / kk
-        cap = float(self.scenario.b_cap)
-        if not -_TOL * max(1.0, cap) <= b_b <= cap * (1 + _TOL):
-            return None
-        return u_b, min(max(b_b, 0.0), cap)
-
-    def _keep_ballistic(self, xi: float, lines, blo: list, bhi: list) -> None:
-        """A valid stance reported empty keeps its ballistic point (see :meth:`ballistic`).
-
-        Where nothing but the ballistic motion is admissible the polygon is that
-        point, and the pairwise widths of its half-planes come out negative by
-        rounding: the LP and the oracle's plane section keep it, so the engine
-        does too, and a range whose thin tip is that point reaches it (random
-        stances: 12 of 1957 queries disagreed with the LP before, 0 after)."""
-        point = self.ballistic(xi)
-        if point is None:
-            return
-        b_b = point[1]
-        for k, item in enumerate(lines):
-            if item is None:
-                continue
-            if blo[k] > bhi[k]:
-                blo[k] = bhi[k] = b_b
-            elif b_b > bhi[k]:  # a thin tip at the ballistic point, lost the same way
-                bhi[k] = b_b
-            elif b_b < blo[k]:
-                blo[k] = b_b
+        u_b, b_b = kernels.ballistic_2d(self._M(xi), float(self.scenario.mass), self.cap, _TOL)
+        return None if math.isnan(b_b) else (u_b, b_b)
 
     def b_ranges(self, xi):
         return self._b_py(xi)[:2]
 
     def _slices_py(self, xi: float, b: float):
-        lines = self._lines(xi)
-        if lines is False:
+        got = self._lines(xi)
+        if got is False:
             return None
-        lo, hi = [], []
-        for item in lines:
-            if item is None:
-                lo.append(EMPTY_LO)
-                hi.append(EMPTY_HI)
-                continue
-            up, lw, _ = item
-            hi.append(min([c - s * b for c, s in up]))
-            lo.append(max([c - s * b for c, s in lw]))
-        return lo, hi
+        lines, active, _ = got
+        up_c, up_s, n_up, lw_c, lw_s, n_lw = lines[:6]
+        lo, hi = kernels.slices_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, active, b)
+        return lo.tolist(), hi.tolist()
 
     def u_extended(self, xi, b):
         res = self._slices_py(xi, b)
