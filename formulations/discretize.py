@@ -1,16 +1,17 @@
-"""Grids and the discretised dynamics shared by the SOCP and MI formulations.
+"""Grids of the discretised formulations (SOCP, mixed-integer, toppra).
 
-The Lipp-Boyd discretisation (DESIGN.md §2(b)) imposes (4), (5) at interval
-midpoints ``xi_m,k`` with ``b = (b_k + b_{k+1}) / 2`` and ``u = a_k``. For one
-stance the constraints on interval ``k`` are linear in ``(phi_k, a_k, b_m,k)``::
+The Lipp-Boyd discretisation imposes (4), (5) at interval midpoints
+``xi_m,k`` with ``b = (b_k + b_{k+1}) / 2`` and ``u = a_k``. For one stance
+the constraints on interval ``k`` are linear in ``(phi_k, a_k, b_m,k)``::
 
     tangent_k a_k + normal_k b_m,k - B phi_k = rhs        (5), d rows
     arm_k phi_k = 0                                       (4), 1 or 3 rows
     incidence phi_k <= 1,  phi_k >= 0                     (1), (2)
 
 with ``tangent_k = m x'(xi_m,k)``, ``normal_k = m x''(xi_m,k)``,
-``rhs = m g`` and ``arm_k[:, j] = (p_j - x(xi_m,k)) x b_j``. This module is
-the only place those matrices are assembled; formulations read them.
+``rhs = m g`` and ``arm_k[:, j] = (p_j - x(xi_m,k)) x b_j``: the rows of
+:func:`formulations.dynamics.stance_rows` at the midpoints
+(:func:`interval_dynamics`). This module builds the grids.
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .dynamics import StanceRows, stance_rows
 from .errors import ScenarioError
-from .model import Scenario, Stance, moment
+from .model import VALIDITY_RTOL, Scenario, Stance, validity_slack
 
 
 @dataclass(frozen=True)
@@ -49,20 +51,22 @@ def uniform_grid(scenario: Scenario, n_intervals: int) -> Grid:
     return Grid(np.linspace(0.0, scenario.length, int(n_intervals) + 1))
 
 
-# Validity ends closer than this fraction of the path length are one point
-# (floating-point noise in scenario arithmetic, not geometry): a node per end
-# would create an interval of that length, badly scaled for the solvers.
-VALIDITY_MERGE_RTOL = 1e-9
+# Validity ends closer than the validity rule's slack (formulations.model.validity_slack,
+# 1e-9 max(1, L)) are one point (floating-point noise in scenario arithmetic, not
+# geometry): a node per end would create an interval of that length, badly scaled
+# for the solvers, and the validity rule already reads them as one point.
+VALIDITY_MERGE_RTOL = VALIDITY_RTOL
 
 
 def validity_ends(scenario: Scenario, merge_tol: float | None = None) -> np.ndarray:
     """Sorted distinct ends ``lo``, ``hi`` of every stance validity interval inside ``(0, L)`` (m).
 
-    Ends within ``merge_tol`` (default ``VALIDITY_MERGE_RTOL * L``) of each
-    other, or of ``0`` or ``L``, count once (the first of a cluster is kept).
+    Ends within ``merge_tol`` (default: the validity rule's slack,
+    :func:`~formulations.model.validity_slack`) of each other, or of ``0`` or
+    ``L``, count once (the first of a cluster is kept).
     """
     length = float(scenario.length)
-    tol = VALIDITY_MERGE_RTOL * length if merge_tol is None else float(merge_tol)
+    tol = validity_slack(length) if merge_tol is None else float(merge_tol)
     raw = sorted(float(v) for s in scenario.stances for iv in s.valid for v in iv)
     ends: list[float] = []
     for v in raw:
@@ -172,42 +176,11 @@ def as_grid(scenario: Scenario, grid: int | Grid) -> Grid:
     return grid if isinstance(grid, Grid) else validity_grid(scenario, int(grid))
 
 
-@dataclass(frozen=True)
-class IntervalDynamics:
-    """Eqs. (4), (5) of one stance at a set of midpoints, as arrays."""
-
-    stance: Stance
-    B: np.ndarray          # (d, n) generator columns, N
-    arm: np.ndarray        # (K, nm, n) moment of each generator about the CoM, N m
-    tangent: np.ndarray    # (K, d) m x', kg
-    normal: np.ndarray     # (K, d) m x'', kg / m
-    rhs: np.ndarray        # (d,) m g, N
-    incidence: np.ndarray  # (n_contacts, n) generator -> contact
-
-    @property
-    def n_generators(self) -> int:
-        return self.B.shape[1]
+# The rows of eqs. (1), (2), (4), (5) at interval midpoints are the one statement of
+# formulations.dynamics (moments about the CoM); the old names remain for callers.
+IntervalDynamics = StanceRows
 
 
-def interval_dynamics(scenario: Scenario, stance: Stance, xi_mid: np.ndarray) -> IntervalDynamics:
-    """Assemble :class:`IntervalDynamics` for ``stance`` at midpoints ``xi_mid``."""
-    xi_mid = np.atleast_1d(np.asarray(xi_mid, float))
-    x, x1, x2 = scenario.path.evaluate(xi_mid)
-    d = scenario.dim
-    nm = 1 if d == 2 else 3
-    if stance.contacts:
-        B = stance.generators
-        P = stance.generator_positions
-        arms = P[None, :, :] - x[:, None, :]
-        arm = moment(arms, np.broadcast_to(B.T, arms.shape))
-        arm = np.swapaxes(arm.reshape(len(xi_mid), B.shape[1], nm), 1, 2)
-        owner = stance.generator_contact
-        incidence = (owner[None, :] == np.arange(len(stance.contacts))[:, None]).astype(float)
-    else:
-        B = np.zeros((d, 0))
-        arm = np.zeros((len(xi_mid), nm, 0))
-        incidence = np.zeros((0, 0))
-    return IntervalDynamics(
-        stance=stance, B=B, arm=arm, tangent=scenario.mass * x1,
-        normal=scenario.mass * x2, rhs=scenario.mass * scenario.gravity, incidence=incidence,
-    )
+def interval_dynamics(scenario: Scenario, stance: Stance, xi_mid: np.ndarray) -> StanceRows:
+    """:func:`formulations.dynamics.stance_rows` of ``stance`` at the midpoints ``xi_mid``."""
+    return stance_rows(scenario, stance, xi_mid)

@@ -1,7 +1,8 @@
-"""CVXPY core of the Lipp-Boyd minimum-time discretisation (DESIGN.md §2(b)).
+"""CVXPY core of the Lipp-Boyd minimum-time discretisation.
 
 Shared by the fixed-schedule SOCP and the mixed-integer model so that the
-grid variables, the time objective and the stance dynamics are written once.
+grid variables and the time objective are written once (the stance dynamics
+are :func:`formulations.dynamics.cvxpy_constraints`).
 
 Variables on nodes ``k = 0..N``: ``b_k >= 0`` (m^2/s^2) and ``c_k <= sqrt(b_k)``
 (m/s, a hypograph that is tight at the optimum; ``c_0``, ``c_N`` are fixed to
@@ -19,9 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import cvxpy as cp
-import numpy as np
 
-from .discretize import Grid, IntervalDynamics
+from .discretize import Grid
+from .dynamics import cvxpy_constraints
 from .model import Scenario
 
 
@@ -67,40 +68,6 @@ def lipp_boyd_core(scenario: Scenario, grid: Grid) -> LippBoydCore:
     return LippBoydCore(grid=grid, b=b, a=a, c=c, constraints=constraints, time=time)
 
 
-def stance_dynamics_constraints(
-    dyn: IntervalDynamics,
-    phi: cp.Variable | cp.Expression,
-    a: cp.Expression,
-    b_mid: cp.Expression,
-    force_scale: cp.Expression | np.ndarray | float = 1.0,
-    rhs_scale: cp.Expression | np.ndarray | float = 1.0,
-) -> list:
-    """Eqs. (1), (2), (4), (5) of one stance on ``K`` intervals, vectorised.
-
-    ``phi`` has shape ``(K, n_generators)``; ``a`` and ``b_mid`` have length
-    ``K``. ``force_scale`` (length ``K`` or scalar) replaces the 1 of (2):
-    the mixed-integer model passes its selection binaries there so that an
-    unselected stance carries no force. ``rhs_scale`` multiplies ``m g`` in
-    (5): the disaggregated (Balas) hull of the mixed-integer model passes the
-    binaries there too, giving the homogenised ``m x' a_S + m x'' b_S - B phi_S
-    = m g z_S`` per stance.
-    """
-    out = []
-    d = dyn.B.shape[0]
-    for r in range(d):
-        rows = cp.multiply(dyn.tangent[:, r], a) + cp.multiply(dyn.normal[:, r], b_mid)
-        if dyn.n_generators:
-            rows = rows - phi @ dyn.B[r]
-        out.append(rows == dyn.rhs[r] * rhs_scale)
-    if dyn.n_generators:
-        for k in range(dyn.arm.shape[1]):
-            out.append(cp.sum(cp.multiply(dyn.arm[:, k, :], phi), axis=1) == 0)
-        scale = force_scale
-        if not np.isscalar(scale):
-            if isinstance(scale, cp.Expression):
-                scale = cp.reshape(scale, (-1, 1), order="C")
-            else:
-                scale = np.reshape(scale, (-1, 1))
-        out.append(phi @ dyn.incidence.T <= scale)
-        out.append(phi >= 0)
-    return out
+# Eqs. (1), (2), (4), (5) of one stance on K intervals in CVXPY: the conversion of the
+# one statement (formulations.dynamics), under the name its callers know.
+stance_dynamics_constraints = cvxpy_constraints

@@ -1,20 +1,22 @@
 """The one model: path, contacts, stances and scenario (paper section III).
 
-Every formulation imports this module; none re-derives the dynamics. The
-dynamics of a stance ``S`` at arc length ``xi`` with ``u = xi_ddot`` and
-``b = xi_dot**2`` are (paper eqs. (1)-(5))::
+Every formulation imports this module. The dynamics of a stance ``S`` at arc
+length ``xi`` with ``u = xi_ddot`` and ``b = xi_dot**2`` are (paper eqs.
+(1)-(5); their coefficients are computed in one place,
+:mod:`formulations.dynamics`)::
 
     m (x'(xi) u + x''(xi) b) = sum_i B_i phi_i + m g            (5)
     0 = sum_i [p_i - x(xi)]_x B_i phi_i                          (4)
     phi >= 0,  sum_j phi_ji <= 1 per contact,  0 <= b <= s_max^2 (1), (2)
 
 Units: metres, seconds, kilograms, newtons. ``xi`` is arc length in metres.
+A stance is valid where :meth:`Scenario.is_valid` says (one rule for every
+formulation: closed intervals with a ``1e-9 max(1, L)`` slack,
+:func:`validity_slack`).
 """
 
 from __future__ import annotations
 
-import math
-from bisect import bisect_right
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -22,7 +24,12 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
+from .dynamics import ScalarWrenchMap, cross2, moment, path_dynamics, wrench_map
 from .errors import ScenarioError
+
+# Re-exported: the cross products and the scalar wrench map live with the dynamics.
+__all__ = ["Contact", "Path", "ScalarWrenchMap", "Scenario", "Stance", "cone_generators",
+           "cross2", "moment"]
 
 # Gauss-Legendre nodes for the arc-length integral of each spline piece; the
 # integrand |c'(t)| is smooth on a piece, so 16 nodes reach machine precision
@@ -34,18 +41,6 @@ _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(16)
 # it reached 1.5e-5 on a path whose spline speed |c'| varies by 2.5x within a
 # piece; 256 samples bring it below 3e-7 there.
 _INVERSE_SAMPLES_PER_PIECE = 256
-
-
-def cross2(r: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Planar cross product ``r_x f_y - r_y f_x`` over the last axis."""
-    return r[..., 0] * f[..., 1] - r[..., 1] * f[..., 0]
-
-
-def moment(r: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Moment ``r x f`` in 2-D (scalar, shape ``(..., 1)``) or 3-D (``(..., 3)``)."""
-    if r.shape[-1] == 2:
-        return cross2(r, f)[..., None]
-    return np.cross(r, f)
 
 
 class Path:
@@ -144,6 +139,38 @@ def cone_generators(
     return max_force * generators
 
 
+# The validity rule (used by every formulation, the grids and the automaton's
+# engines): a stance is valid at ``xi`` when ``xi`` lies in one of its closed
+# validity intervals widened by ``VALIDITY_RTOL * max(1, L)`` on each side.
+VALIDITY_RTOL = 1e-9
+
+
+def validity_slack(length: float) -> float:
+    """The validity rule's slack (m): ``1e-9 max(1, L)``.
+
+    Why a slack, and why this one. Validity ends come from scenario arithmetic
+    (terrain windows, stance offsets), so two ends meant to coincide (one
+    window closing where the next opens) can differ by rounding, and an
+    integrator's stage or event abscissa can round past an end: with bare
+    closed intervals a stance then reads as not valid at its own end (the
+    automaton's LP engine took that for crossing ``b_max``), and a rounding
+    gap between two windows reads as a point where no stance is valid. Ends
+    closer than the slack are therefore one point, in the grids too
+    (:func:`formulations.discretize.validity_ends` merges them with the same
+    number). ``1e-9`` relative is far above the rounding of ``xi`` (1e-16 L)
+    and of the arithmetic producing the ends, and far below any geometric
+    feature or grid step (a grid of 1e6 intervals has steps of 1e-6 L);
+    ``max(1, L)`` keeps it absolute (1e-9 m) on paths shorter than a metre.
+    """
+    return VALIDITY_RTOL * max(1.0, float(length))
+
+
+def validity_windows(valid: tuple[tuple[float, float], ...] | list[tuple[float, float]],
+                     slack: float) -> list[tuple[float, float]]:
+    """The closed intervals ``[lo - slack, hi + slack]`` of the validity rule (plain floats)."""
+    return [(float(lo) - slack, float(hi) + slack) for lo, hi in valid]
+
+
 @dataclass(frozen=True)
 class Contact:
     """A fixed contact point with a linearised friction cone (paper eqs. (1), (2))."""
@@ -169,11 +196,16 @@ class Stance:
     contacts: tuple[Contact, ...]
     valid: tuple[tuple[float, float], ...]
 
-    def is_valid(self, xi: np.ndarray | float) -> np.ndarray:
-        """Boolean mask: ``xi`` lies in one of the closed validity intervals."""
+    def is_valid(self, xi: np.ndarray | float, slack: float = 0.0) -> np.ndarray:
+        """Boolean mask: ``xi`` lies in one of the validity intervals widened by ``slack`` (m).
+
+        The toolkit's rule is :meth:`Scenario.is_valid` (``slack`` =
+        :func:`validity_slack` of the path length); ``slack = 0`` is the bare
+        closed intervals.
+        """
         xi = np.asarray(xi, dtype=float)
         mask = np.zeros(xi.shape, dtype=bool)
-        for lo, hi in self.valid:
+        for lo, hi in validity_windows(self.valid, slack):
             mask |= (xi >= lo) & (xi <= hi)
         return mask
 
@@ -242,9 +274,25 @@ class Scenario:
     def stance_index(self, name: str) -> int:
         return self.stances.index(self.stance(name))
 
+    @property
+    def validity_slack(self) -> float:
+        """The validity rule's slack for this path (m), :func:`validity_slack`."""
+        return validity_slack(self.length)
+
+    def validity_windows(self, stance: Stance | str) -> list[tuple[float, float]]:
+        """``stance``'s validity intervals widened by the rule's slack (m)."""
+        st = self.stance(stance) if isinstance(stance, str) else stance
+        return validity_windows(st.valid, self.validity_slack)
+
+    def is_valid(self, stance: Stance | str, xi: np.ndarray | float) -> np.ndarray:
+        """Boolean mask: ``stance`` is valid at ``xi`` by the validity rule
+        (:func:`validity_slack`)."""
+        st = self.stance(stance) if isinstance(stance, str) else stance
+        return st.is_valid(xi, self.validity_slack)
+
     def valid_mask(self, xi: np.ndarray | float) -> np.ndarray:
-        """``(n_stances,) + xi.shape`` boolean validity of every stance."""
-        return np.array([s.is_valid(xi) for s in self.stances])
+        """``(n_stances,) + xi.shape`` boolean validity of every stance (:meth:`is_valid`)."""
+        return np.array([self.is_valid(s, xi) for s in self.stances])
 
     def wrench_map(self, xi: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """Affine map ``(u, b) -> required contact wrench about the origin``.
@@ -254,15 +302,9 @@ class Scenario:
         ``x_ddot = x' u + x'' b`` (5). Returns ``A`` of shape
         ``xi.shape + (w, 2)`` and ``c`` of shape ``xi.shape + (w,)`` with
         ``w = A @ (u, b) + c``; ``w`` has 3 entries in 2-D, 6 in 3-D.
+        :func:`formulations.dynamics.wrench_map` of the one statement.
         """
-        x, x1, x2 = self.path.evaluate(xi)
-        m = self.mass
-        g = self.gravity
-        col_u = np.concatenate([m * x1, moment(x, m * x1)], axis=-1)
-        col_b = np.concatenate([m * x2, moment(x, m * x2)], axis=-1)
-        weight = -m * np.broadcast_to(g, x.shape)
-        const = np.concatenate([weight, moment(x, weight)], axis=-1)
-        return np.stack([col_u, col_b], axis=-1), const
+        return wrench_map(path_dynamics(self, xi))
 
     def u_bound(self) -> float:
         """A bound on ``|u|`` (m/s^2) implied by the force limits.
@@ -274,89 +316,3 @@ class Scenario:
         """
         total_force = sum(c.max_force for c in self.contacts)
         return total_force / self.mass + float(np.linalg.norm(self.gravity)) + 1.0
-
-
-class ScalarWrenchMap:
-    """Scalar fast path of :meth:`Scenario.wrench_map`: the same maths on plain floats.
-
-    The automaton queries one ``xi`` at a time, thousands of times per plan,
-    where numpy's per-call overhead on 2- and 3-vectors dominates. This
-    evaluates the arc-length spline's piecewise polynomials directly (Horner
-    on the coefficient arrays of :class:`Path`): ``t(xi)``, ``c(t)``, ``c'(t)``,
-    ``c''(t)``, then ``x' = c'/|c'|``, ``x'' = (c'' - (c''.x') x') / |c'|^2`` and
-    the wrench map ``A (u, b) + c`` of eqs. (4), (5). Tested against
-    :meth:`Scenario.wrench_map` to rounding.
-    """
-
-    def __init__(self, scenario: Scenario):
-        path = scenario.path
-        self.L = path.length
-        tx = path._t_of_xi
-        cu = path._curve
-        self.m = scenario.mass
-        self.g2 = tuple(float(v) for v in scenario.gravity)
-        self.dim = scenario.dim
-        # Plain-Python copies (.tolist() converts in C: the t(xi) spline has
-        # _INVERSE_SAMPLES_PER_PIECE pieces per path piece).
-        self.tx_list = tx.x.tolist()
-        self.tx_coef = tx.c.T.tolist()
-        self.c_list = cu.x.tolist()
-        self.c_coef = [tuple(tuple(w) for w in piece)
-                       for piece in np.transpose(cu.c, (1, 0, 2)).tolist()]
-        self.n_tx, self.n_c = len(self.tx_list), len(self.c_list)
-
-    def _piece(self, xi: float) -> tuple[tuple, float]:
-        """Coefficients of the spline piece at ``xi`` and the local parameter."""
-        xi = min(max(float(xi), 0.0), self.L)
-        i = min(max(bisect_right(self.tx_list, xi) - 1, 0), self.n_tx - 2)
-        d = xi - self.tx_list[i]
-        c0, c1, c2, c3 = self.tx_coef[i]
-        t = ((c0 * d + c1) * d + c2) * d + c3
-        p = min(max(bisect_right(self.c_list, t) - 1, 0), self.n_c - 2)
-        return self.c_coef[p], t - self.c_list[p]
-
-    def floats2d(self, xi: float) -> tuple[float, ...]:
-        """2-D only: ``A`` (row-major, 6 floats) then ``c`` (3 floats), plain floats."""
-        ((a0x, a0y), (a1x, a1y), (a2x, a2y), (a3x, a3y)), s = self._piece(xi)
-        x0 = ((a0x * s + a1x) * s + a2x) * s + a3x
-        x1 = ((a0y * s + a1y) * s + a2y) * s + a3y
-        d1x = (3.0 * a0x * s + 2.0 * a1x) * s + a2x
-        d1y = (3.0 * a0y * s + 2.0 * a1y) * s + a2y
-        d2x = 6.0 * a0x * s + 2.0 * a1x
-        d2y = 6.0 * a0y * s + 2.0 * a1y
-        sp2 = d1x * d1x + d1y * d1y
-        inv = 1.0 / math.sqrt(sp2)
-        tx, ty = d1x * inv, d1y * inv
-        dot = d2x * tx + d2y * ty
-        kx, ky = (d2x - dot * tx) / sp2, (d2y - dot * ty) / sp2
-        m, (g0, g1) = self.m, self.g2
-        return (m * tx, m * kx, m * ty, m * ky, m * (x0 * ty - x1 * tx), m * (x0 * ky - x1 * kx),
-                -m * g0, -m * g1, -m * (x0 * g1 - x1 * g0))
-
-    def __call__(self, xi: float) -> tuple[np.ndarray, np.ndarray]:
-        """``A (w, 2)`` and ``c (w,)`` at one ``xi``, as :meth:`Scenario.wrench_map`."""
-        if self.dim == 2:
-            a00, a01, a10, a11, a20, a21, c0, c1, c2 = self.floats2d(xi)
-            return np.array([[a00, a01], [a10, a11], [a20, a21]]), np.array([c0, c1, c2])
-        (a0, a1, a2, a3), s = self._piece(xi)
-        x = [((a0[i] * s + a1[i]) * s + a2[i]) * s + a3[i] for i in range(3)]
-        d1 = [(3.0 * a0[i] * s + 2.0 * a1[i]) * s + a2[i] for i in range(3)]
-        d2 = [6.0 * a0[i] * s + 2.0 * a1[i] for i in range(3)]
-        sp2 = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
-        inv = 1.0 / math.sqrt(sp2)
-        tangent = [v * inv for v in d1]
-        dot = d2[0] * tangent[0] + d2[1] * tangent[1] + d2[2] * tangent[2]
-        curv = [(d2[i] - dot * tangent[i]) / sp2 for i in range(3)]
-        m = self.m
-        mt = [m * v for v in tangent]
-        mk = [m * v for v in curv]
-        mg = [-m * v for v in self.g2]
-
-        def cross(r, f):
-            return [r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2],
-                    r[0] * f[1] - r[1] * f[0]]
-
-        col_u = mt + cross(x, mt)
-        col_b = mk + cross(x, mk)
-        const = mg + cross(x, mg)
-        return np.array([col_u, col_b]).T, np.array(const)

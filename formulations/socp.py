@@ -51,10 +51,13 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from .discretize import Grid, as_grid, interval_dynamics
+from .dynamics import SparseRows, sparse_rows, stack_sparse
 from .errors import SolverNotFound
 from .model import Scenario
 from .plan import Failure, Plan, PlanStatus
@@ -226,7 +229,7 @@ def _infeasible(scenario: Scenario, sched: Schedule, method: str, backend: str, 
 
 
 # -- CVXPY + Clarabel ---------------------------------------------------------
-def build_cvxpy_problem(scenario: Scenario, schedule: Schedule):
+def build_cvxpy_problem(scenario: Scenario, schedule: Schedule) -> tuple[Any, Any]:
     """The CVXPY problem and its ``b`` variable (one vectorised block per stance)."""
     import cvxpy as cp
 
@@ -292,7 +295,7 @@ def _solve_cvxpy(scenario: Scenario, schedule: Schedule, time_limit: float | Non
 class LinearLayout:
     """The model's linear part ``lbg <= A x <= ubg`` with ``x = [b, c, a, phi...]``."""
 
-    A: object          # scipy.sparse.csr_matrix
+    A: sp.csr_matrix
     lbg: np.ndarray
     ubg: np.ndarray
     lbx: np.ndarray
@@ -303,28 +306,21 @@ class LinearLayout:
 def build_linear_layout(scenario: Scenario, schedule: Schedule) -> LinearLayout:
     """Assemble the kinematics, (1), (2), (4), (5) and bounds as one sparse system.
 
-    The same data as :func:`formulations.lipp_boyd.stance_dynamics_constraints`
-    (from :func:`~formulations.discretize.interval_dynamics`), written as
-    COO triplets so that no per-interval Python loop is needed.
+    The stance rows are :func:`formulations.dynamics.sparse_rows` of the one
+    statement at the midpoints, with ``u = a_k`` and ``b = (b_k + b_k+1) / 2``
+    (the same rows as the CVXPY model's :func:`~formulations.dynamics.cvxpy_constraints`).
     """
-    import scipy.sparse as sp
-
     g = schedule.grid
     n = g.n_intervals
     nb, nc = n + 1, n + 1
     ib, ic, ia = 0, nb, nb + nc
     col = ia + n
-    rows, cols, vals = [], [], []
-    lb, ub = [], []
-    row = 0
     # b_{k+1} - b_k - 2 dxi_k a_k = 0
     k = np.arange(n)
-    rows += [row + k, row + k, row + k]
-    cols += [ib + k + 1, ib + k, ia + k]
-    vals += [np.ones(n), -np.ones(n), -2.0 * g.dxi]
-    lb.append(np.zeros(n))
-    ub.append(np.zeros(n))
-    row += n
+    blocks = [SparseRows(rows=np.concatenate([k, k, k]),
+                         cols=np.concatenate([ib + k + 1, ib + k, ia + k]),
+                         vals=np.concatenate([np.ones(n), -np.ones(n), -2.0 * g.dxi]),
+                         lower=np.zeros(n), upper=np.zeros(n), n_equalities=n)]
     for name in schedule.names:
         idx = schedule.intervals_of(name)
         K = len(idx)
@@ -332,41 +328,9 @@ def build_linear_layout(scenario: Scenario, schedule: Schedule) -> LinearLayout:
         ng = dyn.n_generators
         phi_col = col + np.arange(K)[:, None] * ng + np.arange(ng)[None, :]  # (K, ng)
         col += K * ng
-        d = dyn.B.shape[0]
-        for r in range(d):  # (5): tangent a + normal (b_k + b_k+1)/2 - B phi = m g
-            rr = row + np.arange(K)
-            rows += [rr, rr, rr]
-            cols += [ia + idx, ib + idx, ib + idx + 1]
-            vals += [dyn.tangent[:, r], 0.5 * dyn.normal[:, r], 0.5 * dyn.normal[:, r]]
-            if ng:
-                rows.append(np.repeat(rr, ng))
-                cols.append(phi_col.ravel())
-                vals.append(np.tile(-dyn.B[r], K))
-            lb.append(np.full(K, dyn.rhs[r]))
-            ub.append(np.full(K, dyn.rhs[r]))
-            row += K
-        if not ng:
-            continue
-        for j in range(dyn.arm.shape[1]):  # (4): arm phi = 0
-            rr = row + np.arange(K)
-            rows.append(np.repeat(rr, ng))
-            cols.append(phi_col.ravel())
-            vals.append(dyn.arm[:, j, :].ravel())
-            lb.append(np.zeros(K))
-            ub.append(np.zeros(K))
-            row += K
-        for i in range(dyn.incidence.shape[0]):  # (2): per-contact sum phi <= 1
-            rr = row + np.arange(K)
-            mask = dyn.incidence[i] > 0
-            m = int(mask.sum())
-            rows.append(np.repeat(rr, m))
-            cols.append(phi_col[:, mask].ravel())
-            vals.append(np.ones(K * m))
-            lb.append(np.full(K, -np.inf))
-            ub.append(np.ones(K))
-            row += K
-    A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(row, col))
+        blocks.append(sparse_rows(dyn, u=[(ia + idx, 1.0)],
+                                  b=[(ib + idx, 0.5), (ib + idx + 1, 0.5)], phi_cols=phi_col))
+    A, lbg, ubg = stack_sparse(blocks, col)
     lbx = np.zeros(col)
     ubx = np.full(col, np.inf)
     ubx[ib:ib + nb] = scenario.b_cap
@@ -376,7 +340,7 @@ def build_linear_layout(scenario: Scenario, schedule: Schedule) -> LinearLayout:
     lbx[ic], ubx[ic] = scenario.start_speed, scenario.start_speed
     lbx[ic + n], ubx[ic + n] = scenario.end_speed, scenario.end_speed
     lbx[ia:ia + n], ubx[ia:ia + n] = -np.inf, np.inf
-    return LinearLayout(A, np.concatenate(lb), np.concatenate(ub), lbx, ubx, nb)
+    return LinearLayout(A, lbg, ubg, lbx, ubx, nb)
 
 
 def _casadi_available() -> None:

@@ -23,8 +23,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from ..dynamics import halfplanes, moment
 from ..errors import SolverError
-from ..model import Scenario, Stance, moment
+from ..model import Scenario, Stance
 from .base import EMPTY_HI, EMPTY_LO, StanceOracle, order_ccw
 
 # Relative rank tolerance of the wrench polytope's affine hull (singular values
@@ -147,25 +148,14 @@ class FacesOracle(StanceOracle):
     def halfplanes(self, xi: np.ndarray) -> tuple[np.ndarray, ...]:
         """``G (N,K,2)``, ``g (N,K)``, ``M (N,J,2)``, ``r (N,J)`` incl. the box rows.
 
-        The box ``|u| <= u_box``, ``0 <= b <= s_max^2`` is appended to the
-        half-planes so every query sees a bounded set.
+        :func:`formulations.dynamics.halfplanes` of the wrench map and the
+        stance's wrench faces. The box ``|u| <= u_box``, ``0 <= b <= s_max^2``
+        is appended to the half-planes so every query sees a bounded set.
         """
         A, c = self.scenario.wrench_map(xi)
         f = self.faces
-        n, k = len(xi), f.H.shape[0]
-        # One gemm (2N, w) @ (w, K) into a (N, 2, K) buffer whose u- and b-
-        # coefficient planes are contiguous: numpy's stacked matmul of (K, w)
-        # against (N, w, 2) is ~4x slower for the K ~ 120 facets of a 3-D stance.
-        planes = np.empty((n, 2, k + 4))
-        planes[:, :, :k] = (np.swapaxes(A, 1, 2).reshape(-1, A.shape[1]) @ f.H.T).reshape(n, 2, k)
-        planes[:, :, k:] = _BOX_G.T
-        G = np.swapaxes(planes, 1, 2)  # (N, K + 4, 2) view
-        g = np.empty((n, k + 4))
-        g[:, :k] = f.h[None, :] - c @ f.H.T
-        g[:, k:] = (self.u_box, self.u_box, self.b_cap, 0.0)
-        M = np.matmul(f.E, A)
-        r = f.e[None, :] - c @ f.E.T
-        return G, g, M, r
+        return halfplanes(A, c, f.H, f.h, f.E, f.e, _BOX_G,
+                          (self.u_box, self.u_box, self.b_cap, 0.0))
 
     def _equality_set(self, M: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, ...]:
         """Solve ``M z = r`` per ``xi``: rank (0, 1, 2), a point, a direction, ok flag."""
@@ -187,7 +177,8 @@ class FacesOracle(StanceOracle):
         return rank, z0, direction, ok
 
     # -- queries ------------------------------------------------------------
-    def u_range(self, xi, b):
+    def u_range(self, xi: np.ndarray | float,
+                b: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         xi_arr, b_arr = np.broadcast_arrays(np.atleast_1d(np.asarray(xi, float)),
                                             np.atleast_1d(np.asarray(b, float)))
         shape = xi_arr.shape
@@ -249,7 +240,7 @@ class FacesOracle(StanceOracle):
         hi = np.where(feasible, hi, EMPTY_HI)
         return lo.reshape(shape), hi.reshape(shape)
 
-    def b_range(self, xi):
+    def b_range(self, xi: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         xi_arr = np.atleast_1d(np.asarray(xi, float))
         shape = xi_arr.shape
         xi_arr = xi_arr.ravel()
@@ -281,11 +272,13 @@ class FacesOracle(StanceOracle):
         there), which are left to the half-plane form.
         """
         f = self.faces
+        assert f.vertices is not None and f.edges is not None  # callers check edges
         A, c = self.scenario.wrench_map(xi)
         au, ab = A[:, :, 0], A[:, :, 1]
         normal = np.cross(au, ab)
 
-        def dot(p, q):  # row-wise dot of (N, 3) arrays (einsum is slower here)
+        def dot(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+            # row-wise dot of (N, 3) arrays (einsum is slower here)
             return p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1] + p[:, 2] * q[:, 2]
 
         guu, gub, gbb = dot(au, au), dot(au, ab), dot(ab, ab)
@@ -359,7 +352,7 @@ class FacesOracle(StanceOracle):
         hi = np.where(nonempty, np.clip(hi, 0.0, self.b_cap), hi)
         return lo, hi
 
-    def polygon(self, xi):
+    def polygon(self, xi: float) -> np.ndarray:
         if self.faces.edges is not None:
             crossing, z_edge, on, zeta, flat = self._section(np.atleast_1d(float(xi)), True)
             if not flat[0]:
@@ -389,7 +382,8 @@ def _rowmax(G: np.ndarray) -> np.ndarray:
     return np.maximum(np.abs(G[..., 0]), np.abs(G[..., 1]))
 
 
-def _rows_hold(G, g, tol, z, where):
+def _rows_hold(G: np.ndarray, g: np.ndarray, tol: np.ndarray, z: np.ndarray,
+               where: np.ndarray) -> np.ndarray:
     """``all(G z <= g + tol)`` per set, evaluated only where ``where`` (False elsewhere)."""
     out = np.zeros(len(z), dtype=bool)
     if where.any():
@@ -399,7 +393,8 @@ def _rows_hold(G, g, tol, z, where):
     return out
 
 
-def _interval_on_line(G, g, z0, d):
+def _interval_on_line(G: np.ndarray, g: np.ndarray, z0: np.ndarray,
+                      d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``t`` interval of ``G (z0 + t d) <= g`` per row-set (vectorised)."""
     gd = np.einsum("nkj,nj->nk", G, d)
     slack = g - np.einsum("nkj,nj->nk", G, z0)
@@ -502,7 +497,7 @@ def _b_range_newton(
     bad_zero = np.any(zero & (gb == 0) & (g < -_FEAS_TOL * np.maximum(1.0, np.abs(g))), axis=1)
     empty = bad_zero | ~np.isfinite(hi0) | ~np.isfinite(lo0) | (lo0 > hi0)
 
-    def width(idx, b):
+    def width(idx: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, ...]:
         """``f(b)``, its left and right derivatives and a tolerance, per set."""
         ci, si, pi, ni = c[idx], s[idx], pos[idx], neg[idx]
         val = ci + si * b[:, None]
@@ -525,7 +520,7 @@ def _b_range_newton(
         sl_right = np.where(act_l, si, -np.inf).max(axis=1)
         return umin - lmax, su_left - sl_left, su_right - sl_right, tol
 
-    def solve(start, side):
+    def solve(start: np.ndarray, side: float) -> tuple[np.ndarray, np.ndarray]:
         # Any line used below lies above f (concave), so a step never passes
         # the root; steps continue while f < 0 so the answer lands on the
         # root itself, and tol only rescues polygons shrunk to a point.

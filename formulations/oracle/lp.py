@@ -28,7 +28,7 @@ import time
 import highspy
 import numpy as np
 
-from ..discretize import interval_dynamics
+from ..dynamics import StanceRows, residual_lp, stance_rows
 from ..errors import SolverError
 from ..model import ScalarWrenchMap, Scenario, Stance, moment
 from .base import EMPTY_HI, EMPTY_LO, StanceOracle, order_ccw
@@ -235,7 +235,8 @@ class LPStanceOracle(StanceOracle):
         return status
 
     # -- queries --------------------------------------------------------------
-    def u_range(self, xi, b):
+    def u_range(self, xi: np.ndarray | float,
+                b: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         xi_arr, b_arr = np.broadcast_arrays(np.atleast_1d(np.asarray(xi, float)),
                                             np.atleast_1d(np.asarray(b, float)))
         pairs = [self._u_range_one(x, bq) for x, bq in zip(xi_arr.ravel().tolist(),
@@ -255,7 +256,7 @@ class LPStanceOracle(StanceOracle):
         lo = bottom[col] if bottom is not None else hi
         return lo, max(hi, lo)  # a point slice may come out inverted by rounding
 
-    def b_range(self, xi):
+    def b_range(self, xi: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         xi_arr = np.atleast_1d(np.asarray(xi, float))
         pairs = [self._b_range_one(x) for x in xi_arr.ravel().tolist()]
         lo, hi = np.array(pairs, dtype=float).reshape(-1, 2).T
@@ -275,7 +276,7 @@ class LPStanceOracle(StanceOracle):
         # inverted by rounding (1 ulp), which must not read as empty.
         return min(low, hi), max(low, hi)
 
-    def polygon(self, xi):
+    def polygon(self, xi: float) -> np.ndarray:
         """Support-function expansion: exact after finitely many LPs.
 
         Start from the four axis directions; for every edge of the current
@@ -310,6 +311,8 @@ class LPStanceOracle(StanceOracle):
                 done.add(key)
                 z = self.solve(xi, -normal[0] / scale[0], -normal[1] / scale[1])
                 queries += 1
+                if z is None:  # the polygon was not empty at the axis queries
+                    continue
                 support = z[col] / scale
                 if normal @ support > normal @ a + _SUPPORT_TOL:
                     verts = order_ccw(np.vstack([verts, z[col]]))
@@ -327,7 +330,7 @@ def residual_highs() -> highspy.Highs:
 
 def admissible_residual(
     scenario: Scenario, stances: list[Stance], xi: float, u: float, b: float,
-    dynamics: list | None = None, highs: highspy.Highs | None = None,
+    dynamics: list[StanceRows] | None = None, highs: highspy.Highs | None = None,
 ) -> tuple[float, np.ndarray | None]:
     """Smallest dynamics residual of ``(u, b)`` at ``xi`` with the given stances.
 
@@ -335,80 +338,34 @@ def admissible_residual(
     ``m(x' u + x'' b) - sum B phi - m g = r_f`` and moment residual ``r_m``.
     With several (chatter) the point may be a convex combination: weights
     ``theta_s >= 0`` summing to 1, per-stance accelerations ``v_s`` with
-    ``sum v_s = u`` and homogenised forces ``sum phi_i <= theta_s``. Returns
+    ``sum v_s = u`` and homogenised forces ``sum phi_i <= theta_s``
+    (:func:`formulations.dynamics.residual_lp`, the conversion of the one statement). Returns
     ``(max |r|, phi_per_generator)`` where the forces are the sum over stances
     (N = newtons for force rows, N m for moment rows). ``dynamics``: the stances'
-    :class:`~formulations.discretize.IntervalDynamics` at ``xi`` when the caller has
+    :class:`~formulations.dynamics.StanceRows` at ``xi`` when the caller has
     them (Plan.check() assembles them for all midpoints at once); ``highs``: a
     :func:`residual_highs` instance to clear and reuse (creating one per call was a fifth
     of Plan.check()'s time).
     """
-    d = scenario.dim
-    nm = 1 if d == 2 else 3
-    dyns = dynamics or [interval_dynamics(scenario, s, np.array([xi])) for s in stances]
-    # Columns per stance: phi (n_s), v_s, theta_s; then residual slacks (+,-).
-    sizes = [dyn.n_generators + 2 for dyn in dyns]
-    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
-    v_cols = [start + dyn.n_generators for start, dyn in zip(starts, dyns, strict=False)]
-    n_slack0 = starts[-1]  # first residual slack column
-    n_eq = len(dyns) * (d + nm)
-    n_col = n_slack0 + 2 * n_eq
-    rows: list[tuple[np.ndarray, float, float]] = []
-    offset = 0
-    eq_index = 0
-    for dyn, size in zip(dyns, sizes, strict=True):
-        n = dyn.n_generators
-        iv, it = offset + n, offset + n + 1
-        for r in range(d):  # m x' v + m x'' b theta - B phi - m g theta + s+ - s- = 0
-            row = np.zeros(n_col)
-            row[offset:offset + n] = -dyn.B[r]
-            row[iv] = dyn.tangent[0, r]
-            row[it] = dyn.normal[0, r] * b - dyn.rhs[r]
-            row[n_slack0 + 2 * eq_index] = 1.0
-            row[n_slack0 + 2 * eq_index + 1] = -1.0
-            rows.append((row, 0.0, 0.0))
-            eq_index += 1
-        for k in range(nm):  # moment about the CoM: arm phi + s+ - s- = 0
-            row = np.zeros(n_col)
-            row[offset:offset + n] = dyn.arm[0, k]
-            row[n_slack0 + 2 * eq_index] = 1.0
-            row[n_slack0 + 2 * eq_index + 1] = -1.0
-            rows.append((row, 0.0, 0.0))
-            eq_index += 1
-        for i in range(len(dyn.incidence)):  # sum phi_i - theta <= 0
-            row = np.zeros(n_col)
-            row[offset:offset + n] = dyn.incidence[i]
-            row[it] = -1.0
-            rows.append((row, -_INF, 0.0))
-        offset += size
-    row = np.zeros(n_col)  # sum v_s = u
-    row[v_cols] = 1.0
-    rows.append((row, u, u))
-    row = np.zeros(n_col)  # sum theta_s = 1
-    row[[c + 1 for c in v_cols]] = 1.0
-    rows.append((row, 1.0, 1.0))
-
+    dyns = dynamics or [stance_rows(scenario, s, np.array([xi])) for s in stances]
+    lp = residual_lp(dyns, u, b)
     if highs is None:
         h = _new_highs()
     else:
         h = highs
         h.clearModel()
-    lower = np.zeros(n_col)
-    upper = np.full(n_col, _INF)
-    lower[v_cols] = -_INF  # v_s free
-    cost = np.zeros(n_col)
-    cost[n_slack0:] = 1.0
-    h.addVars(n_col, lower, upper)
-    h.changeColsCost(n_col, np.arange(n_col, dtype=np.int32), cost)
-    for row, lo, hi in rows:
-        idx = np.flatnonzero(row).astype(np.int32)
-        h.addRow(lo, hi, len(idx), idx, row[idx])
+    n_col = len(lp.cost)
+    h.addVars(n_col, lp.col_lower, lp.col_upper)
+    h.changeColsCost(n_col, np.arange(n_col, dtype=np.int32), lp.cost)
+    A = lp.A
+    h.addRows(A.shape[0], lp.lower, lp.upper, A.nnz, A.indptr[:-1].astype(np.int32),
+              A.indices.astype(np.int32), A.data)
     h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         raise SolverError(f"residual LP failed at xi={xi:.6g}: "
                           f"{h.modelStatusToString(h.getModelStatus())}")
     sol = np.asarray(h.getSolution().col_value)
-    slack = sol[n_slack0:]
-    residual = float(np.max(np.abs(slack[0::2] - slack[1::2]))) if n_eq else 0.0
-    phis = [sol[start:v] for start, v in zip(starts, v_cols, strict=False)]
+    slack = sol[lp.slack0:]
+    residual = float(np.max(np.abs(slack[0::2] - slack[1::2]))) if lp.n_equalities else 0.0
+    phis = [sol[cols] for cols in lp.phi_slices]
     return residual, np.concatenate(phis) if phis else None
