@@ -62,13 +62,12 @@ class Engine:
         self.scenario = oracle.scenario
         self.n = len(oracle)
         self.evaluations = 0
-        # The engines' validity rule: closed intervals with a 1e-9 L slack, so a
-        # stage or event abscissa that rounds past a window end keeps the window's
-        # stances (the LP engine without it reported a stance empty at its own
-        # validity end, and AF read that as crossing its b_max: random_s0_243).
-        slack = 1e-9 * max(1.0, float(self.scenario.length))
-        self.valid_iv = [[(float(lo) - slack, float(hi) + slack) for lo, hi in st.valid]
-                         for st in self.scenario.stances]
+        # The model's validity rule (formulations.model.validity_slack): closed
+        # intervals with a 1e-9 max(1, L) slack, so a stage or event abscissa that
+        # rounds past a window end keeps the window's stances (the LP engine without
+        # it reported a stance empty at its own validity end, and AF read that as
+        # crossing its b_max: random_s0_243).
+        self.valid_iv = [self.scenario.validity_windows(st) for st in self.scenario.stances]
 
     def valid_at(self, xi: float) -> list[int]:
         """Stances valid at ``xi`` by the engines' rule (see ``valid_iv``)."""

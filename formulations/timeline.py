@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from .model import validity_windows
 from .plan import CHATTER_SEPARATOR, Plan
 
 
@@ -123,6 +124,7 @@ def interval_assignments(plan: Plan) -> list[tuple[str | None, ...]]:
         raise ValueError(f"{plan.scenario.name} is not a terrain scenario")
     n_limbs = len(model.robot.limbs)
     mid = 0.5 * (plan.xi[:-1] + plan.xi[1:])
+    slack = plan.scenario.validity_slack
     out: list[tuple[str | None, ...]] = []
     previous: tuple[str | None, ...] = (None,) * n_limbs
     for k, label in enumerate(plan.stance):
@@ -131,8 +133,10 @@ def interval_assignments(plan: Plan) -> list[tuple[str | None, ...]]:
             continue
         name = label.split(CHATTER_SEPARATOR)[0]
         options = model.assignments[name]
+        # the model's validity rule (closed windows widened by validity_slack)
         valid = [a for a in options
-                 if any(lo - 1e-9 <= mid[k] <= hi + 1e-9 for lo, hi in a.valid)] or list(options)
+                 if any(lo <= mid[k] <= hi for lo, hi in validity_windows(a.valid, slack))] \
+            or list(options)
         best = max(valid, key=lambda a: sum(x == y for x, y in zip(a.limbs, previous,
                                                                    strict=True)))
         previous = best.limbs

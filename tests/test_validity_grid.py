@@ -153,14 +153,18 @@ def test_close_ends_get_neighbouring_nodes_and_noise_merges():
     g = validity_grid(sc, N_RELAY)
     k = np.flatnonzero(np.isin(g.xi, GAP))
     assert len(k) == 2 and k[1] == k[0] + 1, "0.49 and 0.51 (closer than h = 0.05) on one node"
-    # ends 1e-12 m apart are one point (validity_ends' merge tolerance 1e-9 L)
+    # ends 1e-12 m apart are one point (validity_ends merges within the validity
+    # rule's slack, 1e-9 max(1, L)), and by the same rule 'front' is valid at that
+    # node: the merged grid is consistent with the stances' validity as it stands
     text = RELAY.replace("valid = [[0.51, 1.0]]", "valid = [[0.490000000001, 1.0]]")
     sc2 = parse_scenario(text)
     assert validity_ends(sc2).tolist() == [0.49]
+    assert sc2.is_valid("front", 0.49) and not sc2.stance("front").is_valid(0.49)
     g2 = validity_grid(sc2, N_RELAY)
-    with pytest.raises(AssertionError, match="partly invalid"):
-        _assert_grid_ok(sc2, g2, N_RELAY)  # 'front' is not valid at the node 0.49 ...
-    _assert_grid_ok(sc2, g2, N_RELAY, slack=1e-9 * sc2.length)  # ... but 1e-12 m further on
+    _assert_grid_ok(sc2, g2, N_RELAY)
+    # ends further apart than the slack stay two nodes
+    text = RELAY.replace("valid = [[0.51, 1.0]]", "valid = [[0.490000003, 1.0]]")
+    assert len(validity_ends(parse_scenario(text))) == 2
 
 
 def test_validity_grid_needs_a_node_per_end():
