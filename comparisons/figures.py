@@ -39,6 +39,7 @@ import numpy as np
 from comparisons import plotting
 from formulations.model import Scenario
 from formulations.plan import Plan
+from formulations.timelaw import traversal_time
 
 log = logging.getLogger(__name__)
 
@@ -211,10 +212,8 @@ def _draw_step(ax: Any, ill: Illustration, upto: int, colors: dict, grid: tuple,
 
 
 def _duration(ill: Illustration) -> float:
-    """Traversal time of the final profile, ``sum 2 dxi / (s_k + s_k+1)`` (s)."""
-    x, s = ill.final_xi, ill.final_speed
-    with np.errstate(divide="ignore"):
-        return float(np.sum(2.0 * np.diff(x) / (s[:-1] + s[1:])))
+    """Traversal time of the final profile by the chord rule (s), :mod:`formulations.timelaw`."""
+    return traversal_time(ill.final_xi, ill.final_speed)
 
 
 ILLUSTRATION_STEPS = (

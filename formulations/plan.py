@@ -6,12 +6,11 @@ interval (``"A|B"`` for a chattering interval, ``""`` where no plan exists).
 Between samples the path acceleration is taken constant,
 ``u_k = (s_{k+1}^2 - s_k^2) / (2 dxi_k)``, which is exact for the Lipp-Boyd
 discretisation and second-order accurate for a dense automaton profile; the
-time law follows as ``dt_k = 2 dxi_k / (s_k + s_{k+1})``.
+time law follows as ``dt_k = 2 dxi_k / (s_k + s_{k+1})`` (:mod:`formulations.timelaw`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -20,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from .model import Scenario
+from .dynamics import stance_rows
+from .model import Scenario, Stance
+from .timelaw import sample_times, traversal_time
 
 CHATTER_SEPARATOR = "|"
 
@@ -147,7 +148,7 @@ class Plan:
         self.xi = np.asarray(self.xi, dtype=float)
         self.speed = np.asarray(self.speed, dtype=float)
         if self.status is PlanStatus.SUCCESS and self.duration is None and len(self.xi) > 1:
-            self.duration = float(self.times()[-1])
+            self.duration = traversal_time(self.xi, self.speed)
 
     @property
     def ok(self) -> bool:
@@ -164,11 +165,10 @@ class Plan:
         return np.diff(self.b) / (2.0 * np.diff(self.xi))
 
     def times(self) -> np.ndarray:
-        """Time at each sample, ``t_0 = 0`` (s). Infinite past a zero-speed interval."""
-        s = self.speed
-        with np.errstate(divide="ignore"):
-            dt = 2.0 * np.diff(self.xi) / (s[:-1] + s[1:])
-        return np.concatenate([[0.0], np.cumsum(dt)])
+        """Time at each sample, ``t_0 = 0`` (s), by the chord rule of
+        :mod:`formulations.timelaw` (exact for constant ``u_k``). Infinite past a
+        zero-speed interval."""
+        return sample_times(self.xi, self.speed)
 
     def time_at(self, xi: np.ndarray | float) -> np.ndarray:
         """``t(xi)``: exact inside an interval for constant ``u_k``."""
@@ -215,7 +215,7 @@ class Plan:
         return {"t": np.asarray(t, float), "xi": xi, "x": pos,
                 "x_dot": tangent * speed[:, None], "forces": forces}
 
-    def interval_stances(self, k: int) -> list:
+    def interval_stances(self, k: int) -> list[Stance]:
         label = self.stance[k] if k < len(self.stance) else ""
         if not label:
             return []
@@ -233,7 +233,6 @@ class Plan:
         return self._report
 
     def _check(self) -> FeasibilityReport:
-        from .discretize import interval_dynamics
         from .oracle.lp import admissible_residual, residual_highs
 
         sc = self.scenario
@@ -247,8 +246,8 @@ class Plan:
             for name in self.stance[k].split(CHATTER_SEPARATOR) if k < len(self.stance) \
                     and self.stance[k] else ():
                 rows.setdefault(name, []).append(k)
-        dyn = {name: (interval_dynamics(sc, sc.stance(name), mid[ks]), {k: i for i, k in
-                                                                         enumerate(ks)})
+        dyn = {name: (stance_rows(sc, sc.stance(name), mid[ks]), {k: i for i, k in
+                                                                   enumerate(ks)})
                for name, ks in rows.items()}
         highs = residual_highs()  # one solver, cleared per interval (not rebuilt)
         worst = (0.0, 0.0)
@@ -259,11 +258,11 @@ class Plan:
             if not stances:
                 invalid += 1
                 continue
-            if not all(bool(s.is_valid(mid[k])) for s in stances):
+            if not all(bool(sc.is_valid(s, mid[k])) for s in stances):
                 invalid += 1
             residual, phi = admissible_residual(
                 sc, stances, float(mid[k]), float(u[k]), float(b_mid[k]),
-                dynamics=[_dynamics_row(*dyn[s.name], k) for s in stances], highs=highs,
+                dynamics=[dyn[s.name][0].take(dyn[s.name][1][k]) for s in stances], highs=highs,
             )
             cone = _cone_violation(stances, phi)
             if max(residual, cone) > max(worst):
@@ -308,7 +307,7 @@ class Plan:
             lines.append(f"  duration   {self.duration:.6f} s")
         if self.failure:
             lines.append(f"  failure    at xi = {self.failure.xi:.4f} m: {self.failure.reason}")
-        used = []
+        used: list[str] = []
         for label in self.stance:
             if label and (not used or used[-1] != label):
                 used.append(label)
@@ -319,13 +318,6 @@ class Plan:
                          f"speed {e.speed:.4f} m/s: {e.reason}")
         lines.append(f"  solve time {self.solve_time * 1e3:.2f} ms")
         return "\n".join(lines)
-
-
-def _dynamics_row(dyn: Any, index: dict[int, int], k: int) -> Any:
-    """Interval ``k`` of a stance's :class:`IntervalDynamics` over several midpoints."""
-    i = index[k]
-    return dataclasses.replace(dyn, arm=dyn.arm[i:i + 1], tangent=dyn.tangent[i:i + 1],
-                               normal=dyn.normal[i:i + 1])
 
 
 def _finite_or_none(value: float | None) -> float | None:
