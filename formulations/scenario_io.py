@@ -447,8 +447,8 @@ def _terrain_piece(table: Mapping, where: str, dim: int, earlier: list) -> Any:
     points = np.array([_vector(p, f"{where}.points[{k}]", dim) for k, p in enumerate(raw)])
     if dim == 2:
         gaps = np.linalg.norm(np.diff(points, axis=0), axis=1)
-        for k in np.flatnonzero(gaps < _MIN_POINT_SPACING):
-            raise ScenarioError(f"{where}.points[{k + 1}]", "repeats the previous point")
+        for gap in np.flatnonzero(gaps < _MIN_POINT_SPACING).tolist():
+            raise ScenarioError(f"{where}.points[{gap + 1}]", "repeats the previous point")
     else:
         problem = tr.polygon_problem(points)
         if problem:

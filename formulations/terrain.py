@@ -94,7 +94,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -364,6 +364,7 @@ def _piece_points(piece: TerrainPiece) -> tuple[list[np.ndarray], list[np.ndarra
             return pts, nrm
         pts, nrm = [], []
         for i in range(len(a)):
+            assert piece.spacing is not None  # contacts is None: spacing was given
             count = max(1, round(float(np.linalg.norm(b[i] - a[i])) / piece.spacing))
             for j in range(count):
                 pts.append(a[i] + (j + 0.5) / count * (b[i] - a[i]))
@@ -428,7 +429,8 @@ def _sample_grid(length: float) -> np.ndarray:
     return np.linspace(0.0, length, max(2, math.ceil(length / SAMPLE_STEP)) + 1)
 
 
-def _refine(test, xi_false: np.ndarray, xi_true: np.ndarray) -> np.ndarray:
+def _refine(test: Callable[[np.ndarray], np.ndarray], xi_false: np.ndarray,
+            xi_true: np.ndarray) -> np.ndarray:
     """Vectorised bisection: ``test(xi)`` is False at ``xi_false`` and True at ``xi_true``.
 
     Returns the end of the bracket where the test holds (inside the window).
@@ -595,8 +597,8 @@ def derive(path: Path, robot: Robot,
             keys = list(sets_here)
             sets_here = {s: a for s, a in sets_here.items()
                          if not any(s < other for other in keys)}
-        for s, combos in sets_here.items():
-            for combo in combos:
+        for s, listed in sets_here.items():
+            for combo in listed:
                 by_set.setdefault(s, {}).setdefault(combo, []).append((lo, hi))
 
     merged_count = len(all_sets)
@@ -611,8 +613,8 @@ def derive(path: Path, robot: Robot,
                                          for combo, ivs in sorted(combos.items(),
                                                                   key=lambda kv: kv[1][0]))
     stances.sort(key=lambda st: (st.valid[0][0], st.name))
-    used = {c.name for st in stances for c in st.contacts}
-    model_contacts = [c for c in contacts.values() if c.name in used]
+    used_names = {c.name for st in stances for c in st.contacts}
+    model_contacts = [c for c in contacts.values() if c.name in used_names]
     collision = first_collision(path, pieces, robot.body_radius)
     counts = {"candidates": len(cand), "reachable": len(reachable),
               "assignments": len(assignment_count), "merged": merged_count,

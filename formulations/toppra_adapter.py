@@ -50,6 +50,7 @@ plans are not held to the SOCP's 1e-6 check.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -70,7 +71,7 @@ ROW_EPS = 1e-12
 AT_RULES = ("gridpoint", "midpoint", "interpolation")
 
 
-def _toppra():
+def _toppra() -> Any:
     try:
         import toppra
         import toppra.algorithm
@@ -169,7 +170,7 @@ def _evaluation_points(schedule: Schedule, at: str) -> np.ndarray:
     raise ValueError(f"at must be one of {', '.join(AT_RULES)}, got {at!r}")
 
 
-def _make_constraint(F: np.ndarray, g: np.ndarray, dxi: np.ndarray | None = None):
+def _make_constraint(F: np.ndarray, g: np.ndarray, dxi: np.ndarray | None = None) -> Any:
     """A ``toppra.constraint.LinearConstraint`` with ``F_i v <= g_i``.
 
     ``v = (u, x)`` (``a = [1, 0]``, ``b = [0, 1]``, ``c = 0``); with ``dxi``
@@ -177,14 +178,15 @@ def _make_constraint(F: np.ndarray, g: np.ndarray, dxi: np.ndarray | None = None
     """
     toppra = _toppra()
 
-    class PolygonConstraint(toppra.constraint.LinearConstraint):
+    class PolygonConstraint(toppra.constraint.LinearConstraint):  # type: ignore[name-defined]
         """Per-gridpoint polygon of the scheduled stance (``a = [1,0], b = [0,1], c = 0``)."""
 
         def __init__(self) -> None:
             super().__init__()
             self.identical = False
 
-        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+        def compute_constraint_params(self, path: Any, gridpoints: np.ndarray, *args: Any,
+                                      **kwargs: Any) -> tuple:
             n = len(gridpoints)
             if dxi is None:
                 a = np.tile([1.0, 0.0], (n, 1))
@@ -242,7 +244,8 @@ def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: in
     sched = make_schedule(scenario, schedule, g, plan=automaton_plan, chatter=chatter)
     t0 = time.perf_counter()
     F, h, dead = polygon_rows(scenario, sched, at)
-    common = dict(xi=g.xi, stance=list(sched.stances), grid=g.n_intervals, backend="seidel")
+    common: dict[str, Any] = dict(xi=g.xi, stance=list(sched.stances), grid=g.n_intervals,
+                                  backend="seidel")
     extras = {"schedule": sched.source, "schedule_notes": list(sched.notes), "at": at}
     if dead.size:  # an empty polygon: no need to ask toppra (and its LP cannot take it)
         k = int(dead[0])

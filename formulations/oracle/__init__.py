@@ -76,7 +76,8 @@ class Oracle:
     def _valid(self, xi: np.ndarray) -> np.ndarray:
         return self.scenario.valid_mask(xi)
 
-    def stance_u_ranges(self, xi, b) -> tuple[np.ndarray, np.ndarray]:
+    def stance_u_ranges(self, xi: np.ndarray | float,
+                b: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """``(n_stances, ...)`` arrays of per-stance ``u_min``, ``u_max`` (invalid: empty)."""
         xi, b = np.broadcast_arrays(np.atleast_1d(np.asarray(xi, float)),
                                     np.atleast_1d(np.asarray(b, float)))
@@ -89,7 +90,7 @@ class Oracle:
                 lo[k][valid[k]], hi[k][valid[k]] = sl, sh
         return lo, hi
 
-    def stance_b_ranges(self, xi) -> tuple[np.ndarray, np.ndarray]:
+    def stance_b_ranges(self, xi: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """``(n_stances, ...)`` arrays of per-stance ``b_min``, ``b_max`` (invalid: empty)."""
         xi = np.atleast_1d(np.asarray(xi, float))
         valid = self._valid(xi)
@@ -101,21 +102,23 @@ class Oracle:
                 lo[k][valid[k]], hi[k][valid[k]] = sl, sh
         return lo, hi
 
-    def u_max(self, xi, b) -> tuple[np.ndarray, np.ndarray]:
+    def u_max(self, xi: np.ndarray | float,
+                b: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """Eq. (6): best acceleration over valid stances and the stance achieving it."""
         lo, hi = self.stance_u_ranges(xi, b)
         best = np.argmax(hi, axis=0)
         value = np.take_along_axis(hi, best[None], axis=0)[0]
         return value, np.where(np.isfinite(value), best, -1)
 
-    def u_min(self, xi, b) -> tuple[np.ndarray, np.ndarray]:
+    def u_min(self, xi: np.ndarray | float,
+                b: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """Eq. (6) as a minimisation: best deceleration and its stance."""
         lo, hi = self.stance_u_ranges(xi, b)
         best = np.argmin(lo, axis=0)
         value = np.take_along_axis(lo, best[None], axis=0)[0]
         return value, np.where(np.isfinite(value), best, -1)
 
-    def mvc(self, xi) -> np.ndarray:
+    def mvc(self, xi: np.ndarray | float) -> np.ndarray:
         """``MVC(xi) = min(s_max^2, max_S b_max,S(xi))``.
 
         ``-inf`` where no stance admits any speed.
@@ -123,7 +126,7 @@ class Oracle:
         _, hi = self.stance_b_ranges(xi)
         return np.minimum(self.scenario.b_cap, hi.max(axis=0))
 
-    def min_speed_curve(self, xi) -> np.ndarray:
+    def min_speed_curve(self, xi: np.ndarray | float) -> np.ndarray:
         """``min_S b_min,S(xi)``: below it no valid stance admits the speed (``+inf`` if none)."""
         lo, _ = self.stance_b_ranges(xi)
         return lo.min(axis=0)
