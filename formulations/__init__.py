@@ -4,14 +4,21 @@ importing numpy/scipy; solver front ends are imported when first used."""
 
 import logging
 
-from .errors import MctoppError, ScenarioError, ScheduleError, SolverError, SolverNotFound
+from .errors import (
+    MctoppError,
+    OptionError,
+    ScenarioError,
+    ScheduleError,
+    SolverError,
+    SolverNotFound,
+)
 from .model import Contact, Path, Scenario, Stance, cone_generators
 from .scenario_io import builtin_names, load_scenario, parse_scenario, scenario_to_toml
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 __all__ = [
-    "Contact", "MctoppError", "Path", "Scenario", "ScenarioError", "ScheduleError",
+    "Contact", "MctoppError", "OptionError", "Path", "Scenario", "ScenarioError", "ScheduleError",
     "SolverError", "SolverNotFound", "Stance", "builtin_names", "cone_generators",
     "load_scenario", "parse_scenario", "scenario_to_toml",
 ]

@@ -22,7 +22,9 @@ Sources (:func:`make_schedule`):
     means the path end). Interval ``k`` takes the first entry with
     ``xi_mid,k < until``;
 ``auto``
-    derived from an automaton plan (:func:`schedule_from_plan`): each grid
+    derived from an automaton plan passed in as ``plan`` (:func:`schedule_from_plan`;
+    this module never runs the automaton: the layer above, :mod:`comparisons.methods`
+    and :func:`mctopp.plan`, computes the plan and resolves the schedule): each grid
     interval takes the automaton's stance at its midpoint, i.e. the schedule
     switches at the grid node nearest the automaton's transition point;
 ``auto-after`` / ``auto-before``
@@ -57,7 +59,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .discretize import Grid
+from .discretize import Grid, as_grid
 from .errors import ScheduleError
 from .model import Scenario
 from .plan import CHATTER_SEPARATOR, Plan
@@ -105,6 +107,20 @@ class Schedule:
         """Grid nodes ``k`` where interval ``k - 1`` and ``k`` have different stances."""
         s = np.asarray(self.stances)
         return np.flatnonzero(s[1:] != s[:-1]) + 1
+
+
+def grid_for(scenario: Scenario, grid: int | Grid, schedule: object) -> Grid:
+    """:func:`~formulations.discretize.as_grid`, except that a :class:`Schedule`
+    brings its own grid.
+
+    A schedule is bound to the grid it was built on; an int ``grid`` equal to its
+    number of intervals then means that grid (whatever its nodes, e.g. uniform),
+    not the default one. Any other mismatch is left to ``make_schedule`` to report.
+    """
+    if isinstance(schedule, Schedule) and not isinstance(grid, Grid) \
+            and int(grid) == schedule.grid.n_intervals:
+        return schedule.grid
+    return as_grid(scenario, grid)
 
 
 def validate_schedule(scenario: Scenario, schedule: Schedule) -> Schedule:
@@ -186,14 +202,14 @@ def load_schedule_file(scenario: Scenario, grid: Grid, path: str | os.PathLike) 
 def _resolve_chatter(scenario: Scenario, labels: list[str], mid: np.ndarray,
                      chatter: str) -> tuple[list[str], list[str]]:
     """Replace ``"A|B"`` labels by one stance per interval (module docstring)."""
-    from .oracle.faces import FacesOracle
+    from .oracle import EXACT_BACKEND, StanceOracle, make_stance_oracle
 
     if chatter not in CHATTER_RULES:
         raise ScheduleError(f"schedule: chatter rule {chatter!r} unknown; use "
                             f"{' or '.join(CHATTER_RULES)}")
     out = list(labels)
     notes: list[str] = []
-    oracles: dict[str, FacesOracle] = {}
+    oracles: dict[str, StanceOracle] = {}
     turn = 0
     for k, label in enumerate(labels):
         if CHATTER_SEPARATOR not in label:
@@ -211,7 +227,8 @@ def _resolve_chatter(scenario: Scenario, labels: list[str], mid: np.ndarray,
             best = -np.inf
             for name in options:
                 if name not in oracles:
-                    oracles[name] = FacesOracle(scenario, scenario.stance(name))
+                    oracles[name] = make_stance_oracle(scenario, scenario.stance(name),
+                                                       EXACT_BACKEND)
                 hi = float(oracles[name].b_range(np.array([mid[k]]))[1][0])
                 if hi > best:
                     best, out[k] = hi, name
@@ -262,9 +279,9 @@ def make_schedule(scenario: Scenario, spec: str | Schedule | Sequence[str], grid
     ``spec`` is ``"single:NAME"``, ``"auto"``, ``"auto-after"``,
     ``"auto-before"``, a TOML file path, a :class:`Schedule` (checked against
     ``grid``) or a sequence of stance names, one per interval. ``plan`` is the
-    automaton plan to derive ``auto*`` schedules from; when omitted it is
-    computed with ``automaton.plan_automaton`` (unless the scenario has a
-    single stance).
+    automaton plan to derive ``auto*`` schedules from; it is required for them
+    unless the scenario has a single stance (the formulations do not run the
+    automaton: :func:`comparisons.methods.resolve_schedule` does).
     """
     if isinstance(spec, Schedule):
         if len(spec.grid.xi) != len(grid.xi) or not np.allclose(spec.grid.xi, grid.xi):
@@ -282,7 +299,8 @@ def make_schedule(scenario: Scenario, spec: str | Schedule | Sequence[str], grid
             sched = single_schedule(scenario, grid, scenario.stances[0].name)
             return Schedule(grid, sched.stances, source=f"{spec}(single stance)")
         if plan is None:
-            plan = _automaton_plan(scenario)
+            raise ScheduleError(f"schedule: {spec!r} needs an automaton plan (plan=...); "
+                                "mctopp.plan and comparisons.methods resolve it")
         return schedule_from_plan(scenario, grid, plan, variant=spec, chatter=chatter)
     if spec.lower().endswith(".toml") or os.path.isfile(spec):
         return load_schedule_file(scenario, grid, spec)
@@ -293,22 +311,3 @@ def make_schedule(scenario: Scenario, spec: str | Schedule | Sequence[str], grid
 def needs_automaton(scenario: Scenario, spec: object) -> bool:
     """True when ``spec`` is an ``auto*`` source that needs an automaton plan."""
     return isinstance(spec, str) and spec in AUTO_SOURCES and len(scenario.stances) > 1
-
-
-def automaton_plan(scenario: Scenario) -> Plan:
-    """``automaton.plan_automaton(scenario)``, whatever its status."""
-    try:
-        from automaton import plan_automaton
-    except ImportError as exc:
-        raise ScheduleError("schedule: 'auto' needs the automaton package "
-                            f"(automaton.plan_automaton): {exc}") from exc
-    return plan_automaton(scenario)
-
-
-def _automaton_plan(scenario: Scenario) -> Plan:
-    plan = automaton_plan(scenario)
-    if not plan.stance:
-        raise ScheduleError(f"schedule: the automaton found no plan to derive a schedule from "
-                            f"(status {plan.status.value}"
-                            + (f", {plan.failure.reason}" if plan.failure else "") + ")")
-    return plan

@@ -1,4 +1,4 @@
-"""Lipp-Boyd minimum-time SOCP on a fixed stance schedule (DESIGN.md §2(b)).
+"""Lipp-Boyd minimum-time SOCP on a fixed stance schedule (docs/design.md, "SOCP").
 
 Grid ``xi_0 = 0 < ... < xi_N = L`` (m). Variables: ``b_k >= 0`` (m^2/s^2) and
 ``c_k`` (m/s) on nodes, ``a_k`` (m/s^2) and the scheduled stance's force
@@ -54,15 +54,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .discretize import Grid, as_grid, interval_dynamics
-from .errors import SolverNotFound
+from .discretize import Grid, interval_dynamics
 from .model import Scenario
+from .oracle import EXACT_BACKEND, make_stance_oracle
 from .plan import Failure, Plan, PlanStatus
-from .schedules import Schedule, automaton_plan, make_schedule, needs_automaton
+from .registry import Entry, Registry
+from .schedules import Schedule, grid_for, make_schedule
 
 log = logging.getLogger(__name__)
-
-BACKENDS = ("cvxpy", "casadi")
 
 # 1e-9: the tightest that Clarabel reaches on every grid we tried (at 1e-10
 # the primal residual stalls near 1e-10 and Clarabel stops with AlmostSolved,
@@ -108,63 +107,45 @@ class _Solved:
     extras: dict
 
 
-def grid_for(scenario: Scenario, grid: int | Grid, schedule: object) -> Grid:
-    """:func:`~formulations.discretize.as_grid`, except that a :class:`Schedule`
-    brings its own grid.
-
-    A schedule is bound to the grid it was built on; an int ``grid`` equal to its
-    number of intervals then means that grid (whatever its nodes, e.g. uniform),
-    not the default one. Any other mismatch is left to ``make_schedule`` to report.
-    """
-    if isinstance(schedule, Schedule) and not isinstance(grid, Grid) \
-            and int(grid) == schedule.grid.n_intervals:
-        return schedule.grid
-    return as_grid(scenario, grid)
-
-
 def empty_polygon_interval(scenario: Scenario, schedule: Schedule) -> tuple[int, str] | None:
     """First interval whose scheduled polygon at the midpoint admits no speed, or None.
 
-    Uses the faces oracle's exact ``b_range`` (eq. (7)); an interval is dead
-    when ``P_S(xi_m)`` is empty or ``b_min,S > s_max^2``.
+    Uses the exact oracle's ``b_range`` (eq. (7), :data:`~formulations.oracle.EXACT_BACKEND`);
+    an interval is dead when ``P_S(xi_m)`` is empty or ``b_min,S > s_max^2``.
     """
-    from .oracle.faces import FacesOracle
-
     mid = schedule.grid.mid
     first: tuple[int, str] | None = None
     for name in schedule.names:
         idx = schedule.intervals_of(name)
-        lo, hi = FacesOracle(scenario, scenario.stance(name)).b_range(mid[idx])
+        oracle = make_stance_oracle(scenario, scenario.stance(name), EXACT_BACKEND)
+        lo, hi = oracle.b_range(mid[idx])
         dead = idx[(lo > hi) | (lo > scenario.b_cap)]
         if dead.size and (first is None or dead[0] < first[0]):
             first = (int(dead[0]), name)
     return first
 
 
-def solve_socp(scenario: Scenario, schedule: str | Schedule = "auto", grid: int | Grid = 200,
-               backend: str = "cvxpy", *, automaton_plan: Plan | None = None,
-               chatter: str = "alternate", presolve: bool = True, time_limit: float | None = None,
+def solve_socp(scenario: Scenario, schedule: str | Schedule | list[str], grid: int | Grid = 200,
+               backend: str = "cvxpy", *, presolve: bool = True, time_limit: float | None = None,
                solver_opts: dict | None = None) -> Plan:
     """Minimum-time speed profile on a fixed stance schedule (module docstring).
 
-    ``schedule``: any source of :func:`~formulations.schedules.make_schedule`;
+    ``schedule``: a resolved :class:`~formulations.schedules.Schedule`, or any
+    source of :func:`~formulations.schedules.make_schedule` that needs no
+    automaton (``single:NAME``, a TOML file, one stance name per interval;
+    ``auto*`` only for a single-stance scenario: the ``auto*`` schedules of
+    several stances are resolved above, by :func:`comparisons.methods.resolve_schedule`);
     ``grid``: number of intervals (a :func:`~formulations.discretize.validity_grid`,
     or the grid of a :class:`Schedule` with that many intervals) or a :class:`Grid`;
-    ``backend``: ``cvxpy``
-    (Clarabel) or ``casadi`` (IPOPT). ``presolve`` reports ``infeasible``
+    ``backend``: a name of :data:`SOCP_BACKENDS`. ``presolve`` reports ``infeasible``
     without calling the solver when a scheduled polygon is empty at a
     midpoint (exact check with the faces oracle). ``time_limit`` in seconds;
     ``solver_opts`` override the defaults above.
     """
-    if backend not in BACKENDS:
-        raise SolverNotFound(f"SOCP backend {backend!r} unknown; choose from {', '.join(BACKENDS)}")
+    runner = SOCP_BACKENDS.require(backend).target
     g = grid_for(scenario, grid, schedule)
     method = "socp"
-    automaton_plan, verdict = automaton_for(scenario, schedule, automaton_plan, g, method,
-                                            backend)
-    if verdict is not None:
-        return verdict
-    sched = make_schedule(scenario, schedule, g, plan=automaton_plan, chatter=chatter)
+    sched = make_schedule(scenario, schedule, g)
     if presolve:
         dead = empty_polygon_interval(scenario, sched)
         if dead is not None:
@@ -172,7 +153,6 @@ def solve_socp(scenario: Scenario, schedule: str | Schedule = "auto", grid: int 
             return _infeasible(scenario, sched, method, backend, "presolve: empty polygon",
                                Failure(float(g.mid[k]), f"stance {name!r} admits no speed "
                                        f"at xi = {g.mid[k]:.6g} m (empty polygon)"), 0.0, 0.0)
-    runner = _solve_cvxpy if backend == "cvxpy" else _solve_casadi
     out = runner(scenario, sched, time_limit, solver_opts or {})
     if out.status is PlanStatus.INFEASIBLE:
         return _infeasible(scenario, sched, method, backend, out.solver_status,
@@ -192,29 +172,6 @@ def solve_socp(scenario: Scenario, schedule: str | Schedule = "auto", grid: int 
     return Plan(scenario, method, PlanStatus.SUCCESS, xi=g.xi, speed=np.sqrt(b),
                 stance=list(sched.stances), build_time=out.build_time, solve_time=out.solve_time,
                 grid=g.n_intervals, backend=backend, extras=extras)
-
-
-def automaton_for(scenario: Scenario, schedule: object, plan: Plan | None, grid: Grid,
-                  method: str, backend: str) -> tuple[Plan | None, Plan | None]:
-    """The automaton plan an ``auto*`` schedule needs, and a verdict if there is none.
-
-    When the automaton proves the path untraversable (status infeasible) no
-    schedule can traverse it either (the automaton's profile is the pointwise
-    maximum of all feasible ones), so the verdict is an infeasible plan with
-    the automaton's failure instead of an error.
-    """
-    if plan is not None or not needs_automaton(scenario, schedule):
-        return plan, None
-    plan = automaton_plan(scenario)
-    if plan.status is PlanStatus.INFEASIBLE:
-        failure = plan.failure or Failure(0.0, "automaton: infeasible")
-        verdict = Plan(scenario, method, PlanStatus.INFEASIBLE, xi=grid.xi, speed=np.zeros(0),
-                       failure=Failure(failure.xi, f"automaton: {failure.reason}"),
-                       grid=grid.n_intervals, backend=backend,
-                       extras={"solver_status": "automaton: infeasible",
-                               "schedule": str(schedule)})
-        return plan, verdict
-    return plan, None
 
 
 def _infeasible(scenario: Scenario, sched: Schedule, method: str, backend: str, status: str,
@@ -379,28 +336,18 @@ def build_linear_layout(scenario: Scenario, schedule: Schedule) -> LinearLayout:
     return LinearLayout(A, np.concatenate(lb), np.concatenate(ub), lbx, ubx, nb)
 
 
-def _casadi_available() -> None:
-    try:
-        import casadi
-    except ImportError as exc:  # pragma: no cover - casadi is a dependency
-        raise SolverNotFound(f"backend 'casadi' needs casadi: pip install casadi ({exc})") from exc
-    if not casadi.has_nlpsol("ipopt"):  # pragma: no cover - bundled with the wheel
-        raise SolverNotFound("backend 'casadi' needs the IPOPT plugin of casadi")
-
-
 def _initial_guess(scenario: Scenario, schedule: Schedule, lay: LinearLayout) -> np.ndarray:
     """Half of the scheduled speed limit ``min(s_max^2, b_max,S)`` at each node.
 
     IPOPT converges from infeasible points; a guess inside the speed limits
     keeps it away from the singular ``c_k + c_k+1 = 0`` of the objective.
     """
-    from .oracle.faces import FacesOracle
-
     g = schedule.grid
     bmax = np.full(g.n_intervals, scenario.b_cap)
     for name in schedule.names:
         idx = schedule.intervals_of(name)
-        _, hi = FacesOracle(scenario, scenario.stance(name)).b_range(g.mid[idx])
+        oracle = make_stance_oracle(scenario, scenario.stance(name), EXACT_BACKEND)
+        _, hi = oracle.b_range(g.mid[idx])
         bmax[idx] = np.minimum(bmax[idx], np.where(np.isfinite(hi), hi, scenario.b_cap))
     node = np.concatenate([[bmax[0]], np.minimum(bmax[:-1], bmax[1:]), [bmax[-1]]])
     b = np.clip(0.5 * np.maximum(node, 0.0), lay.lbx[:lay.n_nodes], lay.ubx[:lay.n_nodes])
@@ -416,7 +363,6 @@ def _initial_guess(scenario: Scenario, schedule: Schedule, lay: LinearLayout) ->
 
 def _solve_casadi(scenario: Scenario, schedule: Schedule, time_limit: float | None,
                   opts: dict) -> _Solved:
-    _casadi_available()
     import casadi as ca
 
     t0 = time.perf_counter()
@@ -453,3 +399,19 @@ def _solve_casadi(scenario: Scenario, schedule: Schedule, time_limit: float | No
     objective = float(sol["f"]) if status is PlanStatus.SUCCESS else None
     return _Solved(status, raw, values, objective, build, solve,
                    {"iterations": int(stats.get("iter_count", -1)), "solver": "ipopt"})
+
+
+def _has_ipopt() -> bool:
+    import casadi
+
+    return bool(casadi.has_nlpsol("ipopt"))
+
+
+# The two modelling backends of the same SOCP (module docstring).
+SOCP_BACKENDS = Registry("SOCP backend", [
+    Entry("cvxpy", "CVXPY compiled to conic form, solved by Clarabel", ("cvxpy", "clarabel"),
+          "pip install cvxpy clarabel", target=_solve_cvxpy),
+    Entry("casadi", "the smooth NLP (c_k^2 <= b_k) solved by IPOPT through CasADi",
+          ("casadi",), "pip install casadi", _has_ipopt, target=_solve_casadi),
+])
+BACKENDS = tuple(SOCP_BACKENDS)  # the names, for callers of the former tuple

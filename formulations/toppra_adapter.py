@@ -1,4 +1,4 @@
-"""TOPP-RA (the ``toppra`` package) on a fixed stance schedule (DESIGN.md §2(d)).
+"""TOPP-RA (the ``toppra`` package) on a fixed stance schedule (docs/design.md, "toppra").
 
 toppra solves ``max sum`` reachability over a grid ``s_0 .. s_N`` with one
 canonical linear constraint per gridpoint (``toppra.constraint.LinearConstraint``)::
@@ -54,10 +54,11 @@ import time
 import numpy as np
 
 from .discretize import Grid
-from .errors import SolverNotFound
+from .errors import ScenarioError, SolverNotFound
 from .model import Scenario
+from .oracle import EXACT_BACKEND, make_stance_oracle
 from .plan import Failure, Plan, PlanStatus
-from .schedules import Schedule, make_schedule
+from .schedules import Schedule, grid_for, make_schedule
 
 # Half-width of the band that replaces an equality row (unit-normalised, so a
 # distance in the (u, b) plane). Above the faces oracle's relative 1e-9, far
@@ -94,13 +95,13 @@ def _stance_rows(scenario: Scenario, names: np.ndarray,
     violated, i.e. its polygon is empty for every ``(u, b)``; constant rows are
     replaced by ``0 <= 1`` (toppra's seidel LP divides by zero on a zero row).
     """
-    from .oracle.faces import FacesOracle
-
     blocks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     dead = np.zeros(len(xi), bool)
     for name in dict.fromkeys(names.tolist()):
         idx = np.flatnonzero(names == name)
-        G, g, M, r = FacesOracle(scenario, scenario.stance(name)).halfplanes(xi[idx])
+        # halfplanes(): the exact backend's half-space form of P_S(xi) (faces oracle)
+        oracle = make_stance_oracle(scenario, scenario.stance(name), EXACT_BACKEND)
+        G, g, M, r = oracle.halfplanes(xi[idx])  # type: ignore[attr-defined]
         rows = [G, M, -M] if M.shape[1] else [G]
         rhs = [g, r + 0.0, -r] if M.shape[1] else [g]
         F = np.concatenate(rows, axis=1)
@@ -166,7 +167,7 @@ def _evaluation_points(schedule: Schedule, at: str) -> np.ndarray:
         return np.concatenate([mid, mid[-1:]])
     if at == "interpolation":
         return schedule.grid.xi
-    raise ValueError(f"at must be one of {', '.join(AT_RULES)}, got {at!r}")
+    raise ScenarioError("at", f"must be one of {', '.join(AT_RULES)}, got {at!r}")
 
 
 def _make_constraint(F: np.ndarray, g: np.ndarray, dxi: np.ndarray | None = None):
@@ -199,9 +200,8 @@ def _make_constraint(F: np.ndarray, g: np.ndarray, dxi: np.ndarray | None = None
     return PolygonConstraint()
 
 
-def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: int | Grid = 200,
-                 *, automaton_plan: Plan | None = None, chatter: str = "alternate",
-                 at: str = "gridpoint") -> Plan:
+def solve_toppra(scenario: Scenario, schedule: str | Schedule | list[str],
+                 grid: int | Grid = 200, *, at: str = "gridpoint") -> Plan:
     """TOPP-RA (seidel solver) on a fixed stance schedule (module docstring).
 
     ``schedule`` and ``grid`` as in :func:`formulations.socp.solve_socp`. The
@@ -231,15 +231,11 @@ def solve_toppra(scenario: Scenario, schedule: str | Schedule = "auto", grid: in
     on every built-in at N = 100..400, where the gridpoint rule is up to
     8e-3 s below it on tripod_3d at N = 100), still first order.
     """
-    from .socp import automaton_for, grid_for
-
+    if at not in AT_RULES:
+        raise ScenarioError("at", f"must be one of {', '.join(AT_RULES)}, got {at!r}")
     toppra = _toppra()
     g = grid_for(scenario, grid, schedule)
-    automaton_plan, verdict = automaton_for(scenario, schedule, automaton_plan, g, "toppra",
-                                            "seidel")
-    if verdict is not None:
-        return verdict
-    sched = make_schedule(scenario, schedule, g, plan=automaton_plan, chatter=chatter)
+    sched = make_schedule(scenario, schedule, g)
     t0 = time.perf_counter()
     F, h, dead = polygon_rows(scenario, sched, at)
     common = dict(xi=g.xi, stance=list(sched.stances), grid=g.n_intervals, backend="seidel")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 
 import numpy as np
 import pytest
@@ -55,7 +56,8 @@ def test_a_failing_method_is_a_row_not_an_abort(monkeypatch, tmp_path):
     def broken(*_, **__):
         raise RuntimeError("deliberately broken")
 
-    monkeypatch.setitem(methods.METHODS, "toppra", broken)
+    monkeypatch.setitem(methods.METHODS, "toppra",
+                        dataclasses.replace(methods.METHODS["toppra"], target=broken))
     settings = harness.random_settings([10, 20])
     settings.relaxation = False
     # in this process (isolate=False): the patch does not reach worker processes

@@ -204,13 +204,16 @@ def test_ordering_on_builtins(name):
 def _auto_socp(sc, n):
     """The automaton-derived schedule's SOCP, or None when the automaton gives no plan.
 
-    The automaton is developed concurrently; where it fails, schedules.py
+    The automaton is developed concurrently; where it fails, resolve_schedule
     raises ScheduleError, and that failure is the automaton's test to report.
     """
+    from comparisons.methods import resolve_schedule
+
     try:
-        return solve_socp(sc, schedule="auto", grid=n, presolve=False)
+        sched = resolve_schedule(sc, "auto", n)
     except ScheduleError:
         return None
+    return solve_socp(sc, schedule=sched, grid=n, presolve=False)
 
 
 # -- switching cost and dwell ----------------------------------------------------------------

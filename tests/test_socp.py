@@ -28,6 +28,7 @@ import pytest
 from conftest import automaton_plan as _automaton
 from conftest import lipm_flight_text, run_cli
 
+from comparisons.methods import resolve_schedule, run_method
 from formulations import builtin_names, load_scenario
 from formulations.discretize import Grid, uniform_grid
 from formulations.errors import ScheduleError, SolverNotFound
@@ -35,7 +36,6 @@ from formulations.plan import PlanStatus
 from formulations.scenario_io import parse_scenario
 from formulations.schedules import schedule_from_entries
 from formulations.socp import solve_socp
-from formulations.toppra_adapter import solve_toppra
 
 FORCE_TOL = 1e-6
 BACKEND_RTOL = 1e-6
@@ -106,7 +106,8 @@ def test_backends_agree_and_plans_check(name):
     sc = load_scenario(name)
     grid = uniform_grid(sc, 200)
     schedule, plan = _schedule(name, grid)
-    out = {b: solve_socp(sc, schedule, grid, b, automaton_plan=plan) for b in ("cvxpy", "casadi")}
+    sched = resolve_schedule(sc, schedule, grid, plan=plan)
+    out = {b: solve_socp(sc, sched, grid, b) for b in ("cvxpy", "casadi")}
     for backend, p in out.items():
         assert p.status is PlanStatus.SUCCESS, (name, backend, p.extras)
         report = p.check()
@@ -132,7 +133,8 @@ def test_schedules_no_faster_than_automaton(name, variant):
     sc = load_scenario(name)
     plan = _automaton(name)
     assert plan.ok, plan.failure
-    t = [solve_socp(sc, variant, n, automaton_plan=plan).duration for n in (400, 800)]
+    t = [solve_socp(sc, resolve_schedule(sc, variant, n, plan=plan), n).duration
+         for n in (400, 800)]
     t_auto = _automaton(name, fine=True).duration
     tol = abs(t[0] - t[1]) + abs(plan.duration - t_auto) + SOLVER_RTOL * t_auto
     assert t[1] >= t_auto - tol, f"{name}/{variant}: {t} vs automaton {t_auto} (tol {tol:.2e})"
@@ -173,16 +175,14 @@ def test_infeasible_schedules(backend):
 
 def test_status_mapping_limits():
     sc = load_scenario("gap_hop")
-    plan = solve_socp(sc, "auto", 200, "cvxpy", automaton_plan=_automaton("gap_hop"),
-                      solver_opts={"max_iter": 2})
+    auto = resolve_schedule(sc, "auto", 200, plan=_automaton("gap_hop"))
+    plan = solve_socp(sc, auto, 200, "cvxpy", solver_opts={"max_iter": 2})
     assert plan.status is PlanStatus.SOLVER_ERROR
     assert plan.extras["solver_status"] == "MaxIterations"
-    plan = solve_socp(sc, "auto", 200, "casadi", automaton_plan=_automaton("gap_hop"),
-                      solver_opts={"max_iter": 2})
+    plan = solve_socp(sc, auto, 200, "casadi", solver_opts={"max_iter": 2})
     assert plan.status is PlanStatus.SOLVER_ERROR
     assert plan.extras["solver_status"] == "Maximum_Iterations_Exceeded"
-    plan = solve_socp(sc, "auto", 200, "cvxpy", automaton_plan=_automaton("gap_hop"),
-                      time_limit=1e-9)
+    plan = solve_socp(sc, auto, 200, "cvxpy", time_limit=1e-9)
     assert plan.status is PlanStatus.TIME_LIMIT and plan.extras["solver_status"] == "MaxTime"
     assert plan.duration is None and plan.to_dict()["duration"] is None
 
@@ -198,9 +198,18 @@ def test_cli_plan_socp_json(capsys):
 
 def test_untraversable_path_gives_infeasible_plan():
     # With both stances the automaton proves the pendulum cannot end at 1.0 m/s, so
-    # an automaton-derived schedule is an infeasible verdict, not an error.
+    # an automaton-derived schedule is an infeasible verdict, not an error (resolved
+    # above the formulations, by comparisons.methods).
     sc = parse_scenario(lipm_flight_text(end_speed=1.0))
-    for plan in (solve_socp(sc, "auto", 50), solve_toppra(sc, "auto-after", 50)):
+    for plan in (run_method(sc, "socp", schedule="auto", grid=50),
+                 run_method(sc, "toppra", schedule="auto-after", grid=50)):
         assert plan.status is PlanStatus.INFEASIBLE, plan.extras
         assert plan.extras["solver_status"] == "automaton: infeasible"
         assert plan.failure.reason.startswith("automaton: ")
+
+
+def test_formulations_do_not_run_the_automaton():
+    # auto* on several stances needs a plan from above: the SOCP says so, naming it
+    sc = load_scenario("gap_hop")
+    with pytest.raises(ScheduleError, match="needs an automaton plan"):
+        solve_socp(sc, "auto", 50)

@@ -26,6 +26,7 @@ import pytest
 from conftest import automaton_plan as _automaton
 from conftest import lipm_flight_text, run_cli
 
+from comparisons.methods import resolve_schedule
 from formulations import load_scenario
 from formulations.discretize import uniform_grid
 from formulations.plan import PlanStatus
@@ -99,8 +100,8 @@ def test_interpolation_rule_conservative(name):
     sc = load_scenario(name)
     plan = _automaton(name) if len(sc.stances) > 1 else None
     auto = _automaton(name, fine=True).duration
-    t = [solve_toppra(sc, "auto", n, automaton_plan=plan, at="interpolation").duration
-         for n in (100, 200, 400)]
+    t = [solve_toppra(sc, resolve_schedule(sc, "auto", n, plan=plan), n,
+                      at="interpolation").duration for n in (100, 200, 400)]
     excess = np.asarray(t) - auto
     # Above the automaton (minus its own step-halving change) and converging to it.
     assert np.all(excess >= -abs(auto - _automaton(name).duration)), (name, t, auto)

@@ -6,53 +6,59 @@ Backends (all answer the same queries, see :mod:`.base`):
 ``lp-warm``  one HiGHS model per stance modified in place (active-set reuse),
 ``faces``    contact-wrench polytope in half-space form, vectorised (default).
 
-A backend is listed by :func:`available_backends` only if its imports work.
+A backend is listed by :func:`available_backends` only if its imports work
+(:data:`ORACLE_BACKENDS`, a :class:`~formulations.registry.Registry`).
+:data:`EXACT_BACKEND` is the one the formulations use for exact per-stance
+queries of their own (empty-polygon presolve, half-planes for toppra, the
+``bmax`` chatter rule): closed-form half-spaces, no LP tolerance.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
-from ..errors import SolverNotFound
 from ..model import Scenario, Stance
+from ..registry import Entry, Registry
 from .base import EMPTY_HI, EMPTY_LO, StanceOracle, order_ccw
 
 DEFAULT_BACKEND = "faces"
+EXACT_BACKEND = "faces"
 
-_FACTORIES: dict[str, Callable[[Scenario, Stance], StanceOracle]] = {}
-_MISSING: dict[str, str] = {}
 
-try:
-    from .lp import LPStanceOracle
+def _lp(warm: bool):
+    def factory(scenario: Scenario, stance: Stance) -> StanceOracle:
+        from .lp import LPStanceOracle
 
-    _FACTORIES["lp-cold"] = lambda sc, st: LPStanceOracle(sc, st, warm=False)
-    _FACTORIES["lp-warm"] = lambda sc, st: LPStanceOracle(sc, st, warm=True)
-except ImportError as exc:  # pragma: no cover - highspy is a dependency
-    _MISSING["lp-cold"] = _MISSING["lp-warm"] = f"pip install highspy ({exc})"
+        return LPStanceOracle(scenario, stance, warm=warm)
+    return factory
 
-try:
+
+def _faces(scenario: Scenario, stance: Stance) -> StanceOracle:
     from .faces import FacesOracle
 
-    _FACTORIES["faces"] = FacesOracle
-except ImportError as exc:  # pragma: no cover - scipy is a dependency
-    _MISSING["faces"] = f"pip install scipy ({exc})"
+    return FacesOracle(scenario, stance)
+
+
+ORACLE_BACKENDS = Registry("oracle backend", [
+    Entry("faces", "contact-wrench polytope in half-space form, vectorised (default)",
+          ("scipy.spatial",), "pip install scipy", target=_faces),
+    Entry("lp-cold", "a fresh HiGHS LP per query (the paper's baseline)", ("highspy",),
+          "pip install highspy", target=_lp(False)),
+    Entry("lp-warm", "one HiGHS model per stance modified in place (active-set reuse)",
+          ("highspy",), "pip install highspy", target=_lp(True)),
+])
 
 
 def available_backends() -> list[str]:
-    """Sorted names of the oracle backends whose imports succeeded."""
-    return sorted(_FACTORIES)
+    """Sorted names of the oracle backends whose imports succeed."""
+    return sorted(ORACLE_BACKENDS.available())
 
 
 def make_stance_oracle(
     scenario: Scenario, stance: Stance, backend: str = DEFAULT_BACKEND
 ) -> StanceOracle:
     """The per-stance oracle of ``backend`` (raises SolverNotFound if unavailable)."""
-    if backend not in _FACTORIES:
-        hint = _MISSING.get(backend, f"known backends: {', '.join(available_backends())}")
-        raise SolverNotFound(f"oracle backend {backend!r} is not available: {hint}")
-    return _FACTORIES[backend](scenario, stance)
+    return ORACLE_BACKENDS.require(backend).target(scenario, stance)
 
 
 class Oracle:
@@ -130,6 +136,7 @@ class Oracle:
 
 
 __all__ = [
-    "DEFAULT_BACKEND", "EMPTY_HI", "EMPTY_LO", "Oracle", "StanceOracle",
+    "DEFAULT_BACKEND", "EMPTY_HI", "EMPTY_LO", "EXACT_BACKEND", "ORACLE_BACKENDS", "Oracle",
+    "StanceOracle",
     "available_backends", "make_stance_oracle", "order_ccw",
 ]
