@@ -125,7 +125,7 @@ def child_main(fd: int, owner: int) -> None:
     # Ctrl-C reaches the whole process group: the owner handles it and ends its workers
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_owner(owner)
-    from comparisons.harness import execute
+    from comparisons.runner import execute
 
     conn = Connection(fd)
     while True:
@@ -203,7 +203,7 @@ class _Worker:
 
         Raises :class:`_WorkerLost` if the worker was gone before it got the run.
         """
-        from comparisons.harness import RunResult
+        from comparisons.runs import RunResult
 
         start = time.perf_counter()
         self._log.seek(0)
@@ -293,7 +293,7 @@ def _run_on(worker: _Worker | None, source: str | dict, spec: Any, timeout: floa
             worker.close()
             worker = None
         return result, worker
-    from comparisons.harness import RunResult
+    from comparisons.runs import RunResult
 
     return RunResult(source_name(source), spec, "solver_error",
                      notes="worker died: two fresh worker processes died before the run "
@@ -331,7 +331,7 @@ def run_tasks(tasks: Sequence[Task], done: Done, *, jobs: int = 1,
         with dask_client(dask, jobs) as client:
             _run_dask(tasks, done, client, timeout, grace)
     elif not isolate:
-        from comparisons.harness import execute
+        from comparisons.runner import execute
 
         for i, (source, spec) in enumerate(tasks):
             done(i, execute(source, spec, timeout))
@@ -360,7 +360,7 @@ def _run_local(tasks: Sequence[Task], done: Done, jobs: int, timeout: float | No
             try:
                 result, workers[slot] = _run_on(workers[slot], source, spec, timeout, grace)
             except Exception as exc:  # noqa: BLE001 - e.g. no process could be started
-                from comparisons.harness import RunResult
+                from comparisons.runs import RunResult
 
                 result = RunResult(source_name(source), spec, "solver_error",
                                    notes=f"harness error: {type(exc).__name__}: {exc}")
@@ -440,7 +440,7 @@ def _run_dask(tasks: Sequence[Task], done: Done, client: Any, timeout: float | N
     and queues it); results are taken as they complete."""
     from distributed import KilledWorker, as_completed
 
-    from comparisons.harness import RunResult
+    from comparisons.runs import RunResult
 
     if not tasks:
         return
