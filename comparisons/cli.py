@@ -1,7 +1,15 @@
-"""The ``mctopp`` command line (DESIGN.md §6).
+"""The ``mctopp`` command line (docs/design.md, "Command line").
 
-Exit codes: 0 when a plan or an infeasibility verdict was produced, 2 on bad
-input (one line on stderr, no traceback), 1 on an internal error.
+Exit codes: 0 when a plan or an infeasibility verdict was produced (a solver
+failure or a time limit is a plan status too); 2 on bad input (a scenario
+field, an option, a schedule, an unknown or missing backend: one line on
+stderr naming it, no traceback); 1 on an internal error (one line on stderr;
+``--debug`` shows the traceback). ``mctopp compare`` also returns 1 when a
+bound check fails. The ``--method``, ``--backend`` and ``--solver`` choices
+come from the registries (:data:`comparisons.methods.METHODS`,
+:data:`formulations.oracle.ORACLE_BACKENDS`,
+:data:`formulations.socp.SOCP_BACKENDS`,
+:data:`formulations.registry.MI_SOLVERS`).
 """
 
 from __future__ import annotations
@@ -14,9 +22,31 @@ import os
 import sys
 from collections.abc import Iterator, Sequence
 
-from formulations.errors import MctoppError
+from formulations.errors import MctoppError, SolverError
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _grid_count(text: str) -> int:
+    """argparse type of ``--grid``: a positive number of intervals."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number of intervals, got {text!r}")
+    return value
+
+
+def _choices() -> dict[str, list[str]]:
+    """The registries' names (importing them imports no solver)."""
+    from comparisons.methods import METHODS
+    from formulations.oracle import ORACLE_BACKENDS
+    from formulations.registry import MI_SOLVERS
+    from formulations.socp import SOCP_BACKENDS
+
+    return {"method": METHODS.names(), "oracle": ORACLE_BACKENDS.names(),
+            "socp": SOCP_BACKENDS.names(), "solver": MI_SOLVERS.names()}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -31,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mctopp", description="Time-optimal multi-contact planning "
                      "along a fixed centre-of-mass path.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an internal error")
+    names = _choices()
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     sub.add_parser("list", help="built-in scenarios")
@@ -42,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     poly.add_argument("scenario")
     poly.add_argument("--stance", required=True)
     poly.add_argument("--xi", type=float, required=True)
-    poly.add_argument("--backend", default="faces")
+    poly.add_argument("--backend", default="faces", choices=names["oracle"])
     poly.add_argument("--json", action="store_true")
 
     stances = sub.add_parser("stances", help="contacts and stances with their windows "
@@ -55,14 +88,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     plan = sub.add_parser("plan", help="plan one scenario with one method")
     plan.add_argument("scenario")
-    plan.add_argument("--method", default="automaton",
-                      choices=["automaton", "socp", "mi", "toppra", "relaxation"])
-    plan.add_argument("--backend", default=None,
-                      help="oracle backend (automaton) or modelling backend (socp)")
+    plan.add_argument("--method", default="automaton", choices=names["method"])
+    plan.add_argument("--backend", default=None, choices=names["oracle"] + names["socp"],
+                      help="oracle backend (automaton: " + " | ".join(names["oracle"])
+                      + ") or modelling backend (socp: " + " | ".join(names["socp"]) + ")")
     plan.add_argument("--schedule", default=None,
                       help="single:NAME | auto | auto-after | auto-before | FILE")
-    plan.add_argument("--grid", type=int, default=None, help="number of grid intervals")
-    plan.add_argument("--solver", default=None, help="MI solver: scip | bonmin | highs")
+    plan.add_argument("--grid", type=_grid_count, default=None,
+                      help="number of grid intervals")
+    plan.add_argument("--solver", default=None, choices=names["solver"],
+                      help="MI solver: " + " | ".join(names["solver"]))
     plan.add_argument("--switch-cost", type=float, default=0.0, help="seconds per stance switch")
     plan.add_argument("--min-dwell", type=float, default=0.0, help="minimum stance length (m)")
     plan.add_argument("--time-limit", type=float, default=None, help="solver time limit (s)")
@@ -70,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     compare = sub.add_parser("compare", help="run the comparison harness")
     compare.add_argument("scenarios", nargs="*")
-    compare.add_argument("--grid", type=int, nargs="+", default=None)
+    compare.add_argument("--grid", type=_grid_count, nargs="+", default=None)
     compare.add_argument("--quick", action="store_true")
     compare.add_argument("--jobs", type=int, default=1,
                          help="worker processes (Dask: LocalCluster workers)")
@@ -90,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     fuzz.add_argument("--dask", nargs="?", const=True, default=None, metavar="ADDRESS",
                       help="run on Dask: a LocalCluster of --jobs workers, or the "
                            "scheduler at ADDRESS (tcp://host:8786)")
-    fuzz.add_argument("--grid", type=int, nargs="+", default=None,
+    fuzz.add_argument("--grid", type=_grid_count, nargs="+", default=None,
                       help="relaxation and HiGHS MI grids (default 25 50 100)")
     fuzz.add_argument("--lp-cold-fraction", type=float, default=None,
                       help="seeded share of scenarios that also run lp-cold (default 0.2)")
@@ -144,13 +179,13 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_polygon(args: argparse.Namespace) -> int:
-    from formulations import ScenarioError, load_scenario
+    from formulations import OptionError, load_scenario
     from formulations.oracle import make_stance_oracle
 
     sc = load_scenario(args.scenario)
     stance = sc.stance(args.stance)
     if not 0.0 <= args.xi <= sc.length:
-        raise ScenarioError("--xi", f"{args.xi} lies outside the path [0, {sc.length:.6g}]")
+        raise OptionError("--xi", f"{args.xi} lies outside the path [0, {sc.length:.6g}]")
     with _solver_output_to_stderr():
         vertices = make_stance_oracle(sc, stance, args.backend).polygon(args.xi)
     if args.json:
@@ -228,16 +263,33 @@ _COMMANDS = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # bad usage (one line, already printed) or --help
+        return int(exc.code or 0)
     if args.verbose:
         logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     try:
         return _COMMANDS[args.command](args)
-    except MctoppError as exc:
+    except SolverError as exc:  # outside a planning run (where it is a status): not input
+        return _internal(args, exc, "solver failure")
+    except MctoppError as exc:  # every other deliberate error is about the input
         print(f"mctopp: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return EXIT_INTERNAL
+    except Exception as exc:  # noqa: BLE001 - one line, not a traceback (unless --debug)
+        return _internal(args, exc, "internal error")
+
+
+def _internal(args: argparse.Namespace, exc: Exception, kind: str) -> int:
+    """Exit 1 with one line on stderr; ``--debug`` re-raises for the traceback."""
+    if args.debug:
+        raise exc
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    print(f"mctopp: {kind}: {type(exc).__name__}: {text} (--debug shows the traceback)",
+          file=sys.stderr)
+    return EXIT_INTERNAL
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -308,12 +308,11 @@ class Plan:
             lines.append(f"  duration   {self.duration:.6f} s")
         if self.failure:
             lines.append(f"  failure    at xi = {self.failure.xi:.4f} m: {self.failure.reason}")
-        used = []
-        for label in self.stance:
-            if label and (not used or used[-1] != label):
-                used.append(label)
+        from .timeline import stance_sequence  # timeline imports this module
+
+        used = stance_sequence(list(self.stance))
         if used:
-            lines.append("  stances    " + " -> ".join(used))
+            lines.append("  stances    " + used)
         for e in self.events:
             lines.append(f"  {e.source:>2} -> {e.target:<2} at xi = {e.xi:.4f} m, "
                          f"speed {e.speed:.4f} m/s: {e.reason}")

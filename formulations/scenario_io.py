@@ -51,13 +51,20 @@ def load_scenario(source: str | FilePath) -> Scenario:
     text_source = str(source)
     if text_source in builtin_names():
         resource = resources.files("formulations") / "scenarios" / f"{text_source}.toml"
-        return parse_scenario(resource.read_text(), default_name=text_source)
+        return parse_scenario(resource.read_text(encoding="utf-8"), default_name=text_source)
     file = FilePath(text_source)
     if not file.is_file():
         raise ScenarioError(
             "scenario", f"{text_source!r} is neither a built-in scenario nor a file"
         )
-    return parse_scenario(file.read_text(), default_name=file.stem)
+    try:
+        text = file.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError("scenario", f"{text_source!r} is not UTF-8 text (TOML is UTF-8): "
+                            f"{exc.reason} at byte {exc.start}") from exc
+    except OSError as exc:
+        raise ScenarioError("scenario", f"cannot read {text_source!r}: {exc.strerror}") from exc
+    return parse_scenario(text, default_name=file.stem)
 
 
 def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:

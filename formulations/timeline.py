@@ -193,6 +193,40 @@ def label_runs(values: list) -> list[tuple[int, int, Any]]:
     return out
 
 
+# A stretch of at least CHATTER_MIN_RUNS consecutive runs, each at most
+# CHATTER_RUN_INTERVALS grid intervals long, is shown as one chatter item: a
+# fixed schedule that alternates stances interval by interval (the SOCP's
+# "alternate" rule on gap_hop) would otherwise print dozens of switches.
+CHATTER_MIN_RUNS = 4
+CHATTER_RUN_INTERVALS = 2
+
+
+def stance_sequence(labels: list[str]) -> str:
+    """The stance sequence of per-interval ``labels`` for a summary line.
+
+    ``start -> bridge -> end``; a chattering stretch (see above) is compressed
+    to ``bridge|end (chatter x39)``: the stances used in it in order of first
+    use, and its number of runs. Empty labels (no stance) are skipped.
+    """
+    runs = [(k1 - k0, lab) for k0, k1, lab in label_runs(list(labels)) if lab]
+    parts: list[str] = []
+    i = 0
+    while i < len(runs):
+        j = i
+        while j < len(runs) and runs[j][0] <= CHATTER_RUN_INTERVALS:
+            j += 1
+        if j - i >= CHATTER_MIN_RUNS:
+            names = list(dict.fromkeys(n for _, lab in runs[i:j]
+                                       for n in lab.split(CHATTER_SEPARATOR)))
+            parts.append(f"{CHATTER_SEPARATOR.join(names)} (chatter x{j - i})")
+            i = j
+            continue
+        if not parts or parts[-1] != runs[i][1]:
+            parts.append(runs[i][1])
+        i += 1
+    return " -> ".join(parts)
+
+
 def timeline_or_none(plan: Plan) -> dict[str, Any] | None:
     """``limb_timeline(plan).to_dict()`` for a successful terrain plan, else ``None``."""
     if plan.scenario.terrain is None or not plan.ok or len(plan.xi) < 2 \

@@ -103,10 +103,7 @@ def test_check_subprocess_no_traceback(tmp_path):
 
 
 def test_usage_error_exit_2(capsys):
-    code = None
-    with pytest.raises(SystemExit) as info:
-        main(["polygon", "gap_hop"])  # --stance and --xi are required
-    code = info.value.code
+    code = main(["polygon", "gap_hop"])  # --stance and --xi are required
     _, err = capsys.readouterr()
     assert code == 2 and len(err.strip().splitlines()) == 1
 
@@ -164,7 +161,7 @@ def test_polygon_text_output(capsys):
         (["polygon", "gap_hop", "--stance", "nope", "--xi", "0.5"], "mctopp: stance: "),
         (["polygon", "gap_hop", "--stance", "bridge", "--xi", "9.0"], "mctopp: --xi: "),
         (["polygon", "gap_hop", "--stance", "bridge", "--xi", "0.5", "--backend", "qp"],
-         "mctopp: oracle backend 'qp'"),
+         "mctopp: argument --backend: invalid choice: 'qp'"),
     ],
 )
 def test_polygon_bad_input_exit_2(capsys, argv, start):

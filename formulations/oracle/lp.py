@@ -117,8 +117,22 @@ class _StanceLP:
         return self._update
 
 
+class _QuietHighs(highspy.Highs):
+    """``highspy.Highs`` silent from its construction on.
+
+    highspy's constructor calls :meth:`enableCallbacks`, whose first call into
+    HiGHS prints the banner ("Running HiGHS ...") on the C stdout while
+    ``output_flag`` still has its default (true); switching it off first keeps
+    every instance silent (``mctopp plan`` and ``compare`` write nothing of it).
+    """
+
+    def enableCallbacks(self):  # noqa: N802 - highspy's name
+        self.setOptionValue("output_flag", False)
+        return super().enableCallbacks()
+
+
 def _new_highs() -> highspy.Highs:
-    h = highspy.Highs()
+    h = _QuietHighs()
     h.setOptionValue("output_flag", False)
     # Presolve would discard the basis between solves; the LPs are tiny anyway.
     h.setOptionValue("presolve", "off")
