@@ -54,7 +54,7 @@ import time
 import numpy as np
 
 from .discretize import Grid
-from .errors import ScenarioError, SolverNotFound
+from .errors import OptionError, SolverNotFound
 from .model import Scenario
 from .oracle import EXACT_BACKEND, make_stance_oracle
 from .plan import Failure, Plan, PlanStatus
@@ -167,7 +167,7 @@ def _evaluation_points(schedule: Schedule, at: str) -> np.ndarray:
         return np.concatenate([mid, mid[-1:]])
     if at == "interpolation":
         return schedule.grid.xi
-    raise ScenarioError("at", f"must be one of {', '.join(AT_RULES)}, got {at!r}")
+    raise OptionError("at", f"must be one of {', '.join(AT_RULES)}, got {at!r}")
 
 
 def _make_constraint(F: np.ndarray, g: np.ndarray, dxi: np.ndarray | None = None):
@@ -232,7 +232,7 @@ def solve_toppra(scenario: Scenario, schedule: str | Schedule | list[str],
     8e-3 s below it on tripod_3d at N = 100), still first order.
     """
     if at not in AT_RULES:
-        raise ScenarioError("at", f"must be one of {', '.join(AT_RULES)}, got {at!r}")
+        raise OptionError("at", f"must be one of {', '.join(AT_RULES)}, got {at!r}")
     toppra = _toppra()
     g = grid_for(scenario, grid, schedule)
     sched = make_schedule(scenario, schedule, g)
