@@ -332,7 +332,7 @@ def _scale_legend(ax: Any, lo: np.ndarray, hi: np.ndarray, force_scale: float,
 # -- comparison figures -------------------------------------------------------
 def plot_speed_profiles(ax: Any, reference: Plan, others: Sequence[Plan],
                         labels: Sequence[str] | None = None) -> Any:
-    """Every method's speed profile against the automaton's (an upper bound, DESIGN §3)."""
+    """Every method's speed profile against the automaton's (an upper bound, docs/design.md)."""
     ax.fill_between(reference.xi, reference.speed, 0.0, color="0.92", lw=0, zorder=0)
     ax.plot(reference.xi, reference.speed, color="black", lw=2.2,
             label=f"automaton ({_fmt_duration(reference)})", zorder=3)
@@ -357,7 +357,7 @@ def plot_speed_differences(ax: Any, reference: Plan, others: Sequence[Plan]) -> 
     """``s_method(xi) - s_automaton(xi)`` at each method's nodes (m/s).
 
     The automaton's profile is the pointwise upper bound of the continuous
-    problem (DESIGN §3), so the curves should lie at or below zero up to
+    problem (docs/design.md, "Comparison harness"), so the curves should lie at or below zero up to
     each method's O(dxi) discretisation error.
     """
     ax.axhline(0.0, color="black", lw=1.0)

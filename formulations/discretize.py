@@ -1,6 +1,6 @@
 """Grids and the discretised dynamics shared by the SOCP and MI formulations.
 
-The Lipp-Boyd discretisation (DESIGN.md §2(b)) imposes (4), (5) at interval
+The Lipp-Boyd discretisation (docs/design.md, "Methods") imposes (4), (5) at interval
 midpoints ``xi_m,k`` with ``b = (b_k + b_{k+1}) / 2`` and ``u = a_k``. For one
 stance the constraints on interval ``k`` are linear in ``(phi_k, a_k, b_m,k)``::
 

@@ -1,4 +1,4 @@
-"""CVXPY core of the Lipp-Boyd minimum-time discretisation (DESIGN.md §2(b)).
+"""CVXPY core of the Lipp-Boyd minimum-time discretisation (docs/design.md, "Methods").
 
 Shared by the fixed-schedule SOCP and the mixed-integer model so that the
 grid variables, the time objective and the stance dynamics are written once.

@@ -122,7 +122,7 @@ class Path:
 def cone_generators(
     normal: np.ndarray, friction: float, max_force: float, count: int | None = None
 ) -> np.ndarray:
-    """Friction-cone generators as columns of ``B`` (shape ``dim x n``), DESIGN.md §5.
+    """Friction-cone generators as columns of ``B`` (``dim x n``; docs/design.md, "Scenario files").
 
     2-D: ``f_max unit(n +- mu t)`` with ``t`` the unit normal rotated by +90 deg.
     3-D: ``f_max unit(n + mu (cos th_j t1 + sin th_j t2))``, ``th_j = 2 pi j / k``.

@@ -1,4 +1,4 @@
-"""Scenario files (TOML, DESIGN.md §5): loading, validation and writing.
+"""Scenario files (TOML, docs/design.md "Scenario files"): loading, validation and writing.
 
 Every invalid field raises :class:`~formulations.errors.ScenarioError` whose
 message starts with the field's dotted name, e.g. ``contacts[1].friction``,

@@ -1,4 +1,4 @@
-"""Stance schedules: one stance per grid interval (DESIGN.md §2(b), §2(d)).
+"""Stance schedules: one stance per grid interval (docs/design.md, "Schedules and layers").
 
 A :class:`Schedule` fixes which stance carries the contact forces on each
 interval ``[xi_k, xi_k+1]`` of a :class:`~formulations.discretize.Grid`. The

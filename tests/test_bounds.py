@@ -1,4 +1,4 @@
-"""CI gates on the optimality gaps (DESIGN.md §3).
+"""CI gates on the optimality gaps (docs/design.md, "Comparison harness").
 
 On every built-in scenario (harness.gate_settings: the quick chain with one
 backend per method) and on a fixed seeded set of random scenarios, every bound check of the

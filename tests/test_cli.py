@@ -1,4 +1,4 @@
-"""The `mctopp` command: list, check, polygon (DESIGN.md §6)."""
+"""The `mctopp` command: list, check, polygon (docs/design.md, "Command line")."""
 
 from __future__ import annotations
 

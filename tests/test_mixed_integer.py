@@ -1,4 +1,4 @@
-"""Mixed-integer stance selection (formulations/mixed_integer.py, DESIGN §2(c)).
+"""Mixed-integer stance selection (formulations/mixed_integer.py, docs/design.md "Methods").
 
 Tolerances (relative, on durations in s unless stated):
 

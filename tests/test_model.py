@@ -1,4 +1,4 @@
-"""The model: arc-length path, cone generators (DESIGN.md §5), wrench map."""
+"""The model: arc-length path, cone generators (docs/design.md, "Scenario files"), wrench map."""
 
 from __future__ import annotations
 
@@ -123,7 +123,7 @@ def test_circle_arc_length_and_curvature_converge():
     assert np.all(np.abs(np.sum(x1 * x2, axis=-1)) <= UNIT_TOL)
 
 
-# -- cone generators, DESIGN.md §5 -------------------------------------------
+# -- cone generators, docs/design.md -------------------------------------------
 
 
 def _unit(v):

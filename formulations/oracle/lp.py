@@ -10,7 +10,7 @@ Variables ``z = (phi_1 .. phi_n, u, b)``; rows::
 
 Row (4) is the zero moment about the CoM, ``sum_j (p_j - x) x b_j phi_j = 0``,
 written about the origin with (5) substituted (the face form's observation,
-DESIGN.md §1): the contact wrench about the origin must equal
+docs/design.md, "Model"): the contact wrench about the origin must equal
 ``(F, x x F)`` with ``F = m (x' u + x'' b - g)``. Then only the coefficients of
 ``u`` and ``b`` (2 (d + 1 or 3) entries) and the right-hand side of (4) depend
 on ``xi``; the generator columns are constant. ``lp-warm`` keeps one HiGHS
