@@ -38,7 +38,13 @@ from formulations.errors import OptionError, ScheduleError, SolverError, SolverN
 from formulations.model import Scenario
 from formulations.plan import Failure, Plan, PlanStatus
 from formulations.registry import MI_SOLVERS, Entry, Registry
-from formulations.schedules import AUTO_SOURCES, CHATTER_RULES, Schedule, grid_for, make_schedule
+from formulations.schedules import (
+    CHATTER_RULES,
+    Schedule,
+    grid_for,
+    make_schedule,
+    needs_automaton,
+)
 
 # Per-process cache of the automaton plans that the auto* schedules are derived
 # from (a sweep runs many SOCP/toppra runs per scenario): the most recent ones.
@@ -84,7 +90,7 @@ def resolve_schedule(scenario: Scenario, spec: str | Schedule | list[str], grid:
     if chatter not in CHATTER_RULES:
         raise OptionError("chatter", f"must be one of {', '.join(CHATTER_RULES)}, "
                           f"got {chatter!r}")
-    if not (isinstance(spec, str) and spec in AUTO_SOURCES and len(scenario.stances) > 1):
+    if not needs_automaton(scenario, spec):
         return make_schedule(scenario, spec, g, chatter=chatter)
     if plan is None:
         plan = automaton_plan_of(scenario)

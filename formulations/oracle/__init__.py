@@ -15,6 +15,8 @@ queries of their own (empty-polygon presolve, half-planes for toppra, the
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ..model import Scenario, Stance
@@ -25,7 +27,7 @@ DEFAULT_BACKEND = "faces"
 EXACT_BACKEND = "faces"
 
 
-def _lp(warm: bool):
+def _lp(warm: bool) -> Callable[[Scenario, Stance], StanceOracle]:
     def factory(scenario: Scenario, stance: Stance) -> StanceOracle:
         from .lp import LPStanceOracle
 
