@@ -268,7 +268,7 @@ def analyse(results: list[RunResult], b_cap: float) -> list[Check]:
     # pointwise s_automaton(xi) >= s_other(xi) for every *feasible* method. Not for
     # the relaxation: with z in [0, 1] it mixes stances at different (u, b), i.e. it
     # convexifies in b too, which the automaton's chatter (convex in u at fixed b,
-    # docs/design.md, "Chatter") does not; only its duration is a bound (T_relax <= T_automaton).
+    # docs/design.md, "Methods") does not; only its duration is a bound (T_relax <= T_automaton).
     if ref.xi is not None:
         for r in others:
             if not r.ok or r.xi is None or r.spec.method == "relaxation":

@@ -1,4 +1,4 @@
-"""Lipp-Boyd minimum-time SOCP on a fixed stance schedule (docs/design.md, "SOCP").
+"""Lipp-Boyd minimum-time SOCP on a fixed stance schedule (docs/design.md, "Methods").
 
 Grid ``xi_0 = 0 < ... < xi_N = L`` (m). Variables: ``b_k >= 0`` (m^2/s^2) and
 ``c_k`` (m/s) on nodes, ``a_k`` (m/s^2) and the scheduled stance's force

@@ -1,4 +1,4 @@
-"""TOPP-RA (the ``toppra`` package) on a fixed stance schedule (docs/design.md, "toppra").
+"""TOPP-RA (the ``toppra`` package) on a fixed stance schedule (docs/design.md, "Methods").
 
 toppra solves ``max sum`` reachability over a grid ``s_0 .. s_N`` with one
 canonical linear constraint per gridpoint (``toppra.constraint.LinearConstraint``)::
