@@ -1,8 +1,8 @@
 """Grids of the discretised formulations (SOCP, mixed-integer, toppra).
 
-The Lipp-Boyd discretisation imposes (4), (5) at interval midpoints
-``xi_m,k`` with ``b = (b_k + b_{k+1}) / 2`` and ``u = a_k``. For one stance
-the constraints on interval ``k`` are linear in ``(phi_k, a_k, b_m,k)``::
+The Lipp-Boyd discretisation (docs/design.md, "Methods") imposes (4), (5) at interval
+midpoints ``xi_m,k`` with ``b = (b_k + b_{k+1}) / 2`` and ``u = a_k``. For one
+stance the constraints on interval ``k`` are linear in ``(phi_k, a_k, b_m,k)``::
 
     tangent_k a_k + normal_k b_m,k - B phi_k = rhs        (5), d rows
     arm_k phi_k = 0                                       (4), 1 or 3 rows

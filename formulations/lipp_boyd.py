@@ -1,4 +1,4 @@
-"""CVXPY core of the Lipp-Boyd minimum-time discretisation.
+"""CVXPY core of the Lipp-Boyd minimum-time discretisation (docs/design.md, "Methods").
 
 Shared by the fixed-schedule SOCP and the mixed-integer model so that the
 grid variables and the time objective are written once (the stance dynamics
