@@ -181,10 +181,10 @@ def test_residual_lp_rows_are_the_homogenised_statement():
 @pytest.mark.parametrize("name", ["arc_single", "tripod_3d"])
 def test_residual_lp_is_zero_on_socp_plans_and_matches_plan_check(name):
     """Plan.check() of a SOCP plan reads the residual LP of the same statement: zero."""
-    from formulations.socp import solve_socp
+    from comparisons.methods import run_method  # resolves the auto schedule
 
     sc = load_scenario(name)
-    plan = solve_socp(sc, schedule=f"single:{sc.stances[0].name}"
+    plan = run_method(sc, "socp", schedule=f"single:{sc.stances[0].name}"
                       if name == "arc_single" else "auto", grid=40)
     assert plan.ok
     report = plan.check()
