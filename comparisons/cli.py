@@ -56,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan = sub.add_parser("plan", help="plan one scenario with one method")
     plan.add_argument("scenario")
     plan.add_argument("--method", default="automaton",
-                      choices=["automaton", "socp", "mi", "toppra", "relaxation"])
+                      choices=["automaton", "socp", "mi", "toppra", "copp", "relaxation"])
     plan.add_argument("--backend", default=None,
                       help="oracle backend (automaton) or modelling backend (socp)")
     plan.add_argument("--schedule", default=None,

@@ -39,6 +39,15 @@ def _toppra(scenario: Scenario, *, schedule: str | None = None, grid: int | None
                         automaton_plan=automaton_plan, at=at or "gridpoint")
 
 
+def _copp(scenario: Scenario, *, schedule: str | None = None, grid: int | None = None,
+          automaton_plan: Plan | None = None, at: str | None = None, **_: Any) -> Plan:
+    from formulations.copp_adapter import solve_copp
+
+    # at: midpoint (default, any schedule) | interpolation (toppra's rule; single stance)
+    return solve_copp(scenario, schedule=schedule or "auto", grid=grid or 200,
+                      automaton_plan=automaton_plan, at=at or "midpoint")
+
+
 def _mi(scenario: Scenario, *, solver: str | None = None, grid: int | None = None,
         switch_cost: float = 0.0, min_dwell: float = 0.0, time_limit: float | None = None,
         **_: Any) -> Plan:
@@ -60,6 +69,7 @@ METHODS: dict[str, Callable[..., Plan]] = {
     "automaton": _automaton,
     "socp": _socp,
     "toppra": _toppra,
+    "copp": _copp,
     "mi": _mi,
     "relaxation": _relaxation,
 }

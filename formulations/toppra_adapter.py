@@ -86,11 +86,13 @@ def gridpoint_stances(schedule: Schedule) -> list[str]:
     return list(schedule.stances) + [schedule.stances[-1]]
 
 
-def _stance_rows(scenario: Scenario, names: np.ndarray,
+def stance_rows(scenario: Scenario, names: np.ndarray,
                  xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Normalised half-planes of stance ``names[j]`` at ``xi[j]``: ``F (n, K, 2)``, ``g``, dead.
 
-    A point is dead when a constant row (no ``(u, b)`` dependence) is
+    Columns of ``F`` are ``(u, b)``. Shared by every TOPP-RA adapter (toppra
+    here, COPP in :mod:`formulations.copp_adapter`) so that both impose the same
+    rows. A point is dead when a constant row (no ``(u, b)`` dependence) is
     violated, i.e. its polygon is empty for every ``(u, b)``; constant rows are
     replaced by ``0 <= 1`` (toppra's seidel LP divides by zero on a zero row).
     """
@@ -142,11 +144,11 @@ def polygon_rows(scenario: Scenario, schedule: Schedule,
     """
     names = np.asarray(gridpoint_stances(schedule))
     if at != "interpolation":
-        F, g, dead = _stance_rows(scenario, names, _evaluation_points(schedule, at))
+        F, g, dead = stance_rows(scenario, names, _evaluation_points(schedule, at))
         return F, g, np.flatnonzero(dead)
     xi = schedule.grid.xi
-    left, gl, dead_l = _stance_rows(scenario, names, xi)
-    right, gr, dead_r = _stance_rows(scenario, names[:-1], xi[1:])
+    left, gl, dead_l = stance_rows(scenario, names, xi)
+    right, gr, dead_r = stance_rows(scenario, names[:-1], xi[1:])
     n, K = left.shape[:2]
     F = np.zeros((n, 2 * K, 4))
     g = np.ones((n, 2 * K))
