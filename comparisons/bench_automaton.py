@@ -2,19 +2,25 @@
 
 End-to-end planning time (building the oracle included) of
 :func:`automaton.plan_automaton` per built-in scenario and oracle backend,
-measured side by side in one run with TOPP-RA (toppra's seidel solver through
-:func:`formulations.toppra_adapter.solve_toppra`, building its constraints
-included) at equal accuracy: on the single-stance scenarios, toppra's grid is
+measured side by side in one run with two TOPP-RA implementations at equal
+accuracy: toppra (its seidel solver, through
+:func:`formulations.toppra_adapter.solve_toppra`, gridpoint rule) and COPP
+(compiled Rust, through :func:`formulations.copp_adapter.solve_copp`, midpoint
+rule, ``2N + 1`` stations). On the single-stance scenarios each one's grid is
 doubled from 50 intervals until its duration is within ``--accuracy``
 (default 1e-4) relative of the automaton's (itself accurate to ~1e-6, see
-``tests/test_automaton.py``). Multi-stance scenarios have no toppra
-counterpart here (toppra needs a fixed schedule; the automaton chooses the
-stances), so they report the backend comparison only.
+``tests/test_automaton.py``); both are timed with their constraint building
+(the faces oracle's polygon rows per gridpoint, the solver's data) and without
+it (the solver call alone, ``Plan.solve_time``). Multi-stance scenarios have
+no TOPP-RA counterpart here (it needs a fixed schedule; the automaton chooses
+the stances), so they report the backend comparison only.
 
 Times are process CPU times (``time.process_time``, single-threaded BLAS) so
 that other load on the machine does not inflate them; each faces / lp-warm /
-toppra time is the best of ``--repeat`` runs (faces and toppra at accuracy: of
-two such series, one per pass over the scenarios), lp-cold runs once. Writes
+toppra / COPP time is the best of ``--repeat`` runs (faces, toppra and COPP at
+accuracy: of two such series, one per pass over the scenarios), lp-cold runs
+once. Solver-only times are the adapters' ``solve_time`` (``perf_counter``
+around the solver call: wall clock, best of the same runs). Writes
 ``results/bench_automaton.csv`` (long format) and ``results/bench_automaton.md``.
 """
 
@@ -42,7 +48,8 @@ SINGLE_STANCE = ("double_integrator", "double_integrator_capped", "arc_single", 
 
 
 def versions() -> str:
-    return format_versions(package_versions(("numpy", "scipy", "highspy", "toppra")))
+    return format_versions(package_versions(("numpy", "scipy", "highspy", "toppra",
+                                             "copp-py")))
 
 
 def _cpu_time(fn, repeat: int):
@@ -52,6 +59,22 @@ def _cpu_time(fn, repeat: int):
         result = fn()
         best = min(best, time.process_time() - t0)
     return best, result
+
+
+def _plan_times(fn, repeat: int):
+    """Best CPU seconds of ``fn()`` (a plan), best ``plan.solve_time``, the last plan."""
+    best, best_solve, plan = np.inf, np.inf, None
+    for _ in range(repeat):
+        t0 = time.process_time()
+        plan = fn()
+        best = min(best, time.process_time() - t0)
+        best_solve = min(best_solve, plan.solve_time)
+    return best, best_solve, plan
+
+
+# The TOPP-RA peers: method -> (backend label, adapter module, adapter function).
+PEERS = {"toppra": ("seidel", "formulations.toppra_adapter", "solve_toppra"),
+         "copp": ("topp2_ra", "formulations.copp_adapter", "solve_copp")}
 
 
 # Categories of the time breakdown, in report order, with what each counts.
@@ -182,15 +205,15 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
     from formulations.oracle import available_backends
     from formulations.scenario_io import builtin_names, load_scenario
 
-    def solve_toppra(*args, **kwargs):  # imported lazily: the adapter pulls in CVXPY
-        from formulations.toppra_adapter import solve_toppra as _solve
+    def time_peer(method: str, sc, grid: int, reps: int):
+        """CPU seconds, best solver-only seconds and plan of a TOPP-RA peer on the single
+        stance at ``grid`` intervals (imported lazily: the adapters pull in CVXPY)."""
+        import importlib
 
-        return _solve(*args, **kwargs)
-
-    def time_toppra(sc, grid: int, reps: int):
-        """CPU seconds and plan of toppra on the single stance at ``grid`` intervals."""
-        return _cpu_time(lambda: solve_toppra(sc, schedule=f"single:{sc.stances[0].name}",
-                                              grid=grid), reps)
+        _, module, func = PEERS[method]
+        solve = getattr(importlib.import_module(module), func)
+        return _plan_times(lambda: solve(sc, schedule=f"single:{sc.stances[0].name}",
+                                         grid=grid), reps)
 
     def time_automaton(sc, reps: int, **options):
         """CPU seconds and plan of the automaton with ``options``."""
@@ -230,27 +253,32 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
         log(f"{name:26s} breakdown " + "  ".join(f"{k} {v * 1e3:.2f}" for k, v in shares.items()))
         if name not in SINGLE_STANCE or ref is None or not ref.ok:
             continue
-        grid = 50
-        while grid <= max_grid:
-            try:
-                t, tp = time_toppra(sc, grid, 1)
-            except Exception as exc:  # noqa: BLE001 - report and go on with the others
-                log(f"{name:26s} toppra    N = {grid:6d}: error {exc!r}")
-                add(name, "toppra", "seidel", grid, "status_ok", 0)
-                break
-            if not tp.ok:
-                log(f"{name:26s} toppra    N = {grid:6d}: {tp.status.value}")
-                add(name, "toppra", "seidel", grid, "status_ok", 0)
-                break
-            err = abs(tp.duration - ref.duration) / ref.duration
-            log(f"{name:26s} toppra    N = {grid:6d} {t * 1e3:9.2f} ms  rel. error {err:.2e}")
-            add(name, "toppra", "seidel", grid, "time_s", t)
-            add(name, "toppra", "seidel", grid, "rel_error", err)
-            if err <= accuracy:
-                t_best, _ = time_toppra(sc, grid, repeat)
-                add(name, "toppra", "seidel", grid, "time_at_accuracy_s", min(t, t_best))
-                break
-            grid *= 2
+        for method, (label, _, _) in PEERS.items():
+            grid = 50
+            while grid <= max_grid:
+                try:
+                    t, t_solve, tp = time_peer(method, sc, grid, 1)
+                except Exception as exc:  # noqa: BLE001 - report and go on with the others
+                    log(f"{name:26s} {method:9s} N = {grid:6d}: error {exc!r}")
+                    add(name, method, label, grid, "status_ok", 0)
+                    break
+                if not tp.ok:
+                    log(f"{name:26s} {method:9s} N = {grid:6d}: {tp.status.value}")
+                    add(name, method, label, grid, "status_ok", 0)
+                    break
+                err = abs(tp.duration - ref.duration) / ref.duration
+                log(f"{name:26s} {method:9s} N = {grid:6d} {t * 1e3:9.2f} ms  "
+                    f"(solver {t_solve * 1e3:.3f} ms)  rel. error {err:.2e}")
+                add(name, method, label, grid, "time_s", t)
+                add(name, method, label, grid, "rel_error", err)
+                if err <= accuracy:
+                    t_best, t_solve_best, _ = time_peer(method, sc, grid, repeat)
+                    add(name, method, label, grid, "time_at_accuracy_s", min(t, t_best))
+                    add(name, method, label, grid, "solve_time_at_accuracy_s",
+                        min(t_solve, t_solve_best))
+                    add(name, method, label, grid, "stations", len(tp.xi))
+                    break
+                grid *= 2
         # The automaton at the same accuracy: the loosest RK45 rtol whose duration is
         # within `accuracy` of the default run's (rtol 1e-8, itself ~1e-8 accurate),
         # as toppra's grid is refined until it is.
@@ -289,8 +317,12 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
                 t, _ = time_automaton(sc, repeat, rtol=rtol)
                 r["value"] = min(r["value"], t)
             elif r["metric"] == "time_at_accuracy_s":
-                t, _ = time_toppra(sc, r["grid"], repeat)
+                t, t_solve, _ = time_peer(r["method"], sc, r["grid"], repeat)
                 r["value"] = min(r["value"], t)
+                for q in rows:
+                    if q["scenario"] == name and q["method"] == r["method"] \
+                            and q["metric"] == "solve_time_at_accuracy_s":
+                        q["value"] = min(q["value"], t_solve)
     return rows
 
 
@@ -298,6 +330,18 @@ def _value(rows, scenario, method, backend, metric):
     vals = [r["value"] for r in rows if r["scenario"] == scenario and r["method"] == method
             and r["backend"] == backend and r["metric"] == metric]
     return vals[-1] if vals else None
+
+
+def _at_accuracy(rows: list[dict], scenario: str, method: str) -> dict[str, float] | None:
+    """A TOPP-RA peer's grid, stations, end-to-end and solver-only seconds at accuracy."""
+    label = PEERS[method][0]
+    total = [r for r in rows if r["scenario"] == scenario and r["method"] == method
+             and r["metric"] == "time_at_accuracy_s"]
+    if not total:
+        return None
+    return {"grid": total[-1]["grid"], "time": total[-1]["value"],
+            "solve": _value(rows, scenario, method, label, "solve_time_at_accuracy_s"),
+            "stations": _value(rows, scenario, method, label, "stations")}
 
 
 def markdown(rows: list[dict], command: str, accuracy: float) -> str:
@@ -310,15 +354,19 @@ def markdown(rows: list[dict], command: str, accuracy: float) -> str:
         f"- CPU: {rows[0]['cpu']}",
         f"- versions: {rows[0]['versions']}",
         f"- command: `{command}`",
-        "- times: process CPU time of one end-to-end plan (oracle build included; toppra:",
-        "  constraint building included), best of repeats (faces and toppra at accuracy: best",
-        "  of two series of repeats, in two passes over the scenarios); lp-cold runs once.",
-        f"- toppra: seidel, grid doubled from 50 until its duration is within {accuracy:g}",
+        "- times: process CPU time of one end-to-end plan (oracle build included; toppra and",
+        "  COPP: constraint building included), best of repeats (faces, toppra and COPP at",
+        "  accuracy: best of two series of repeats, in two passes over the scenarios); lp-cold",
+        "  runs once. Solver-only times (toppra's / COPP's solver call alone, without building",
+        "  the constraints): the adapters' wall-clock `solve_time`, best of the same runs.",
+        "- toppra (seidel, gridpoint rule, N + 1 gridpoints) and COPP (topp2_ra, midpoint rule,",
+        f"  2N + 1 stations): grid N doubled from 50 until the duration is within {accuracy:g}",
         "  relative of the automaton's (single-stance scenarios only).",
         "",
         "| scenario | " + " | ".join(f"{b} (ms)" for b in backends)
-        + " | lp-cold / faces | toppra N | toppra (ms) | toppra / faces |",
-        "|---|" + "---:|" * (len(backends) + 4),
+        + " | lp-cold / faces | toppra N | toppra (ms) | toppra / faces | COPP N | COPP (ms) "
+        "| COPP / faces |",
+        "|---|" + "---:|" * (len(backends) + 7),
     ]
     for sc in scenarios:
         times = {b: _value(rows, sc, "automaton", b, "time_s") for b in backends}
@@ -326,38 +374,67 @@ def markdown(rows: list[dict], command: str, accuracy: float) -> str:
         faces = times.get("faces")
         cold = times.get("lp-cold")
         ratio_cold = f"{cold / faces:.0f}x" if cold and faces else ""
-        t_acc = [r for r in rows if r["scenario"] == sc and r["metric"] == "time_at_accuracy_s"]
-        if t_acc:
-            n, tt = t_acc[-1]["grid"], t_acc[-1]["value"]
-            tail = [str(n), f"{tt * 1e3:.2f}", f"{tt / faces:.2f}x" if faces else ""]
-        elif sc in SINGLE_STANCE:
-            tail = ["not reached", "", ""]
-        else:
-            tail = ["-", "", ""]
+        tail = []
+        for method in PEERS:
+            acc = _at_accuracy(rows, sc, method)
+            if acc:
+                tail += [str(acc["grid"]), f"{acc['time'] * 1e3:.2f}",
+                         f"{acc['time'] / faces:.2f}x" if faces else ""]
+            elif sc in SINGLE_STANCE:
+                tail += ["not reached", "", ""]
+            else:
+                tail += ["-", "", ""]
         lines.append(f"| {sc} | " + " | ".join(cells) + f" | {ratio_cold} | " + " | ".join(tail)
                      + " |")
+    peered = [sc for sc in scenarios if any(_at_accuracy(rows, sc, m) for m in PEERS)]
+    if peered:
+        lines += [
+            "", f"TOPP-RA peers at accuracy {accuracy:g}, with and without building their "
+            "constraints (faces: the automaton end to end, oracle build included):", "",
+            "| scenario | faces (ms) | toppra N | toppra (ms) | toppra solver (ms) "
+            "| toppra / faces | toppra solver / faces | COPP N (stations) | COPP (ms) "
+            "| COPP solver (ms) | COPP / faces | COPP solver / faces | toppra / COPP "
+            "| toppra solver / COPP solver |",
+            "|---|" + "---:|" * 13,
+        ]
+        for sc in peered:
+            faces = _value(rows, sc, "automaton", "faces", "time_s")
+            cells = [f"{faces * 1e3:.2f}"]
+            acc = {m: _at_accuracy(rows, sc, m) for m in PEERS}
+            for method, a in acc.items():
+                if a is None:
+                    cells += ["not reached", "", "", "", ""]
+                    continue
+                n = str(a["grid"]) if method == "toppra" else f"{a['grid']} ({a['stations']:.0f})"
+                cells += [n, f"{a['time'] * 1e3:.2f}", f"{a['solve'] * 1e3:.3f}",
+                          f"{a['time'] / faces:.2f}x", f"{a['solve'] / faces:.3f}x"]
+            tp, cp = acc["toppra"], acc["copp"]
+            cells += [f"{tp['time'] / cp['time']:.2f}x", f"{tp['solve'] / cp['solve']:.2f}x"] \
+                if tp and cp else ["", ""]
+            lines.append(f"| {sc} | " + " | ".join(cells) + " |")
     matched = [sc for sc in scenarios
                if _value(rows, sc, "automaton", "faces", "matched_time_s") is not None]
     if matched:
         lines += [
             "", "At matched accuracy: the automaton (faces) at the loosest RK45 rtol of "
             + ", ".join(f"{r:g}" for r in MATCHED_RTOLS) + f" whose duration is within "
-            f"{accuracy:g} of its default run's (rtol 1e-8), as toppra's grid is refined "
+            f"{accuracy:g} of its default run's (rtol 1e-8), as the TOPP-RA grids are refined "
             "to that accuracy:", "",
-            "| scenario | rtol | faces (ms) | rel. error | toppra (ms) | toppra / faces |",
-            "|---|---:|---:|---:|---:|---:|",
+            "| scenario | rtol | faces (ms) | rel. error | toppra (ms) | toppra / faces "
+            "| COPP (ms) | COPP / faces |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|",
         ]
         for sc in matched:
             t = _value(rows, sc, "automaton", "faces", "matched_time_s")
-            t_acc = [r["value"] for r in rows if r["scenario"] == sc
-                     and r["metric"] == "time_at_accuracy_s"]
-            tp = f"{t_acc[-1] * 1e3:.2f}" if t_acc else ""
-            ratio = f"{t_acc[-1] / t:.2f}x" if t_acc else ""
+            cells = []
+            for method in PEERS:
+                a = _at_accuracy(rows, sc, method)
+                cells += [f"{a['time'] * 1e3:.2f}", f"{a['time'] / t:.2f}x"] if a else ["", ""]
             lines.append(
                 f"| {sc} | {_value(rows, sc, 'automaton', 'faces', 'matched_rtol'):g} | "
                 f"{t * 1e3:.2f} | "
                 f"{_value(rows, sc, 'automaton', 'faces', 'matched_rel_error'):.1e} | "
-                f"{tp} | {ratio} |")
+                + " | ".join(cells) + " |")
     lines += ["", "Durations (s) by backend (agreement check):", "",
               "| scenario | " + " | ".join(backends) + " |", "|---|" + "---:|" * len(backends)]
     for sc in scenarios:
@@ -410,23 +487,27 @@ def _breakdown_markdown(rows: list[dict], scenarios: list[str]) -> list[str]:
         "stepping with our right-hand side and events taken out) stays as long as solve_ivp",
         "is the integrator, so it bounds the faces time from below; with the right-hand side",
         "at its measured cost per call (plain Python floats: the wrench map, one small matrix",
-        "product, the envelope lines) it is `ivp + rhs`. Targets: toppra / faces >= 5 at",
-        "equal accuracy (single-stance scenarios) and lp-cold / faces >= 300:", "",
+        "product, the envelope lines) it is `ivp + rhs`. Targets: toppra / faces >= 5 and",
+        "COPP / faces > 1 at equal accuracy (single-stance scenarios), lp-cold / faces >= 300:",
+        "",
         "| scenario | faces (ms) | ivp alone (ms) | ivp + rhs (ms) "
-        "| faces budget for 5x toppra (ms) | faces budget for 300x lp-cold (ms) |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| faces budget for 5x toppra (ms) | faces budget for 1x COPP (ms) "
+        "| faces budget for 300x lp-cold (ms) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for sc in have:
         faces = _value(rows, sc, "automaton", "faces", "time_s")
         cold = _value(rows, sc, "automaton", "lp-cold", "time_s")
         ivp = _value(rows, sc, "automaton", "faces", "share_ivp_s") or 0.0
-        t_acc = [r for r in rows if r["scenario"] == sc and r["metric"] == "time_at_accuracy_s"]
-        budget_tp = f"{t_acc[-1]['value'] / 5 * 1e3:.2f}" if t_acc else "-"
+        t_acc = _at_accuracy(rows, sc, "toppra")
+        budget_tp = f"{t_acc['time'] / 5 * 1e3:.2f}" if t_acc else "-"
+        c_acc = _at_accuracy(rows, sc, "copp")
+        budget_copp = f"{c_acc['time'] * 1e3:.2f}" if c_acc else "-"
         budget_cold = f"{cold / 300 * 1e3:.2f}" if cold else "-"
         rhs = _value(rows, sc, "automaton", "faces", "share_rhs_s") or 0.0
         out.append(f"| {sc} | {faces * 1e3:.2f} | {ivp * 1e3:.2f} | {(ivp + rhs) * 1e3:.2f} "
-                   f"| {budget_tp} | {budget_cold} |" if faces
-                   else f"| {sc} | | {ivp * 1e3:.2f} | {(ivp + rhs) * 1e3:.2f} | | |")
+                   f"| {budget_tp} | {budget_copp} | {budget_cold} |" if faces
+                   else f"| {sc} | | {ivp * 1e3:.2f} | {(ivp + rhs) * 1e3:.2f} | | | |")
     out += ["", "Categories:", ""]
     out += [f"- {key}: {text}" for key, text in BREAKDOWN.items()]
     return out

@@ -18,12 +18,16 @@ def test_bench_automaton_writes_its_tables(tmp_path, capsys):
     assert set(durations.backend) == {"faces", "lp-warm", "lp-cold"}
     # every backend plans the known answer 2 sqrt(L / a) = sqrt(2) s (solver tolerance 1e-6)
     assert (abs(durations.value - math.sqrt(2.0)) <= 1e-6 * math.sqrt(2.0)).all()
-    # toppra was refined until it is within the accuracy (1e-4) of the automaton
-    toppra = df[(df.method == "toppra") & (df.metric == "rel_error")]
-    assert toppra.value.iloc[-1] <= 1e-4
+    # toppra and COPP were refined until they are within the accuracy (1e-4) of the
+    # automaton, and timed with and without building their constraints
+    for peer in ("toppra", "copp"):
+        mine = df[df.method == peer].set_index("metric").value
+        assert df[(df.method == peer) & (df.metric == "rel_error")].value.iloc[-1] <= 1e-4
+        assert 0 < mine["solve_time_at_accuracy_s"] < mine["time_at_accuracy_s"]
     # and so was the automaton's own rtol for the matched-accuracy row
     matched = auto.set_index("metric").value
     assert matched["matched_rel_error"] <= 1e-4 and matched["matched_rtol"] >= 1e-7
     md = (tmp_path / "bench_automaton.md").read_text()
-    for section in ("At matched accuracy", "Where the time goes", "toppra=", "CPU:"):
+    for section in ("At matched accuracy", "Where the time goes", "TOPP-RA peers", "toppra=",
+                    "copp-py=", "CPU:"):
         assert section in md
