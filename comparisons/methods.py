@@ -207,6 +207,19 @@ def _toppra(scenario: Scenario, *, schedule: Any = None, grid: Any = None,
     return solve_toppra(scenario, sched, sched.grid, at=at or "gridpoint")
 
 
+def _copp(scenario: Scenario, *, schedule: Any = None, grid: Any = None,
+          chatter: str | None = None, at: str | None = None, **_: Any) -> Plan:
+    from formulations.copp_adapter import AT_RULES, solve_copp
+
+    if at is not None and at not in AT_RULES:
+        raise OptionError("at", f"must be one of {', '.join(AT_RULES)}, got {at!r}")
+    sched = _fixed_schedule(scenario, "copp", schedule, grid, "copp", chatter)
+    if isinstance(sched, Plan):
+        return sched
+    # at: midpoint (default, any schedule) | interpolation (toppra's rule; single stance)
+    return solve_copp(scenario, sched, sched.grid, at=at or "midpoint")
+
+
 def _mi_options(grid: Any, switch_cost: Any, min_dwell: Any) -> None:
     _check_grid(grid)
     _nonnegative("switch_cost", switch_cost, "s per switch")
@@ -246,6 +259,8 @@ METHODS = Registry("method", [
           ("cvxpy", "clarabel"), "pip install cvxpy clarabel", target=_socp),
     Entry("toppra", "TOPP-RA reachability on a fixed stance schedule", ("toppra",),
           "pip install toppra", target=_toppra),
+    Entry("copp", "COPP's compiled TOPP-RA (copp-py) on a fixed stance schedule", ("copp_py",),
+          "pip install copp-py", target=_copp),
     Entry("mi", "minimum-time stance selection on a grid (mixed-integer)", ("cvxpy",),
           "pip install cvxpy pyscipopt", target=_mi),
     Entry("relaxation", "continuous relaxation of the MI (a lower bound)",
@@ -257,6 +272,7 @@ METHOD_OPTIONS: dict[str, tuple[str, ...]] = {
     "automaton": ("backend",),
     "socp": ("backend", "schedule", "grid", "chatter", "time_limit"),
     "toppra": ("schedule", "grid", "chatter", "at"),
+    "copp": ("schedule", "grid", "chatter", "at"),
     "mi": ("solver", "grid", "switch_cost", "min_dwell", "time_limit"),
     "relaxation": ("grid", "switch_cost", "min_dwell"),
 }

@@ -47,7 +47,7 @@ def test_agrees_with_the_cli_json(capsys, method):
 
 def test_auto_schedule_of_an_untraversable_path_is_a_verdict():
     sc = parse_scenario(lipm_flight_text(end_speed=1.0))
-    for method in ("socp", "toppra"):
+    for method in ("socp", "toppra", "copp"):
         plan = mctopp.plan(sc, method, grid=50)
         assert plan.status is mctopp.PlanStatus.INFEASIBLE
         assert plan.failure.reason.startswith("automaton: ")
@@ -55,7 +55,7 @@ def test_auto_schedule_of_an_untraversable_path_is_a_verdict():
 
 def test_methods_and_backends_come_from_the_registries():
     names = [m.name for m in mctopp.methods()]
-    assert names == method_layer.METHODS.names() == ["automaton", "socp", "toppra", "mi",
+    assert names == method_layer.METHODS.names() == ["automaton", "socp", "toppra", "copp", "mi",
                                                      "relaxation"]
     # every dependency is in pyproject.toml, so everything is available here
     assert all(m.available and m.missing is None for m in mctopp.methods())
