@@ -186,13 +186,15 @@ def analyse(results: list[RunResult], b_cap: float) -> list[Check]:
                     tol = _solver_tol(lo) + _solver_tol(hi)
                     add("mi_le_socp", lo.spec.label, hi.spec.label, n, lo.duration, hi.duration,
                         tol, lo.duration <= hi.duration + tol)
-                elif hi.spec.method == "toppra" and hi.ok:
+                elif hi.spec.method in ("toppra", "copp") and hi.ok:
+                    # both TOPP-RA: O(dxi) collocation, so the discretisation tolerances
+                    name = "mi_le_" + hi.spec.method
                     if lo.tolerance is None or hi.tolerance is None:
-                        add("mi_le_toppra", lo.spec.label, hi.spec.label, n, lo.duration,
+                        add(name, lo.spec.label, hi.spec.label, n, lo.duration,
                             hi.duration, None, None, "no tolerance: a partner grid failed")
                         continue
                     tol = lo.tolerance + hi.tolerance
-                    add("mi_le_toppra", lo.spec.label, hi.spec.label, n, lo.duration,
+                    add(name, lo.spec.label, hi.spec.label, n, lo.duration,
                         hi.duration, tol, lo.duration <= hi.duration + tol)
             for hi in mi_ok:
                 if hi.spec.switch_cost and hi.spec.backend == lo.spec.backend:
@@ -238,12 +240,12 @@ def analyse(results: list[RunResult], b_cap: float) -> list[Check]:
             r.gap = r.duration - T
             r.gap_rel = r.gap / T if T > 0 else None
 
-    # T_relax <= T_automaton;  T_automaton <= T_MI, T_SOCP, T_toppra
+    # T_relax <= T_automaton;  T_automaton <= T_MI, T_SOCP, T_toppra, T_copp
     for r in others:
         if r.spec.method == "relaxation" and r.ok:
             name, lv, rv = "relax_le_automaton", r.duration, T
             lhs, rhs = r.spec.label, "automaton"
-        elif r.spec.method in ("mi", "socp", "toppra") and r.duration is not None and \
+        elif r.spec.method in ("mi", "socp", "toppra", "copp") and r.duration is not None and \
                 r.status in (PlanStatus.SUCCESS, PlanStatus.TIME_LIMIT):
             name, lv, rv = "automaton_le_" + r.spec.method, T, r.duration
             lhs, rhs = "automaton", r.spec.label

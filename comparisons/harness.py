@@ -3,7 +3,8 @@
 On every scenario it runs each planning method on a sequence of grids, then
 checks the bound chain of the continuous problem
 
-    T_relax  <=  T_automaton  <=  T_MI(switching cost >= 0)  <=  T_SOCP(sigma), T_toppra(sigma)
+    T_relax  <=  T_automaton  <=  T_MI(switching cost >= 0)  <=  T_SOCP(sigma),
+                                                                  T_toppra(sigma), T_copp(sigma)
 
 and the pointwise speed bound ``s_automaton(xi) >= s_other(xi)``.
 

@@ -33,8 +33,9 @@ STATE_MARKERS = {"AF": "o", "FF": "s", "SA": "D", "DB": "v", "S": "*", "F": "X"}
 EXCLUDED_COLORS = {"unreachable": "#f4a582", "max_speed": "#bababa",
                    "forced": "#92c5de", "end": "#c2a5cf"}
 METHOD_COLORS = {"automaton": "black", "socp": "#1f77b4", "toppra": "#ff7f0e",
-                 "mi": "#2ca02c", "relaxation": "#9467bd"}
-METHOD_MARKERS = {"automaton": "*", "socp": "o", "toppra": "s", "mi": "^", "relaxation": "v"}
+                 "copp": "#8c564b", "mi": "#2ca02c", "relaxation": "#9467bd"}
+METHOD_MARKERS = {"automaton": "*", "socp": "o", "toppra": "s", "copp": "D", "mi": "^",
+                  "relaxation": "v"}
 
 
 def stance_colors(scenario: Scenario) -> dict[str, str]:
@@ -406,8 +407,8 @@ _SERIES_STYLES = ("-", "--", "-.", ":")
 
 # Per-method colour ramps for the series of one method (backends, schedules):
 # each series gets its own shade, so many series stay apart.
-METHOD_CMAPS = {"automaton": "Greys", "socp": "Blues", "toppra": "Oranges", "mi": "Greens",
-                "relaxation": "Purples"}
+METHOD_CMAPS = {"automaton": "Greys", "socp": "Blues", "toppra": "Oranges", "copp": "copper",
+                "mi": "Greens", "relaxation": "Purples"}
 
 
 def _series_colors(series: dict) -> dict[str, Any]:

@@ -35,11 +35,13 @@ CSV_COLUMNS = [
 
 # -- versions, machine -------------------------------------------------------------
 _PACKAGES = ["numpy", "scipy", "highspy", "cvxpy", "clarabel", "PySCIPOpt", "casadi", "toppra",
+             "copp-py", "numba",
              "pandas", "tqdm"]
 _METHOD_PACKAGES = {
     ("automaton", None): ["mctopp", "numpy", "scipy", "highspy"],
     ("socp", "cvxpy"): ["cvxpy", "clarabel"], ("socp", "casadi"): ["casadi"],
-    ("toppra", None): ["toppra"], ("relaxation", None): ["cvxpy", "clarabel"],
+    ("toppra", None): ["toppra"], ("copp", None): ["copp-py"],
+    ("relaxation", None): ["cvxpy", "clarabel"],
     ("mi", "scip"): ["cvxpy", "PySCIPOpt"], ("mi", "bonmin"): ["casadi"],
     ("mi", "highs"): ["highspy"],
 }
@@ -141,9 +143,11 @@ def write_markdown(path: FilePath, results: list[RunResult], checks: list[Check]
         "automaton_le_mi": "T_automaton <= T_MI(N) + tol",
         "automaton_le_socp": "T_automaton <= T_SOCP(sigma, N) + tol",
         "automaton_le_toppra": "T_automaton <= T_toppra(sigma, N) + tol",
+        "automaton_le_copp": "T_automaton <= T_copp(sigma, N) + tol",
         "relax_le_mi": "T_relax(N) <= T_MI(N) (same grid)",
         "mi_le_socp": "T_MI(N) <= T_SOCP(sigma, N) (same grid)",
         "mi_le_toppra": "T_MI(N) <= T_toppra(sigma, N) + tol",
+        "mi_le_copp": "T_MI(N) <= T_copp(sigma, N) + tol",
         "mi_le_mi_switch_cost": "T_MI(N, 0) <= T_MI(N, lambda)",
         "speed_pointwise": "s_other(xi_k) <= s_automaton(xi_k) + speed tol (not the relaxation)",
         "mi_converges": "|T_MI(N_max) - T_auto| <= |T_MI(N_min) - T_auto| + tol",

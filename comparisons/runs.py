@@ -18,7 +18,7 @@ import numpy as np
 
 from formulations.plan import PlanStatus
 
-METHOD_ORDER = ("automaton", "relaxation", "mi", "socp", "toppra")
+METHOD_ORDER = ("automaton", "relaxation", "mi", "socp", "toppra", "copp")
 
 
 # -- run specification and result ----------------------------------------------
@@ -38,7 +38,7 @@ class RunSpec:
         opts: dict[str, Any] = {"grid": self.grid}
         if self.method in ("automaton", "socp"):
             opts["backend"] = self.backend
-        if self.method in ("socp", "toppra"):
+        if self.method in ("socp", "toppra", "copp"):
             opts["schedule"] = self.schedule
         if self.method == "mi":
             opts.update(solver=self.backend, switch_cost=self.switch_cost,
@@ -124,6 +124,7 @@ class Settings:
     schedules: list[str]            # "auto*" variants; single-stance ones are added per scenario
     single_stances: bool
     toppra: bool = True
+    copp: bool = True               # COPP's compiled TOPP-RA on the same schedules as toppra
     mi_solvers: list[str] = field(default_factory=list)
     switch_costs: list[float] = field(default_factory=lambda: [0.0])
     switch_cost_solvers: list[str] = field(default_factory=list)
@@ -137,6 +138,7 @@ class Settings:
         return (f"mode {self.name}; grids {self.grids}; MI grids {self.mi_grids}; "
                 f"oracle backends {self.oracle_backends}; SOCP backends {self.socp_backends}; "
                 f"schedules {self.schedules}{single}; toppra {'on' if self.toppra else 'off'}; "
+                f"copp {'on' if self.copp else 'off'}; "
                 f"MI solvers {self.mi_solvers or 'none'} (switching costs {self.switch_costs} "
                 f"s/switch with {self.switch_cost_solvers or 'none'}; largest N "
                 f"{self.mi_max_grid or 'all'}), MI time limit "
@@ -230,6 +232,8 @@ def plan_runs(scenario, settings: Settings) -> list[RunSpec]:
                      for b in settings.socp_backends]
             if settings.toppra:
                 runs.append(RunSpec("toppra", schedule=sched, grid=n))
+            if settings.copp:
+                runs.append(RunSpec("copp", schedule=sched, grid=n))
     for n in settings.mi_grids:
         for solver in settings.mi_solvers:
             for lam in settings.switch_costs:

@@ -36,7 +36,7 @@ def test_quick_comparison_end_to_end(tmp_path):
     assert list(rows[0].keys()) == CSV_COLUMNS
     assert {r["scenario"] for r in rows} == {"double_integrator", "lipm"}
     methods = {r["method"] for r in rows}
-    assert methods == {"automaton", "relaxation", "mi", "socp", "toppra"}
+    assert methods == {"automaton", "relaxation", "mi", "socp", "toppra", "copp"}
     text = md_path.read_text()
     for section in ("## Bound checks", "## double_integrator", "## lipm", "## Known limitations",
                     "shift 0.01 s", "- packages:", "- machine:"):
