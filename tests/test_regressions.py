@@ -21,8 +21,8 @@ What failed, and what must hold now:
   outer side kept its own stance), and a 1.4 N residual on a sliding interval
   sampled only at the scan step.
 
-Two scenarios of the 1000-scenario fuzz (gait corpus, seed 0) where the
-oracle backends disagreed, ``fuzz_s0_518`` and ``fuzz_s0_175``:
+Three scenarios of the 1000-scenario fuzz (gait corpus, seed 0) where the
+oracle backends disagreed:
 
 * ``fuzz_s0_518``: a stance's polygon ends inside its validity window (empty
   for ``xi`` < 0.659606); DB reached that edge, lp-warm's degenerate answer
@@ -32,6 +32,12 @@ oracle backends disagreed, ``fuzz_s0_518`` and ``fuzz_s0_175``:
   range and met it again on the speed cap within one RK45 step; the event's two
   sign changes cancelled and faces missed the better stance (2e-5 s slower
   than lp-warm).
+
+* ``fuzz_s0_647``: lp-warm's live LP of one stance, its coefficients edited in
+  place over many queries, came back "Unknown" from HiGHS even after the
+  unscaled and primal-simplex retries, while the same LP built afresh is
+  infeasible: the oracle now rebuilds the live model (an oracle failure ended
+  the plan as solver_error before).
 
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
@@ -82,7 +88,7 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
     assert report.passes(sc), report
 
 
-@pytest.mark.parametrize("name", ["fuzz_s0_175", "fuzz_s0_518"])
+@pytest.mark.parametrize("name", ["fuzz_s0_175", "fuzz_s0_518", "fuzz_s0_647"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}

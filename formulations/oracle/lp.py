@@ -216,6 +216,17 @@ class LPStanceOracle(StanceOracle):
         status = h.getModelStatus()
         if status not in _DEFINITE_STATUSES:
             status = self._retry_undecided(h)
+        if status not in _DEFINITE_STATUSES and self.warm:
+            # The live model itself is the trouble (its coefficients edited in place
+            # over many queries): the same LP built afresh is decided (random_s0_647:
+            # "Unknown" after both retries, infeasible from scratch). Replace it.
+            self._models.pop(kind, None)
+            h = self._prepare(float(xi), kind, (cost_u, cost_b), b_bounds)
+            h.run()
+            status = h.getModelStatus()
+            if status not in _DEFINITE_STATUSES:
+                status = self._retry_undecided(h)
+            self.undecided_retries += 1
         self.run_seconds += time.process_time() - start
         self.lp_count += 1
         if status == highspy.HighsModelStatus.kOptimal:
