@@ -79,12 +79,17 @@ def build_parser() -> argparse.ArgumentParser:
                               "scheduler at ADDRESS (tcp://host:8786)")
     compare.add_argument("--random", type=int, default=0, help="number of random scenarios")
     compare.add_argument("--seed", type=int, default=0)
+    compare.add_argument("--corpus", choices=("terrain", "gait"), default="terrain",
+                         help="random scenario generator (comparisons/random_terrain.py)")
     compare.add_argument("--out", default="results")
 
     fuzz = sub.add_parser("fuzz", help="the automaton against every method on random scenarios")
     fuzz.add_argument("--n", type=int, default=100, help="number of random scenarios")
     fuzz.add_argument("--seed", type=int, default=0)
     fuzz.add_argument("--start", type=int, default=0, help="index of the first scenario")
+    fuzz.add_argument("--corpus", choices=("terrain", "gait"), default="terrain",
+                      help="random scenario generator: terrain (derived stances, default) "
+                           "or gait (hand-placed, the corpus of earlier results)")
     fuzz.add_argument("--jobs", type=int, default=1,
                       help="worker processes (Dask: LocalCluster workers)")
     fuzz.add_argument("--dask", nargs="?", const=True, default=None, metavar="ADDRESS",

@@ -62,7 +62,8 @@ from comparisons.harness import (
     harness_versions,
     run_all,
 )
-from comparisons.random_scenarios import random_scenario_dict, scenario_kind
+from comparisons.random_scenarios import scenario_kind
+from comparisons.random_terrain import DEFAULT_CORPUS, corpus_dicts, corpus_label
 
 # Relative agreement of automaton durations over oracle backends. The backends
 # answer the same polygon queries to ~1e-9 (LP optimality vs. exact half-spaces);
@@ -128,10 +129,11 @@ class FuzzSettings:
                 f"{self.mi_time_limit:g} s); wall-clock limit {self.run_timeout:g} s per run")
 
 
-def scenario_sources(n: int, seed: int, start: int = 0) -> list[dict[str, Any]]:
-    """Tables of scenarios ``start .. start + n - 1`` (each from ``default_rng([seed, i])``)."""
-    return [random_scenario_dict(np.random.default_rng([seed, i]), f"random_s{seed}_{i:03d}")
-            for i in range(start, start + n)]
+def scenario_sources(n: int, seed: int, start: int = 0,
+                     corpus: str = DEFAULT_CORPUS) -> list[dict[str, Any]]:
+    """Tables of scenarios ``start .. start + n - 1`` of ``corpus`` (``terrain`` or ``gait``,
+    :func:`comparisons.random_terrain.corpus_dicts`; each from ``default_rng([seed, i])``)."""
+    return corpus_dicts(n, seed, start, corpus)
 
 
 def in_subset(seed: int, index: int, fraction: float) -> bool:
@@ -289,7 +291,8 @@ def _quantiles(values: list[float]) -> str:
             f"{v[-1]:.3g} |")
 
 
-def write_markdown(path: FilePath, run: FuzzRun, command: str, jobs: int) -> None:
+def write_markdown(path: FilePath, run: FuzzRun, command: str, jobs: int,
+                   corpus: str = DEFAULT_CORPUS) -> None:
     """The report: setup, statuses, every failure with reason and xi, timings."""
     versions = harness_versions()
     now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -311,6 +314,7 @@ def write_markdown(path: FilePath, run: FuzzRun, command: str, jobs: int) -> Non
     lines = [
         "# mctopp fuzz", "",
         f"- date: {now}",
+        f"- scenarios: {corpus_label(corpus)}",
         f"- command: `{command}` ({len(results)} runs on {len(scenarios)} scenarios, "
         f"{run.elapsed:.1f} s wall time, {jobs} job(s), "
         f"{run.elapsed / max(len(scenarios), 1):.2f} s per scenario)",
@@ -325,7 +329,7 @@ def write_markdown(path: FilePath, run: FuzzRun, command: str, jobs: int) -> Non
         f"- checks: {len(checks)}, {len(failed)} fail, {len(unverified)} unverified "
         "(a partner run failed, so no tolerance)",
         "",
-        "Scenarios: comparisons/random_scenarios.py (scenario i from default_rng([seed, i])). "
+        "Scenarios: the corpus above (scenario i from default_rng([seed, i])). "
         "Checks: comparisons/fuzz.py; bound checks and their tolerances: "
         "comparisons/harness.py (Richardson estimates from each grid series plus "
         f"{SOLVER_REL_TOL:g} relative). Backend durations must agree with faces within "
@@ -451,14 +455,41 @@ def _timing_tables(results: list[RunResult]) -> list[str]:
     return lines
 
 
+def source_toml(source: dict[str, Any]) -> str:
+    """A scenario table as a loadable TOML file: a terrain table (``[robot]`` /
+    ``[[terrain]]``) as itself (``tomli_w``), so ``mctopp plan FILE`` re-derives its
+    stances; an explicit one through the validating loader and
+    :func:`formulations.scenario_io.scenario_to_toml`."""
+    from formulations.scenario_io import scenario_from_dict, scenario_to_toml
+
+    name = str(source.get("name", "scenario"))
+    if "robot" in source or "terrain" in source:
+        import tomli_w
+
+        scenario_from_dict(source, name)  # validated like a file before it is written
+        return tomli_w.dumps(_plain(source))
+    return scenario_to_toml(scenario_from_dict(source, name))
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with numpy scalars as Python numbers (tomli_w writes only those)."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
 def write_failures(directory: FilePath, run: FuzzRun, sources: Sequence[dict[str, Any]],
                    slow: float = 5.0, command: str = "") -> int:
     """Each scenario whose automaton run failed (bad status, > ``slow`` s, or a success
     failing Plan.check()) or that failed any other check, as ``<name>.toml`` plus one line
     per case in ``INDEX.txt`` (name, backend, status, reason, failure xi, seconds, check
     residual or the check's values). Returns the number of cases."""
-    from formulations.scenario_io import scenario_from_dict, scenario_to_toml
-
     directory.mkdir(parents=True, exist_ok=True)
     by_name = {str(s["name"]): s for s in sources}
     lines = []
@@ -468,9 +499,8 @@ def write_failures(directory: FilePath, run: FuzzRun, sources: Sequence[dict[str
         bad_check = r.check is not None and not r.check["ok"]
         if not (r.status in AUTOMATON_BAD or r.wall_time > slow or bad_check):
             continue
-        source = by_name[r.scenario]
-        (directory / f"{r.scenario}.toml").write_text(
-            scenario_to_toml(scenario_from_dict(source, r.scenario)), encoding="utf-8")
+        (directory / f"{r.scenario}.toml").write_text(source_toml(by_name[r.scenario]),
+                                                      encoding="utf-8")
         residual = (f"residual {r.check['dynamics_residual']:.3g} cone "
                     f"{r.check['cone_violation']:.3g} at xi {_fmt(r.check['worst_xi'])}"
                     if r.check is not None else "residual -")
@@ -486,9 +516,8 @@ def write_failures(directory: FilePath, run: FuzzRun, sources: Sequence[dict[str
         if c.holds is False and c.name not in ("automaton_terminates", "automaton_plan_check",
                                                "automaton_available") \
                 and not (c.name == "automaton_backends_agree" and c.scenario in listed):
-            source = by_name[c.scenario]
-            (directory / f"{c.scenario}.toml").write_text(
-                scenario_to_toml(scenario_from_dict(source, c.scenario)), encoding="utf-8")
+            (directory / f"{c.scenario}.toml").write_text(source_toml(by_name[c.scenario]),
+                                                          encoding="utf-8")
             lines.append("\t".join([
                 c.scenario, f"{c.lhs} vs {c.rhs}" + (f" N={c.grid}" if c.grid else ""),
                 f"CHECK {c.name}", c.message or "-", "xi -", "-",
@@ -519,7 +548,8 @@ def main(args: argparse.Namespace) -> int:
     """``mctopp fuzz``: writes ``OUT/fuzz.{csv,md}``; exit 1 if any check fails."""
     jobs = max(1, int(args.jobs or 1))
     settings = settings_from_args(args)
-    sources = scenario_sources(int(args.n), int(args.seed), int(args.start or 0))
+    corpus = getattr(args, "corpus", None) or DEFAULT_CORPUS
+    sources = scenario_sources(int(args.n), int(args.seed), int(args.start or 0), corpus)
     dask = getattr(args, "dask", None)
     if dask:  # one Dask client (and LocalCluster) for the whole sweep
         from .execution import dask_client
@@ -534,7 +564,7 @@ def main(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     command = "mctopp fuzz " + " ".join(_argv_of(args))
     write_csv(out / "fuzz.csv", run)
-    write_markdown(out / "fuzz.md", run, command, jobs)
+    write_markdown(out / "fuzz.md", run, command, jobs, corpus)
     if getattr(args, "failures", None):
         write_failures(FilePath(args.failures), run, sources, command=command)
     failed = [c for c in run.checks if c.holds is False]
@@ -549,6 +579,8 @@ def main(args: argparse.Namespace) -> int:
 
 def _argv_of(args: argparse.Namespace) -> list[str]:
     parts = ["--n", str(args.n), "--seed", str(args.seed)]
+    if getattr(args, "corpus", None):
+        parts += ["--corpus", str(args.corpus)]
     if args.start:
         parts += ["--start", str(args.start)]
     if args.jobs and args.jobs > 1:
@@ -567,6 +599,6 @@ def _argv_of(args: argparse.Namespace) -> list[str]:
 
 __all__ = [
     "BACKEND_REL_TOL", "FUZZ_COLUMNS", "FuzzRun", "FuzzSettings", "fuzz", "fuzz_checks",
-    "fuzz_specs", "in_subset", "main", "scenario_sources", "write_csv",
+    "fuzz_specs", "in_subset", "main", "scenario_sources", "source_toml", "write_csv",
     "write_failures", "write_markdown",
 ]
