@@ -1039,7 +1039,7 @@ def main(args: argparse.Namespace) -> int:
     from formulations.scenario_io import builtin_names
 
     from .execution import dask_client
-    from .random_scenarios import random_scenario_dicts
+    from .random_terrain import corpus_dicts
 
     out = FilePath(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -1051,7 +1051,8 @@ def main(args: argparse.Namespace) -> int:
         runs_wanted.append(("comparison", list(args.scenarios or builtin_names()), False))
     if args.random:
         runs_wanted.append(("comparison_random",
-                            random_scenario_dicts(int(args.random), int(args.seed)), True))
+                            corpus_dicts(int(args.random), int(args.seed),
+                                         corpus=getattr(args, "corpus", "terrain")), True))
     dask = getattr(args, "dask", None)
     if dask:  # one Dask client (and LocalCluster) for every sweep of this command
         with dask_client(dask, jobs) as client:
@@ -1068,7 +1069,8 @@ def _sweeps(args: argparse.Namespace, out: FilePath, versions: dict[str, str], j
         extra = []
         if is_random:
             extra.append(f"Random scenarios: {args.random} drawn with seed {args.seed} "
-                         "(comparisons/random_scenarios.py); per-scenario tables are omitted "
+                         f"(corpus {getattr(args, 'corpus', 'terrain')}, "
+                         "comparisons/random_terrain.py); per-scenario tables are omitted "
                          "above 30 scenarios (see the CSV).")
             extra += _random_summary(results)
         write_csv(out / f"{stem}.csv", results, versions)
@@ -1109,7 +1111,8 @@ def _argv_of(args: argparse.Namespace) -> list[str]:
     if getattr(args, "jobs", 1) and args.jobs > 1:
         parts += ["--jobs", str(args.jobs)]
     if args.random:
-        parts += ["--random", str(args.random), "--seed", str(args.seed)]
+        parts += ["--random", str(args.random), "--seed", str(args.seed),
+                  "--corpus", getattr(args, "corpus", "terrain")]
     dask = getattr(args, "dask", None)
     if dask:
         parts += ["--dask"] + ([] if dask is True else [str(dask)])

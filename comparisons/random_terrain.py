@@ -27,9 +27,11 @@ each limb's usable windows and the stances. What is drawn:
   path, reached by the front leg. ``min_contacts`` 2 (1 on a fifth of the robots),
   body disc radius 5-15 cm. Narrow stance overlaps and stance changes under MVC kinks
   arise where a limb's reach meets the contact spacing and the steps.
-* ``spacing`` (0.18-0.4 m) is drawn; while the pipeline finds more than its stance cap
-  (:data:`formulations.scenario_io.DEFAULT_MAX_STANCES`) the spacing grows by 25 %
-  (same generator, deterministic).
+* ``spacing``: 0.8-1.3 times a leg's horizontal reach (about two candidates within
+  reach of each leg), at least 0.15 m. While the pipeline finds more stances than its
+  cap (:data:`formulations.scenario_io.DEFAULT_MAX_STANCES`) the spacing grows by
+  ``max(1.15, 1.05 sqrt(count / cap))`` (at most 1.6, :data:`SPACING_RETRIES` tries);
+  a count far above the cap or one that stops falling is redrawn instead.
 
 Kinds (the label is the first word after ``random`` in the description, see
 :func:`comparisons.random_scenarios.scenario_kind`; probabilities :data:`KIND_PROBABILITIES`):
@@ -40,10 +42,11 @@ Kinds (the label is the first word after ``random`` in the description, see
                   (:func:`comparisons.random_scenarios.end_holdability`, the oracle
                   check of the gait corpus with its ``U_MARGIN`` / ``END_ZONE``).
                   Whether the whole path is traversable is the automaton's verdict.
-``coverage_gap``  a pit wider than ``2 max_l(|hip_x| + r_max) + 5..20 cm``: at its centre
-                  no hip is within reach of any terrain point, so no stance is valid
-                  there and every method must report the scenario infeasible. No
-                  ceiling or wall (they could be reached over the pit).
+``coverage_gap``  a pit wider than ``2 max_l(|hip_x| + r_max) + 35..60 cm``: over its
+                  middle no hip is within reach of any terrain point, so no stance is
+                  valid on a stretch of at least 35 cm (wider than two grid intervals of
+                  the sweeps' coarsest grid) and every method must report the scenario
+                  infeasible. No ceiling or wall (they could be reached over the pit).
 ``weak``          the same wide pit, with a ceiling over it held by two weak arms (15 %
                   of the weight each, ``min_contacts = 1``) and a flat path over it:
                   mid-path only the arms carry the body, usually (not provably: a
@@ -72,8 +75,9 @@ KINDS = ("traversable", "coverage_gap", "weak")
 KIND_PROBABILITIES = (0.9, 0.05, 0.05)
 MAX_DRAWS = 200          # redraws until a draw is acceptable (typically a few)
 COVERAGE_SAMPLES = 4001  # xi samples of the coverage check of traversable draws
-SPACING_GROWTH = 1.25    # spacing factor per retry while the stance cap is exceeded
-SPACING_RETRIES = 6
+SPACING_GROWTH = 1.15    # least spacing factor per retry while the stance cap is exceeded
+SPACING_RETRIES = 4
+MAX_OVER_CAP = 4         # a first count above 4 x the cap is redrawn, not re-spaced
 PIT_DEPTH = 0.5          # m: depth of the walls of a gap / pit
 FLOOR_X0, FLOOR_MARGIN = -0.8, 0.8  # the floor starts at x = -0.8 and ends 0.8 past the path
 
@@ -203,7 +207,9 @@ def _draw(rng: np.random.Generator, name: str, kind: str) -> dict[str, Any]:
 
     # floor and path
     if broken:
-        pit = 2.0 * reach_x + float(rng.uniform(0.05, 0.2))
+        # the uncovered stretch (pit - 2 reach_x >= 0.35 m) holds at least two grid
+        # nodes of N = 25 on paths up to 4.4 m, so the grid methods see it too
+        pit = 2.0 * reach_x + float(rng.uniform(0.35, 0.6))
         width = pit + float(rng.uniform(0.8, 1.4))
         gap_centre: float | None = float(rng.uniform(0.45, 0.55)) * width
     else:
@@ -271,17 +277,28 @@ def _with_spacing(data: dict[str, Any], factor: float) -> dict[str, Any]:
 
 
 def _load(data: dict[str, Any]) -> tuple[dict[str, Any], Scenario] | None:
-    """Load ``data``, growing its spacing while the stance cap is exceeded; ``None`` when
-    it still is after :data:`SPACING_RETRIES` tries or no stance exists."""
-    from formulations.scenario_io import scenario_from_dict
+    """Load ``data``, growing its spacing while the stance cap is exceeded; ``None`` (redraw)
+    when no stance exists, the count is far above the cap, stops falling, or is still above
+    it after :data:`SPACING_RETRIES` tries (a fresh draw is cheaper than many derivations)."""
+    import re
 
+    from formulations.scenario_io import DEFAULT_MAX_STANCES, scenario_from_dict
+
+    previous = None
     for _ in range(SPACING_RETRIES):
         try:
             return data, scenario_from_dict(data, str(data["name"]))
         except ScenarioError as exc:
-            if exc.field not in ("robot.max_stances", "robot.limbs"):
-                return None  # e.g. no stance anywhere: redraw
-            data = _with_spacing(data, SPACING_GROWTH)
+            found = re.match(r"(\d+) stances", exc.reason)
+            if exc.field != "robot.max_stances" or found is None:
+                return None  # e.g. no stance anywhere, too many limb combinations
+            count = int(found.group(1))
+            if count > MAX_OVER_CAP * DEFAULT_MAX_STANCES or (previous and count >= previous):
+                return None
+            previous = count
+            # the count falls roughly like spacing^-2: aim just below the cap
+            growth = min(1.6, max(SPACING_GROWTH, 1.05 * (count / DEFAULT_MAX_STANCES) ** 0.5))
+            data = _with_spacing(data, growth)
     return None
 
 
