@@ -225,7 +225,7 @@ def test_cli_compare_on_a_local_cluster(capsys, tmp_path):
     assert "--dask" in md.split("- command:")[1].splitlines()[0]
     with open(tmp_path / "comparison_random.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert rows and {r["scenario"] for r in rows} == {"random_s0_000"}
+    assert rows and {r["scenario"] for r in rows} == {"terrain_s0_000"}  # the default corpus
 
 
 def test_cli_dask_address_must_be_an_address(capsys, tmp_path):

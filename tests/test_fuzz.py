@@ -1,6 +1,7 @@
-"""The fuzz corpus (comparisons/fuzz.py) on a fast slice, and its scenario generator.
+"""The fuzz corpus (comparisons/fuzz.py) on a fast slice, and its scenario generators.
 
-The slice is scenarios 0..59 of seed 0 (the first 60 of ``mctopp fuzz --seed 0``):
+The slice is scenarios 0..59 of seed 0 of the default ``terrain`` corpus
+(comparisons/random_terrain.py; the first 60 of ``mctopp fuzz --seed 0``):
 the automaton on ``faces`` and, for a seeded quarter of them, on ``lp-warm``, with
 ``Plan.check()`` on every success; on a seeded 30 %, the relaxation and the HiGHS MI
 on the sweep's grids (25, 50, 100: three, so that the harness' tolerances use the
@@ -30,8 +31,14 @@ from comparisons.random_scenarios import (
     random_scenario_dicts,
     scenario_kind,
 )
+from comparisons.random_terrain import (
+    COVERAGE_SAMPLES,
+    corpus_dicts,
+    random_terrain_dict,
+    random_terrain_dicts,
+)
 from formulations.oracle import Oracle
-from formulations.scenario_io import scenario_from_dict
+from formulations.scenario_io import DEFAULT_MAX_STANCES, parse_scenario, scenario_from_dict
 
 SLICE_SEED, SLICE_N = 0, 60
 SLICE_SETTINGS = FuzzSettings(backends=["faces", "lp-warm"], run_timeout=20.0,
@@ -153,9 +160,109 @@ def test_coverage_gaps_fail_inside_their_gap(run, sources):
         sc = scenario_from_dict(s)
         assert r.failure_xi is not None
         assert not sc.valid_mask(np.array([r.failure_xi])).any(), (s["name"], r.failure_xi)
+    # and every other method agrees: the uncovered stretch (>= 35 cm) holds grid nodes
+    for r in run.results:
+        if r.scenario in {s["name"] for s in gaps}:
+            assert r.status == "infeasible", (r.scenario, r.spec.label, r.status)
 
 
-# -- the generator ---------------------------------------------------------------------
+def test_slice_mixes_robots_features_and_stance_counts(sources):
+    """The slice is the terrain corpus: derived stances, 2-5 limbs, the features."""
+    limbs = {len(s["robot"]["limbs"]) for s in sources}
+    assert {2, 3, 4} <= limbs
+    text = " ".join(s["description"] for s in sources)
+    for feature in ("steps", "gap", "hill", "ceiling", "wall"):
+        assert feature in text, feature
+    counts = {len(scenario_from_dict(s).stances) for s in sources[:20]}
+    assert len(counts) >= 4 and max(counts) <= DEFAULT_MAX_STANCES
+
+
+# -- the terrain generator (the default corpus) ------------------------------------------
+@pytest.fixture(scope="module")
+def terrain_tables():
+    """Scenarios 0..9 of seed 1 plus one of each kind drawn explicitly."""
+    tables = random_terrain_dicts(10, seed=1)
+    for k, kind in enumerate(("traversable", "coverage_gap", "weak")):
+        tables.append(random_terrain_dict(np.random.default_rng([1, 1000 + k]),
+                                          f"kind_{kind}", kind=kind))
+    return tables
+
+
+def test_terrain_generator_is_seeded_per_scenario(terrain_tables):
+    assert random_terrain_dicts(3, seed=1, start=2) == terrain_tables[2:5]  # only (seed, i)
+    assert random_terrain_dicts(1, seed=2) != terrain_tables[:1]
+    assert corpus_dicts(2, seed=1) == terrain_tables[:2]  # the default corpus
+    assert corpus_dicts(1, seed=1, corpus="gait") == random_scenario_dicts(1, seed=1)
+    with pytest.raises(ValueError, match="corpus"):
+        corpus_dicts(1, corpus="nope")
+
+
+def test_terrain_tables_derive_their_stances_under_the_cap(terrain_tables):
+    for t in terrain_tables:
+        assert "robot" in t and "terrain" in t and "stances" not in t, t["name"]
+        sc = scenario_from_dict(t)  # validated like a file
+        assert sc.terrain is not None and sc.terrain.collision is None, t["name"]
+        assert 1 <= len(sc.stances) <= DEFAULT_MAX_STANCES, t["name"]
+        assert f"; {len(sc.stances)} stances" in t["description"], t["name"]
+        assert 2 <= len(t["robot"]["limbs"]) <= 5, t["name"]
+
+
+def test_terrain_kinds_are_labelled_and_behave(terrain_tables):
+    """traversable: a stance at every xi; coverage_gap: an uncovered stretch of >= 35 cm
+    (the pit is wider than every hip's reach); weak: two arms of 15 % of the weight."""
+    kinds = {t["name"]: scenario_kind(t["description"]) for t in terrain_tables}
+    assert {"kind_traversable": "traversable", "kind_coverage_gap": "coverage_gap",
+            "kind_weak": "weak"}.items() <= kinds.items()
+    assert "unholdable" not in kinds.values()
+    for t in terrain_tables:
+        sc = scenario_from_dict(t)
+        xi = np.linspace(0.0, sc.length, COVERAGE_SAMPLES)
+        covered = sc.valid_mask(xi).any(axis=0)
+        if kinds[t["name"]] == "traversable":
+            assert covered.all(), t["name"]
+        if kinds[t["name"]] == "coverage_gap":
+            gap = xi[~covered]
+            assert gap.size and gap.max() - gap.min() >= 0.35 - 2 * sc.length / COVERAGE_SAMPLES
+    weak = next(t for t in terrain_tables if t["name"] == "kind_weak")
+    arms = [limb for limb in weak["robot"]["limbs"] if limb["name"] in ("arm0", "arm1")]
+    assert len(arms) == 2
+    assert all(a["max_force"] == pytest.approx(0.15 * weak["mass"] * 9.81) for a in arms)
+
+
+def test_terrain_ends_are_holdable_by_an_independent_backend(terrain_tables):
+    """The generator checks the ends with faces; the LP backend confirms them."""
+    for t in terrain_tables:
+        assert end_holdability(scenario_from_dict(t), backend="lp-cold") == (True, True), \
+            t["name"]
+
+
+def test_a_terrain_failure_dump_reloads_and_plans(terrain_tables, tmp_path, capsys):
+    """--failures writes the terrain table itself: it reloads to the same derived stances
+    and ``mctopp plan FILE`` plans it like the table."""
+    import json
+
+    from comparisons.fuzz import source_toml
+
+    t = terrain_tables[0]
+    text = source_toml(t)
+    assert "[robot]" in text and "[[terrain]]" in text and "[[stances]]" not in text
+    a, b = scenario_from_dict(t), parse_scenario(text)
+    assert [(s.name, s.valid) for s in a.stances] == [(s.name, s.valid) for s in b.stances]
+    path = tmp_path / f"{t['name']}.toml"
+    path.write_text(text, encoding="utf-8")
+    code, out, err = run_cli(capsys, "plan", str(path), "--json")
+    assert code == 0, err
+    from comparisons.methods import run_method
+
+    plan = json.loads(out)
+    expected = run_method(a, "automaton")  # what `mctopp plan` runs by default
+    assert plan["status"] == expected.status.value
+    if expected.duration is not None:
+        # the same scenario and engine: equal to round-off
+        assert plan["duration"] == pytest.approx(expected.duration, rel=1e-9)
+
+
+# -- the gait generator (corpus gait, the committed results' corpus) -------------------------
 def test_generator_is_seeded_per_scenario():
     a = random_scenario_dicts(8, seed=5)
     assert random_scenario_dicts(8, seed=5) == a
@@ -215,7 +322,7 @@ def test_fuzz_cli_writes_csv_and_markdown(capsys, tmp_path):
     with open(tmp_path / "fuzz.csv", newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     assert rows and list(rows[0]) == FUZZ_COLUMNS
-    assert {r["scenario"] for r in rows} == {"random_s0_000", "random_s0_001"}
+    assert {r["scenario"] for r in rows} == {"terrain_s0_000", "terrain_s0_001"}
     methods = {(r["method"], r["backend"], r["grid"]) for r in rows}
     assert {("automaton", "faces", ""), ("automaton", "lp-warm", ""), ("relaxation", "", "25"),
             ("relaxation", "", "50"), ("mi", "highs", "25"), ("mi", "highs", "50")} == methods
@@ -226,6 +333,7 @@ def test_fuzz_cli_writes_csv_and_markdown(capsys, tmp_path):
         else:
             assert r["failure_xi"] and r["failure_reason"]
     md = (tmp_path / "fuzz.md").read_text(encoding="utf-8")
+    assert "- scenarios: corpus terrain v1" in md and "--corpus terrain" in md
     for heading in ("# mctopp fuzz", "- date: ", "- machine: ", "- packages: ",
                     "## Statuses by method", "## Automaton failures", "## Timings"):
         assert heading in md, heading
