@@ -1,9 +1,18 @@
 """The fuzz corpus behind ``mctopp fuzz``: the automaton against everything, on random terrain.
 
-Scenario ``i`` of seed ``S`` is :func:`comparisons.random_scenarios.random_scenario_dict`
-drawn from ``numpy.random.default_rng([S, i])`` (mostly traversable walking gaits
-with steps, gaps, hills, short ceilings, narrow overlaps and stance changes under
-MVC kinks; some deliberately broken, labelled by ``kind``). On each scenario it runs
+Scenario ``i`` of seed ``S`` is drawn from ``numpy.random.default_rng([S, i])`` by the
+generator of the corpus (``--corpus``, :func:`comparisons.random_terrain.corpus_dicts`):
+
+``terrain`` (default; :mod:`comparisons.random_terrain`, version
+    :data:`~comparisons.random_terrain.CORPUS_VERSION`, scenarios ``terrain_s<S>_<iii>``):
+    random floors with steps and pits, short ceilings and walls, 2-4-limb robots; the
+    contacts and stances are derived by the terrain pipeline (:mod:`formulations.terrain`);
+``gait`` (:mod:`comparisons.random_scenarios`, scenarios ``random_s<S>_<iii>``): walking
+    gaits with hand-placed footholds and stance windows; the corpus of the fuzz reports
+    committed before the terrain corpus.
+
+Both are mostly traversable, some deliberately broken, labelled by ``kind``; ``fuzz.md``
+names the corpus. On each scenario it runs
 
 * the automaton with every oracle backend (``formulations.oracle.available_backends()``;
   ``lp-cold``, the slowest, on a seeded subset: scenario ``i`` runs a backend or method
@@ -28,10 +37,11 @@ plus every bound check of :func:`comparisons.harness.analyse` with its tolerance
 ``infeasible_consistent``, ``automaton_backends_agree``, ...).
 
 Outputs ``OUT/fuzz.csv`` (long format, one row per run: :data:`FUZZ_COLUMNS`) and
-``OUT/fuzz.md`` (date, command, CPU, versions, counts by status per method, every
-failure with its reason and ``xi``, timings). ``--failures DIR`` also writes each
-scenario with an automaton failure as ``DIR/<name>.toml`` and one line per case
-to ``DIR/INDEX.txt``.
+``OUT/fuzz.md`` (date, corpus, command, CPU, versions, counts by status per method,
+every failure with its reason and ``xi``, timings). ``--failures DIR`` also writes each
+scenario with an automaton failure as ``DIR/<name>.toml`` (a terrain scenario as its
+``[robot]`` / ``[[terrain]]`` table, so ``mctopp plan DIR/<name>.toml`` re-derives it)
+and one line per case to ``DIR/INDEX.txt``.
 """
 
 from __future__ import annotations

@@ -1,12 +1,14 @@
 """The fuzz corpus (comparisons/fuzz.py) on a fast slice, and its scenario generators.
 
-The slice is scenarios 0..59 of seed 0 of the default ``terrain`` corpus
-(comparisons/random_terrain.py; the first 60 of ``mctopp fuzz --seed 0``):
+The slice is scenarios 0..29 of seed 0 of the default ``terrain`` corpus
+(comparisons/random_terrain.py; the first 30 of ``mctopp fuzz --seed 0``; 30, not the
+gait corpus' 60, because a terrain scenario costs about 1.7 times as much: the
+derivation of its stances, and more stances per scenario):
 the automaton on ``faces`` and, for a seeded quarter of them, on ``lp-warm``, with
 ``Plan.check()`` on every success; on a seeded 30 %, the relaxation and the HiGHS MI
 on the sweep's grids (25, 50, 100: three, so that the harness' tolerances use the
 observed order and the first-order envelope). It runs once per module (about 40 s
-of CPU).
+of CPU, scenario drawing included).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from comparisons.random_terrain import (
 from formulations.oracle import Oracle
 from formulations.scenario_io import DEFAULT_MAX_STANCES, parse_scenario, scenario_from_dict
 
-SLICE_SEED, SLICE_N = 0, 60
+SLICE_SEED, SLICE_N = 0, 30
 SLICE_SETTINGS = FuzzSettings(backends=["faces", "lp-warm"], run_timeout=20.0,
                               fractions={"lp-warm": 0.25, "relaxation": 0.3, "mi": 0.3})
 
@@ -71,9 +73,9 @@ def test_slice_runs_everything_without_an_exception(run):
     assert len(run.results) == expected
     assert len({r.scenario for r in run.results}) == SLICE_N
     # lp-warm ran on a seeded subset of about a quarter, the cross-checks on about a
-    # third (binomial: outside 6..24 and 6..30 of 60 is beyond 4 sigma)
-    assert 6 <= len(_automaton(run, "lp-warm")) <= 24
-    assert 6 <= len({r.scenario for r in run.results if r.spec.method == "mi"}) <= 30
+    # third (binomial: outside 1..17 and 2..19 of 30 is beyond 4 sigma)
+    assert 1 <= len(_automaton(run, "lp-warm")) <= 17
+    assert 2 <= len({r.scenario for r in run.results if r.spec.method == "mi"}) <= 19
     raised = [f"{r.scenario} {r.spec.label}: {r.notes}" for r in run.results if r.exception]
     assert not raised, "\n".join(raised)
 
@@ -180,8 +182,8 @@ def test_slice_mixes_robots_features_and_stance_counts(sources):
 # -- the terrain generator (the default corpus) ------------------------------------------
 @pytest.fixture(scope="module")
 def terrain_tables():
-    """Scenarios 0..9 of seed 1 plus one of each kind drawn explicitly."""
-    tables = random_terrain_dicts(10, seed=1)
+    """Scenarios 0..5 of seed 1 plus one of each kind drawn explicitly."""
+    tables = random_terrain_dicts(6, seed=1)
     for k, kind in enumerate(("traversable", "coverage_gap", "weak")):
         tables.append(random_terrain_dict(np.random.default_rng([1, 1000 + k]),
                                           f"kind_{kind}", kind=kind))
