@@ -37,8 +37,10 @@ Kinds (the label is the first word after ``random`` in the description, see
 :func:`comparisons.random_scenarios.scenario_kind`; probabilities :data:`KIND_PROBABILITIES`):
 
 ``traversable``   the draw is kept only when some stance is valid at every ``xi`` (checked
-                  on :data:`COVERAGE_SAMPLES` points), the body disc clears the terrain,
-                  and both ends are holdable
+                  on :data:`COVERAGE_SAMPLES` points) and admits some speed there
+                  (:func:`admissible_everywhere`, every 5 mm: a stance can be valid where
+                  its contacts cannot hold the body at any speed), the body disc clears
+                  the terrain, and both ends are holdable
                   (:func:`comparisons.random_scenarios.end_holdability`, the oracle
                   check of the gait corpus with its ``U_MARGIN`` / ``END_ZONE``).
                   Whether the whole path is traversable is the automaton's verdict.
@@ -75,6 +77,7 @@ KINDS = ("traversable", "coverage_gap", "weak")
 KIND_PROBABILITIES = (0.9, 0.05, 0.05)
 MAX_DRAWS = 200          # redraws until a draw is acceptable (typically a few)
 COVERAGE_SAMPLES = 4001  # xi samples of the coverage check of traversable draws
+ADMISSIBLE_STEP = 5e-3   # m: grid of the some-speed-admissible check of traversable draws
 SPACING_GROWTH = 1.15    # least spacing factor per retry while the stance cap is exceeded
 SPACING_RETRIES = 4
 MAX_OVER_CAP = 4         # a first count above 4 x the cap is redrawn, not re-spaced
@@ -313,7 +316,22 @@ def acceptable(scenario: Scenario, kind: str) -> bool:
         xi = np.linspace(0.0, scenario.length, COVERAGE_SAMPLES)
         if not scenario.valid_mask(xi).any(axis=0).all():
             return False
+        if not admissible_everywhere(scenario):
+            return False
     return all(end_holdability(scenario))
+
+
+def admissible_everywhere(scenario: Scenario, backend: str = "faces") -> bool:
+    """Some valid stance admits some speed (``b_min <= min(b_max, b_cap)``, a non-empty
+    b-range below the speed cap) at every point of a grid of step :data:`ADMISSIBLE_STEP`:
+    a necessary condition for traversal (a necessary one only: the MVC may still be
+    too low to get over, and a hole between grid points is not seen)."""
+    from formulations.oracle import Oracle
+
+    n = max(201, int(np.ceil(scenario.length / ADMISSIBLE_STEP)) + 1)
+    xi = np.linspace(0.0, scenario.length, n)
+    b_lo, b_hi = Oracle(scenario, backend).stance_b_ranges(xi)
+    return bool((b_lo <= np.minimum(b_hi, scenario.b_cap)).any(axis=0).all())
 
 
 def random_terrain_dict(rng: np.random.Generator, name: str,
