@@ -49,8 +49,9 @@ Kinds (the label is the first word after ``random`` in the description, see
                   valid on a stretch of at least 35 cm (wider than two grid intervals of
                   the sweeps' coarsest grid) and every method must report the scenario
                   infeasible. No ceiling or wall (they could be reached over the pit).
-``weak``          the same wide pit, with a ceiling over it held by two weak arms (15 %
-                  of the weight each, ``min_contacts = 1``) and a flat path over it:
+``weak``          the same wide pit, with a ceiling over it held by two extra weak arms
+                  (15 % of the weight each, so 4-6 limbs; ``min_contacts = 1``) and a
+                  flat path over it:
                   mid-path only the arms carry the body, usually (not provably: a
                   curved path can help) too weak.
 

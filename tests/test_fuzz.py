@@ -206,7 +206,7 @@ def test_terrain_tables_derive_their_stances_under_the_cap(terrain_tables):
         assert sc.terrain is not None and sc.terrain.collision is None, t["name"]
         assert 1 <= len(sc.stances) <= DEFAULT_MAX_STANCES, t["name"]
         assert f"; {len(sc.stances)} stances" in t["description"], t["name"]
-        assert 2 <= len(t["robot"]["limbs"]) <= 5, t["name"]
+        assert 2 <= len(t["robot"]["limbs"]) <= 6, t["name"]  # weak: 2-4 + two arms
 
 
 def test_terrain_kinds_are_labelled_and_behave(terrain_tables):
