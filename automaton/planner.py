@@ -183,6 +183,9 @@ _DEFECT_AT = np.array([0.25, 0.5, 0.75])
 _TIE = 1e-12
 # Step of the central finite difference of a curve beta(xi) (m).
 _FD_STEP = 1e-6
+# One-sided slopes of a stance curve that differ by more than this (relative) mark a
+# kink (a smooth curve's differ by ~_FD_STEP |beta''|, 1e-4 at a curvature of 100).
+_KINK = 1e-3
 # Margin tolerance (m/s^2, scaled by 1 + |value|) for followability tests.
 _M_TOL = 1e-7
 # DB starts this far (relative, in b) below a critical point: steps off the
@@ -398,8 +401,18 @@ class _Automaton:
         blo, bhi = self.eng.b_ranges(xi)
         return float(bhi[k] if kind == "max" else blo[k])
 
-    def slope(self, kind: str, k: int, xi: float, j: int) -> float:
+    def slope(self, kind: str, k: int, xi: float, j: int, sigma: int = 0) -> float:
         """``d beta / d xi`` by central differences inside window ``j``.
+
+        ``sigma`` (+1 / -1, travel direction; 0: central only): at a kink of a
+        stance's own curve (its one-sided slopes differ by more than ``_KINK``
+        relative), the slope on the side the profile travels into. A central
+        difference across a kink -- a stance's ``b_max`` meeting the speed cap,
+        a polygon vertex changing its active rows -- mixes the two slopes within
+        ``_FD_STEP`` of it: DB started a sliding mode 0.4 um from where a
+        ``b_max`` of slope 22.6 m/s^2 meets the cap, read the slope as ~11 that the
+        other stance could follow, and the plan left its polygons by 77 N
+        (terrain_s0_066).
 
         Below the cap the MVC's slope is that of the stance curve achieving it
         (of the steepest one where two tie: the MVC's right derivative at a
@@ -420,6 +433,12 @@ class _Automaton:
         a = max(xi - _FD_STEP, self.bps[j])
         c = min(xi + _FD_STEP, self.bps[j + 1])
         f_a, f_c = self.curve(kind, k, a, j), self.curve(kind, k, c, j)
+        if sigma and kind != "mvc" and math.isfinite(f_a) and math.isfinite(f_c) \
+                and a < xi < c:
+            f_x = self.curve(kind, k, xi, j)
+            left, right = (f_x - f_a) / (xi - a), (f_c - f_x) / (c - xi)
+            if abs(left - right) > _KINK * (1.0 + abs(left) + abs(right)):
+                return right if sigma > 0 else left
         # A polygon can become empty inside its validity window (the curve drops to
         # -inf): take the one-sided difference on the side where the curve exists.
         if not math.isfinite(f_c) or not math.isfinite(f_a):
@@ -1031,7 +1050,7 @@ class _Automaton:
                 return "mvc", None
             return "fail", "zero or min speed: below the minimum speed of every valid stance"
         jo = int(np.argmax(p_out))
-        d_beta = sigma * self.slope(kind, k, xi, j)  # slope in the travel direction
+        d_beta = sigma * self.slope(kind, k, xi, j, sigma)  # slope in the travel direction
         f_out = 2.0 * float(p_out[jo])
         tol = _M_TOL * (1 + abs(d_beta))
         if kind == "max":
@@ -1076,7 +1095,7 @@ class _Automaton:
         beta = self.curve(kind, k, xi, j)
         if not np.isfinite(beta):
             return np.array([-1.0, -1.0]), beta, 0.0, "", -1, -1
-        d_beta = sigma * self.slope(kind, k, xi, j)
+        d_beta = sigma * self.slope(kind, k, xi, j, sigma)
         b_in = self.below(beta) if kind == "max" else self.above(beta)
         b_out = self.above(beta) if kind == "max" else self.below(beta)
         lo_i, hi_i = self.slices(xi, b_in, j)

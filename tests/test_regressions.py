@@ -21,8 +21,8 @@ What failed, and what must hold now:
   outer side kept its own stance), and a 1.4 N residual on a sliding interval
   sampled only at the scan step.
 
-Three scenarios of the 1000-scenario fuzz (gait corpus, seed 0) where the
-oracle backends disagreed:
+Scenarios of the fuzz corpora (seed 0) where the oracle backends disagreed or
+a plan failed its check:
 
 * ``fuzz_s0_518``: a stance's polygon ends inside its validity window (empty
   for ``xi`` < 0.659606); DB reached that edge, lp-warm's degenerate answer
@@ -38,6 +38,13 @@ oracle backends disagreed:
   unscaled and primal-simplex retries, while the same LP built afresh is
   infeasible: the oracle now rebuilds the live model (an oracle failure ended
   the plan as solver_error before).
+
+* ``fuzz_terrain_s0_066`` (terrain corpus): DB from a critical point on the cap
+  started a sliding mode 0.4 um from where a stance's ``b_max`` (slope 22.6)
+  meets the cap; the central difference across that kink read its slope as
+  ~11, which the other stance could follow, and the plan left its polygons by
+  77 N (rejected as solver_error on both backends). The sliding decisions now
+  take the slope on the travel side at a kink.
 
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
@@ -88,7 +95,8 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
     assert report.passes(sc), report
 
 
-@pytest.mark.parametrize("name", ["fuzz_s0_175", "fuzz_s0_518", "fuzz_s0_647"])
+@pytest.mark.parametrize("name", ["fuzz_s0_175", "fuzz_s0_518", "fuzz_s0_647",
+                                  "fuzz_terrain_s0_066"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}
