@@ -34,7 +34,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .harness import Check, RunResult, RunSpec, _speed_diff, run_all
+from .analysis import _speed_diff
+from .harness import Check, RunResult, RunSpec, run_all
 
 STEP_REL_TOL = 1e-6
 REFINE_FACTORS = (2, 4)
