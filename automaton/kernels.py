@@ -204,25 +204,30 @@ def b_ranges_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z, active: np.n
 
 
 @njit(cache=True)
+def slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k: int, b: float):
+    """Stance ``k``'s ``(u_min, u_max)`` at ``b`` from :func:`lines_2d`'s lines."""
+    v_hi = up_c[k, 0] - up_s[k, 0] * b
+    for j in range(1, n_up[k]):
+        v = up_c[k, j] - up_s[k, j] * b
+        if v < v_hi:
+            v_hi = v
+    v_lo = lw_c[k, 0] - lw_s[k, 0] * b
+    for i in range(1, n_lw[k]):
+        v = lw_c[k, i] - lw_s[k, i] * b
+        if v > v_lo:
+            v_lo = v
+    return v_lo, v_hi
+
+
+@njit(cache=True)
 def slices_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, active: np.ndarray, b: float):
     """``(u_min, u_max)`` per active stance at ``b`` from its lines (inactive: empty)."""
     n = n_up.shape[0]
     lo = np.full(n, EMPTY_LO)
     hi = np.full(n, EMPTY_HI)
     for k in range(n):
-        if not active[k]:
-            continue
-        v_hi = up_c[k, 0] - up_s[k, 0] * b
-        for j in range(1, n_up[k]):
-            v = up_c[k, j] - up_s[k, j] * b
-            if v < v_hi:
-                v_hi = v
-        v_lo = lw_c[k, 0] - lw_s[k, 0] * b
-        for i in range(1, n_lw[k]):
-            v = lw_c[k, i] - lw_s[k, i] * b
-            if v > v_lo:
-                v_lo = v
-        lo[k], hi[k] = v_lo, v_hi
+        if active[k]:
+            lo[k], hi[k] = slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k, b)
     return lo, hi
 
 
@@ -245,22 +250,6 @@ def u_one_2d(M: np.ndarray, H: np.ndarray, h: np.ndarray, offset: int, count: in
                     v_hi = v
             elif v > v_lo:
                 v_lo = v
-    return v_lo, v_hi
-
-
-@njit(cache=True)
-def slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k: int, b: float):
-    """Stance ``k``'s ``(u_min, u_max)`` at ``b`` from :func:`lines_2d`'s lines."""
-    v_hi = up_c[k, 0] - up_s[k, 0] * b
-    for j in range(1, n_up[k]):
-        v = up_c[k, j] - up_s[k, j] * b
-        if v < v_hi:
-            v_hi = v
-    v_lo = lw_c[k, 0] - lw_s[k, 0] * b
-    for i in range(1, n_lw[k]):
-        v = lw_c[k, i] - lw_s[k, i] * b
-        if v > v_lo:
-            v_lo = v
     return v_lo, v_hi
 
 

@@ -71,6 +71,8 @@ import numpy as np
 from formulations.errors import ScenarioError
 from formulations.model import Scenario
 
+from .random_scenarios import _floor_height  # the floor-height rule of both corpora
+
 G = 9.81  # m/s^2
 CORPUS_VERSION = 1
 KINDS = ("traversable", "coverage_gap", "weak")
@@ -117,17 +119,6 @@ def _floor_pieces(rng: np.random.Generator, width: float, steps: bool, gap: floa
     out.append((a, b, float("nan")))
     out.sort()
     return [(x0, x1, hh) for x0, x1, hh in out if x1 - x0 > 1e-6]
-
-
-def _height_at(pieces: list[tuple[float, float, float]], x: float) -> float:
-    """Floor height at ``x`` (in a gap: the mean of its edges' heights)."""
-    for k, (a, b, h) in enumerate(pieces):
-        if a <= x <= b:
-            if np.isfinite(h):
-                return h
-            near = [pieces[j][2] for j in (k - 1, k + 1) if 0 <= j < len(pieces)]
-            return float(np.nanmean(near))
-    return pieces[0][2] if x < pieces[0][0] else pieces[-1][2]
 
 
 def _floor_polylines(pieces: list[tuple[float, float, float]]) -> list[list[list[float]]]:
@@ -223,7 +214,7 @@ def _draw(rng: np.random.Generator, name: str, kind: str) -> dict[str, Any]:
     pieces = _floor_pieces(rng, width, features["steps"], pit, gap_centre)
     n_pts = int(rng.integers(3, 7))
     xs = np.linspace(0.0, width, n_pts)
-    ys = np.array([_height_at(pieces, x) + height + float(rng.normal(0.0, 0.02)) for x in xs])
+    ys = np.array([_floor_height(pieces, x) + height + float(rng.normal(0.0, 0.02)) for x in xs])
     if features["hill"]:
         ys[int(rng.integers(1, n_pts - 1))] += float(rng.uniform(0.05, 0.2))
     if kind == "weak":  # flat over the pit: no ballistic help from curvature
@@ -246,7 +237,7 @@ def _draw(rng: np.random.Generator, name: str, kind: str) -> dict[str, Any]:
                         "spacing": max(spacing, 0.5 * c_len)})
     if features["wall"]:
         wx = width + float(rng.uniform(0.2, 0.5))
-        base = _height_at(pieces, wx)
+        base = _floor_height(pieces, wx)
         terrain.append({"name": "wall", "points": [[wx, base], [wx, base + height + 0.4]],
                         "friction": mu, "spacing": spacing})
     if kind == "weak":
