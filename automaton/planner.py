@@ -152,6 +152,7 @@ from formulations.plan import (
     Segment,
     check_tolerances,
 )
+from formulations.timelaw import interval_times
 
 from .engine import Engine, make_engine
 
@@ -1998,9 +1999,7 @@ def _duration(xi: np.ndarray, b: np.ndarray, d_left: np.ndarray, d_right: np.nda
     the samples are graded there).
     """
     h = np.diff(xi)
-    s = np.sqrt(b)
-    with np.errstate(divide="ignore"):
-        chord = 2.0 * h / (s[:-1] + s[1:])
+    chord = interval_times(xi, np.sqrt(b))  # the one time law's chord rule
     lo_b, hi_b = np.minimum(b[:-1], b[1:]), np.maximum(b[:-1], b[1:])
     smooth = (lo_b > 0) & (hi_b <= 1.05 * lo_b) & (h > 0) & (fid != -1)
     nodes = 0.5 * (_GL_X + 1.0)  # on [0, 1]

@@ -135,7 +135,7 @@ def validate_schedule(scenario: Scenario, schedule: Schedule) -> Schedule:
                                 f"(scenario {scenario.name!r} has "
                                 f"{', '.join(s.name for s in scenario.stances)})") from exc
         idx = np.flatnonzero(names == name)
-        bad = idx[~stance.is_valid(mid[idx])]
+        bad = idx[~scenario.is_valid(stance, mid[idx])]
         if bad.size:
             raise ScheduleError(
                 f"schedule: stance {name!r} is not valid at xi = {mid[bad[0]]:.6g} m "
@@ -216,7 +216,7 @@ def _resolve_chatter(scenario: Scenario, labels: list[str], mid: np.ndarray,
             turn = 0
             continue
         options = [n for n in label.split(CHATTER_SEPARATOR)
-                   if bool(scenario.stance(n).is_valid(mid[k]))]
+                   if bool(scenario.is_valid(n, mid[k]))]
         if not options:
             raise ScheduleError(f"schedule: no stance of chatter {label!r} is valid at "
                                 f"xi = {mid[k]:.6g} m")
@@ -263,7 +263,7 @@ def schedule_from_plan(scenario: Scenario, grid: Grid, plan: Plan, variant: str 
         for k in switches:
             # after: interval k keeps the outgoing stance; before: interval k-1 takes the incoming.
             target, name = (k, nominal[k - 1]) if variant == "auto-after" else (k - 1, nominal[k])
-            if bool(scenario.stance(name).is_valid(mid[target])):
+            if bool(scenario.is_valid(name, mid[target])):
                 labels[target] = name
             else:
                 notes.append(f"{variant}: {name!r} not valid at xi = {mid[target]:.4g}; "
