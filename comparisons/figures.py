@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from comparisons import plotting
+from comparisons import plotting, plotting_terrain
 from formulations.model import Scenario
 from formulations.plan import Plan
 from formulations.timelaw import traversal_time
@@ -488,13 +488,13 @@ def figure_terrain(sc: Scenario, *, dpi: int = DPI, workspaces: int = 3) -> Any:
                                                  0.1 * len(sc.stances) + 0.6))
     xis = np.linspace(0.0, sc.length, workspaces + 2)[1:-1]
     if sc.dim == 2:
-        plotting.plot_terrain_scene(fig.add_subplot(grid[0]), sc, xis)
+        plotting_terrain.plot_terrain_scene(fig.add_subplot(grid[0]), sc, xis)
     else:
-        plotting.plot_terrain_scene_3d(fig.add_subplot(grid[0], projection="3d"), sc, xis)
+        plotting_terrain.plot_terrain_scene_3d(fig.add_subplot(grid[0], projection="3d"), sc, xis)
     ax_w = fig.add_subplot(grid[1])
-    plotting.plot_limb_windows(ax_w, sc)
+    plotting_terrain.plot_limb_windows(ax_w, sc)
     ax_s = fig.add_subplot(grid[2], sharex=ax_w)
-    plotting.plot_stance_windows(ax_s, sc)
+    plotting_terrain.plot_stance_windows(ax_s, sc)
     for x in xis:  # where the workspaces are drawn
         for ax in (ax_w, ax_s):
             ax.axvline(x, color="0.5", lw=0.6, ls=":")
@@ -513,7 +513,7 @@ def figure_timeline(plan: Plan, *, dpi: int = DPI) -> Any:
     tl = limb_timeline(plan)
     fig = _new_figure(9.0, 1.2 + 0.45 * len(tl.limbs), dpi)
     ax = fig.add_subplot()
-    plotting.plot_limb_timeline(ax, tl)
+    plotting_terrain.plot_limb_timeline(ax, tl)
     swing = {limb.name: limb.swing_time for limb in plan.scenario.terrain.robot.limbs}
     rule = ", ".join(f"{k} {v:g} s" for k, v in swing.items() if v > 0)
     note = f"; {len(tl.shortfalls)} swings shorter than swing_time ({rule}) in red" \
