@@ -111,7 +111,7 @@ def test_compare_returns_rows_and_checks():
     auto = [r for r in result.results if r.spec.method == "automaton"]
     assert auto and auto[0].duration == pytest.approx(np.sqrt(2.0), rel=1e-6)
     table = result.table()
-    assert set(table["method"]) == {"automaton", "relaxation", "socp", "toppra", "mi"}
+    assert set(table["method"]) == {"automaton", "relaxation", "socp", "toppra", "copp", "mi"}
     with pytest.raises(mctopp.OptionError, match="^mode: "):
         mctopp.compare(["double_integrator"], mode="fast")
 
