@@ -58,6 +58,7 @@ from __future__ import annotations
 import math
 import re
 import time
+from typing import Any
 
 import numpy as np
 
@@ -78,7 +79,7 @@ DEFAULT_TOLERANCES = {"lp_feas_tol": 1e-8, "a_cmp_abs_tol": 1e-8, "a_cmp_rel_tol
 _STATION = (re.compile(r"idx_s(?:_start|_final)? = (\d+)"), re.compile(r"index (\d+)"))
 
 
-def _copp():
+def _copp() -> Any:
     try:
         import copp_py
     except ImportError as exc:  # pragma: no cover - copp-py is a dependency
@@ -127,7 +128,7 @@ def station_rows(scenario: Scenario, schedule: Schedule, at: str = "midpoint"
             np.ascontiguousarray(acc_max), sorted(dead_at))
 
 
-def _options(copp, tolerances: dict[str, float]):
+def _options(copp: Any, tolerances: dict[str, float]) -> Any:
     """COPP's ``ReachSet2Options``; a bad value is our error naming the option."""
     for name, value in tolerances.items():
         if isinstance(value, bool) or not isinstance(value, int | float) \
@@ -178,9 +179,9 @@ def solve_copp(scenario: Scenario, schedule: str | Schedule | list[str],
     s, acc_a, acc_b, acc_max, dead = station_rows(scenario, sched, at)
     stance = [name for name in sched.stances for _ in range(2)] if at == "midpoint" \
         else list(sched.stances)
-    common = dict(xi=s, stance=stance, grid=g.n_intervals, backend=BACKEND)
-    extras = {"schedule": sched.source, "schedule_notes": list(sched.notes), "at": at,
-              "stations": len(s), "copp_version": copp.__version__}
+    common: dict[str, Any] = dict(xi=s, stance=stance, grid=g.n_intervals, backend=BACKEND)
+    extras: dict[str, Any] = {"schedule": sched.source, "schedule_notes": list(sched.notes),
+                              "at": at, "stations": len(s), "copp_version": copp.__version__}
     if dead:  # an empty polygon: no need to ask COPP (it would skip the constant rows)
         j, name = dead[0]
         return Plan(scenario, METHOD, PlanStatus.INFEASIBLE, speed=np.zeros(0),
@@ -212,9 +213,9 @@ def solve_copp(scenario: Scenario, schedule: str | Schedule | list[str],
         message = str(exc)
         extras["solver_status"] = message
         if isinstance(exc, copp.CoppError) and "reported an infeasibility" in message:
-            j = failed_station(message)
-            xi_fail = float(s[min(j, n - 1)]) if j is not None else 0.0
-            where = f"xi = {xi_fail:.6g} m" if j is not None else "an unnamed station"
+            station = failed_station(message)
+            xi_fail = float(s[min(station, n - 1)]) if station is not None else 0.0
+            where = f"xi = {xi_fail:.6g} m" if station is not None else "an unnamed station"
             return Plan(scenario, METHOD, PlanStatus.INFEASIBLE, speed=np.zeros(0),
                         failure=Failure(xi_fail, f"copp: no reachable speed at {where} for the "
                                         f"schedule ({message})"),
