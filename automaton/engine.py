@@ -100,6 +100,13 @@ class OracleEngine(Engine):
         super().__init__(oracle)
         self._b = _Cache()
         self._b_one = _Cache()  # (xi, stance) -> its b range
+        # (xi, b, stance) -> its exact slice. A warm-started LP answers one query
+        # with values that differ at its tolerance between solves (the basis it
+        # starts from), and the automaton asks the same point more than once (an
+        # event's root, then the mode choice and the next run's start there): two
+        # answers made them disagree and repeat a mode at one point
+        # (terrain_s0_149, 073 on lp-warm). One answer per point.
+        self._u_one = _Cache()
 
     def b_ranges(self, xi):
         hit = self._b.get(xi)
@@ -137,17 +144,24 @@ class OracleEngine(Engine):
         blo, bhi = self._b_range_of(xi, k)
         if not blo <= bhi:
             return EMPTY_LO, EMPTY_HI
-        bb = min(max(b, blo), bhi)
-        a, c = self.oracle.stances[k].u_range(np.array([xi]), np.array([bb]))
-        return float(a[0]), float(c[0])
+        return self._slice_of(xi, min(max(b, blo), bhi), k)
+
+    def _slice_of(self, xi: float, b: float, k: int) -> tuple[float, float]:
+        """Stance ``k``'s exact slice at ``(xi, b)``, one LP answer per point (cached)."""
+        key = (xi, b, k)
+        hit = self._u_one.get(key)
+        if hit is None:
+            a, c = self.oracle.stances[k].u_range(np.array([xi]), np.array([b]))
+            hit = (float(a[0]), float(c[0]))
+            self._u_one.put(key, hit)
+        return hit
 
     def u_ranges(self, xi, b):
         self.evaluations += 1
         lo = np.full(self.n, EMPTY_LO)
         hi = np.full(self.n, EMPTY_HI)
         for k in self._valid(xi):
-            a, c = self.oracle.stances[k].u_range(np.array([xi]), np.array([b]))
-            lo[k], hi[k] = a[0], c[0]
+            lo[k], hi[k] = self._slice_of(xi, b, int(k))
         return lo, hi
 
     def _valid(self, xi: float) -> list[int]:

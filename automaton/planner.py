@@ -611,7 +611,10 @@ class _Automaton:
         x_end = self.window_end(j, sigma)
         span = abs(x_end - x0)
         gone = self._left_set(x0, left)
-        others = [i for i in self.sets[j] if i != k and i not in gone]
+        # (a stance whose polygon ends right ahead takes no part either: it cannot
+        # become the mode, and its better slice there made two modes swap)
+        others = [i for i in self.sets[j] if i != k and i not in gone
+                  and not self._ends_ahead(x0, j, sigma, int(i))]
         cap = self.cap
 
         def xi_of(eta):
@@ -966,10 +969,11 @@ class _Automaton:
             return piece, xi_f, b_f, "fail", "zero or min speed: the speed reaches zero"
         if "e_cap" in fired_names:
             return piece, xi_f, b_f, "mvc", None
-        if "e_top" in fired_names or "e_bot" in fired_names:
-            ended = self._vanished(xi_f, b_f, j, sigma, k)
-            if ended is not None:
-                return (piece, xi_f, b_f) + ended
+        # k's polygon ending just ahead fires its b_min / b_max events, or the
+        # best-stance event (k's own extension turns empty there)
+        ended = self._vanished(xi_f, b_f, j, sigma, k)
+        if ended is not None:
+            return (piece, xi_f, b_f) + ended
         if "e_top" in fired_names:
             return (piece, xi_f, b_f) + self._leave(xi_f, b_f, j, sigma, k, "max", left)
         if "e_bot" in fired_names:
@@ -977,6 +981,13 @@ class _Automaton:
         # Best-stance change (internal transition), or back over a curve left outward.
         excl = self._left_set(xi_f, left) if "e_back" not in fired_names else set()
         new = self.pick_mode(xi_f, b_f, j, sigma, excl)
+        # a better stance whose polygon ends right ahead is no mode to take (the
+        # two would hand the point to each other: terrain_s0_149 on lp-warm)
+        while new >= 0 and new != k and self._ends_ahead(xi_f, j, sigma, new):
+            excl = set(excl) | {new}
+            new = self.pick_mode(xi_f, b_f, j, sigma, excl)
+        if new < 0:
+            new = k
         if new == k:
             # The better stance's range was entered across its own b_max / b_min
             # curve and the event point lies on it to within rounding (its exact
@@ -1002,6 +1013,14 @@ class _Automaton:
                 return piece, xi_f, b_f, "mode", ("stance", k, _KEEP_BETTER)
         return piece, xi_f, b_f, "mode", ("stance", new, -1)
 
+    def _ends_ahead(self, xi: float, j: int, sigma: int, k: int) -> bool:
+        """Stance ``k``'s polygon is empty a probe ``_PROBE L`` past ``xi`` (in window ``j``)."""
+        x_p = xi + sigma * _PROBE * max(1.0, self.L)
+        if not self.bps[j] <= x_p <= self.bps[j + 1]:
+            return False
+        blo, bhi = self.eng.b_ranges(x_p)
+        return not blo[k] <= bhi[k]
+
     def _vanished(self, xi, b, j, sigma, k):
         """Stance ``k``'s polygon ends at ``xi`` inside its window: hand over, or stop.
 
@@ -1016,12 +1035,10 @@ class _Automaton:
         else the best other stance at ``b`` there, or ``mvc`` above every other
         stance's range, ``fail`` below.
         """
+        if not self._ends_ahead(xi, j, sigma, k):
+            return None
         x_p = xi + sigma * _PROBE * max(1.0, self.L)
-        if not self.bps[j] <= x_p <= self.bps[j + 1]:
-            return None
         blo, bhi = self.eng.b_ranges(x_p)
-        if blo[k] <= bhi[k]:
-            return None
         new = self.pick_mode(x_p, b, j, sigma, {k})
         if new >= 0:
             return "mode", ("stance", new, -1)

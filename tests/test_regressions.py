@@ -46,6 +46,13 @@ a plan failed its check:
   77 N (rejected as solver_error on both backends). The sliding decisions now
   take the slope on the travel side at a kink.
 
+* ``fuzz_terrain_s0_149`` (terrain corpus, lp-warm): AF's stance polygon ends
+  1e-9 m ahead, its best-stance event fires there (its own slice turns
+  empty), and the stance it hands over to keeps seeing the ending one as
+  better: modes swapped at one point until the revisit rule stopped them. A
+  stance whose polygon ends just ahead now takes no part in the best-stance
+  event and is not chosen as the next mode.
+
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
 answer the same polygon queries to ~1e-9 and the integration is at rtol 1e-8;
@@ -96,7 +103,7 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
 
 
 @pytest.mark.parametrize("name", ["fuzz_s0_175", "fuzz_s0_518", "fuzz_s0_647",
-                                  "fuzz_terrain_s0_066"])
+                                  "fuzz_terrain_s0_066", "fuzz_terrain_s0_149"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}
