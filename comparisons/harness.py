@@ -15,14 +15,9 @@ and sweep settings), :mod:`comparisons.runner` (executing runs, isolated),
 (:func:`compare`) and the command's entry point (:func:`main`), and re-exports
 the names other code uses.
 
-Every run is isolated: a method whose import fails or that raises becomes a
-row with status ``solver_error`` and the message in ``notes``; nothing aborts
-the sweep. Runs are independent tasks, each executed in a worker process that
-the harness owns (``--jobs`` of them), or as Dask tasks (``--dask [ADDRESS]``);
-a worker that crashes (segfault, abort, out of memory) turns its run into a
-``solver_error`` row and one that outlives the wall-clock limit is killed from
-outside, a ``time_limit`` row; the sweep goes on with a fresh worker
-(:mod:`comparisons.execution`).
+Every run is isolated (a failing, crashing or hanging method becomes a
+``solver_error`` or ``time_limit`` row and the sweep goes on): see
+:mod:`comparisons.runner`.
 """
 
 from __future__ import annotations
