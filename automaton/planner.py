@@ -611,10 +611,13 @@ class _Automaton:
         x_end = self.window_end(j, sigma)
         span = abs(x_end - x0)
         gone = self._left_set(x0, left)
-        # (a stance whose polygon ends right ahead takes no part either: it cannot
-        # become the mode, and its better slice there made two modes swap)
-        others = [i for i in self.sets[j] if i != k and i not in gone
-                  and not self._ends_ahead(x0, j, sigma, int(i))]
+        others = [i for i in self.sets[j] if i != k and i not in gone]
+        # A stance whose polygon ends right ahead of x0 takes no part until past that
+        # probe: it cannot become the mode, and its better slice at x0 made two modes
+        # swap (terrain_s0_149). Only near the start: a polygon that is empty there
+        # and appears further on is a candidate again.
+        ending = {i for i in others if self._ends_ahead(x0, j, sigma, int(i))}
+        soon = _PROBE * max(1.0, self.L)
         cap = self.cap
 
         def xi_of(eta):
@@ -653,7 +656,8 @@ class _Automaton:
             lo_e, hi_e = eng.u_extended(x, y[0])
             p = self.push(lo, hi, sigma)
             pk = hi_e[k] if sigma > 0 else -lo_e[k]
-            best = max(p[i] for i in others)
+            best = max((p[i] for i in others if eta > soon or i not in ending),
+                       default=-np.inf)
             if not np.isfinite(best):
                 return -1.0
             if not math.isfinite(pk):  # k's own extension empty (+1) or unbounded (-1)
