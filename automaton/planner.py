@@ -529,18 +529,19 @@ class _Automaton:
         p2 = self.push(lo2, hi2, sigma)
         return int(ties[np.argmax(p2[ties])])
 
-    def extremal(self, x0: float, b0: float, sigma: int, state: str, ref=None):
+    def extremal(self, x0: float, b0: float, sigma: int, state: str, ref=None, first_extra=-1):
         """Integrate AF (sigma = +1) or DB (sigma = -1) from ``(x0, b0)``.
 
         Returns ``(pieces, outcome, xi, b)`` with outcome one of ``end``,
         ``mvc``, ``jump`` (the next window's MVC is below the speed),
         ``intersection``; failures raise :class:`_Abort`. Pieces are in the
-        direction of travel.
+        direction of travel. ``first_extra``: the first mode's extra (events its
+        caller knows to be inward just past ``x0``, see :meth:`_integrate`).
         """
         pieces: list[_Piece] = []
         xi, b = x0, b0
         j = self.window(xi, sigma)
-        mode: tuple = ("stance", self.pick_mode(xi, b, j, sigma), -1)
+        mode: tuple = ("stance", self.pick_mode(xi, b, j, sigma), first_extra)
         # Modes entered at the current xi (reset when xi advances): a mode entered
         # twice at one point is a cycle between event handlers.
         here: list[tuple] = []
@@ -1634,12 +1635,23 @@ class _Automaton:
         # starts there too (a continuous profile) as a short AF that reaches the MVC
         # within about (_CP_OFFSET b) / (2 (u_max - MVC'/2)): logged as FF.
         bridge, b_cp = False, 0.0
+        decel_at: float | None = None  # xi of FF's last forced deceleration
         while True:
             if state in ("AF", "FF"):
                 self.enter(state, x, b)
             if state == "AF":
-                x_start = x
+                x_start, b_start = x, b
                 pieces, outcome, x, b = self.extremal(x, b, 1, "AF")
+                if outcome == "mvc" and decel_at == x_start and x == x_start:
+                    # FF's scan found the MVC unfollowable here (forced deceleration),
+                    # yet AF read its own stance's curve as reached at once: at a
+                    # V-kink of the MVC, where two stances' b_max cross, rounding of
+                    # an LP backend picked the one whose curve falls ahead
+                    # (terrain_s0_073 on lp-warm). FF's verdict stands: AF leaves the
+                    # curve inward, its curve events armed past _COMMIT.
+                    pieces, outcome, x, b = self.extremal(x_start, b_start, 1, "AF",
+                                                          first_extra=_KEEP_TOP)
+                decel_at = None
                 if bridge and (outcome != "mvc" or x - x_start > self.scan_step):
                     # Not a short climb back onto the curve: FF at the critical point
                     # was forced to decelerate at once.
@@ -1682,6 +1694,7 @@ class _Automaton:
                 elif outcome == "decel":
                     self.event(x, b, "FF", "AF", "forced deceleration")
                     state = "AF"
+                    decel_at = x
                 else:
                     self.event(x, b, "FF", "SA", "forced acceleration")
                     state = "SA"

@@ -53,6 +53,14 @@ a plan failed its check:
   stance whose polygon ends just ahead now takes no part in the best-stance
   event and is not chosen as the next mode.
 
+* ``fuzz_terrain_s0_073`` (terrain corpus): untraversable (the maximal profile
+  from a critical point reaches zero speed at xi = 0.69565 m; the HiGHS MI gets
+  through only by one interval whose u is admissible at its midpoint alone).
+  On lp-warm FF's "forced deceleration" at the critical point and AF's "MVC
+  reached at once" there alternated until the revisit rule stopped them; AF
+  now leaves the curve inward when FF found it unfollowable at that point.
+  Both backends: infeasible at the same xi.
+
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
 answer the same polygon queries to ~1e-9 and the integration is at rtol 1e-8;
@@ -116,6 +124,18 @@ def test_fuzz_disagreement_backends_agree(name: str) -> None:
     assert durations["lp-warm"] == pytest.approx(durations["faces"], rel=BACKEND_REL_TOL)
 
 
+def test_untraversable_terrain_is_infeasible_on_every_backend_at_one_xi() -> None:
+    sc = load_scenario(str(HERE / "fuzz_terrain_s0_073.toml"))
+    where = []
+    for backend in ("faces", "lp-warm"):
+        plan = plan_automaton(sc, backend=backend)
+        assert plan.status is PlanStatus.INFEASIBLE, (backend, plan.failure)
+        where.append(plan.failure.xi)
+    # the zero-speed point of one integrated profile, located by both to rtol ~1e-8
+    assert where[1] == pytest.approx(where[0], abs=1e-6)
+    assert where[0] == pytest.approx(0.69565, abs=1e-4)
+
+
 def test_a_polygon_ending_inside_its_window_is_handed_over() -> None:
     """fuzz_s0_518's premise: stance f3f4 is valid from 0.659554 but its polygon is
     empty until ~0.659606 (every backend), and DB crosses that edge at b ~ 0.503."""
@@ -144,7 +164,7 @@ def test_a_revisit_is_a_solver_error_at_once(monkeypatch: pytest.MonkeyPatch) ->
     def follow(self, x0):  # FF always forced to decelerate where it starts
         return planner_module._Piece("FF"), "decel", x0, self.mvc(x0, self.window(x0, 1))
 
-    def extremal(self, x0, b0, sigma, state, ref=None):  # AF back on the MVC at once
+    def extremal(self, x0, b0, sigma, state, ref=None, first_extra=-1):  # AF on the MVC at once
         return [], "mvc", x0, b0
 
     monkeypatch.setattr(planner_module._Automaton, "follow", follow)
