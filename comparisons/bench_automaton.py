@@ -96,9 +96,9 @@ BREAKDOWN = {
 class _Breakdown:
     """``time.process_time`` counters around the automaton's stages (one plan at a time).
 
-    Wraps module attributes of :mod:`automaton.planner` while active; the
+    Wraps attributes of the :mod:`automaton` modules while active; the
     counters nest (``rhs`` and ``events`` run inside ``solve_ivp``, which runs
-    inside ``_integrate``; ``brentq`` inside ``_scan``) and are reported
+    inside ``Extremal._integrate``; ``brentq`` inside ``Scans.scan``) and are reported
     exclusive. Each counter costs two clock reads (~0.5 us), so the
     instrumented total is a little larger than a plain run; the shares are what
     the report uses. Also counts right-hand-side calls and RK45 steps
@@ -125,17 +125,19 @@ class _Breakdown:
         return wrapped
 
     def __enter__(self):
-        from automaton import planner
+        from automaton import extremal, integration, planner, scans
 
-        self.saved = {name: getattr(planner, name) for name in
-                      ("Oracle", "make_engine", "solve_ivp", "_duration", "brentq")}
-        self.saved_methods = {name: getattr(planner._Automaton, name)
-                              for name in ("_integrate", "_scan")}
-        planner.Oracle = self.timed("build", self.saved["Oracle"])
-        planner.make_engine = self.timed("build", self.saved["make_engine"])
-        planner._duration = self.timed("duration", self.saved["_duration"])
-        planner.brentq = self.timed("brent", self.saved["brentq"])
-        ivp = self.saved["solve_ivp"]
+        # (module, attribute) pairs: where each wrapped name is looked up at run time.
+        self.saved = {(mod, name): getattr(mod, name) for mod, name in
+                      ((planner, "Oracle"), (planner, "make_engine"), (planner, "duration"),
+                       (integration, "solve_ivp"), (scans, "brentq"),
+                       (extremal.Extremal, "_integrate"), (scans.Scans, "scan"))}
+        key = {name: (mod, name) for mod, name in self.saved}
+        planner.Oracle = self.timed("build", self.saved[key["Oracle"]])
+        planner.make_engine = self.timed("build", self.saved[key["make_engine"]])
+        planner.duration = self.timed("duration", self.saved[key["duration"]])
+        scans.brentq = self.timed("brent", self.saved[key["brentq"]])
+        ivp = self.saved[key["solve_ivp"]]
 
         def solve_ivp(fun, t_span, y0, *, events=(), **kwargs):
             wrapped = []
@@ -150,18 +152,14 @@ class _Breakdown:
             self.n["attempts"] += (sol.nfev - 2) // 6
             return sol
 
-        planner.solve_ivp = self.timed("solve_ivp", solve_ivp)
-        planner._Automaton._integrate = self.timed("integrate", self.saved_methods["_integrate"])
-        planner._Automaton._scan = self.timed("scans", self.saved_methods["_scan"])
+        integration.solve_ivp = self.timed("solve_ivp", solve_ivp)
+        extremal.Extremal._integrate = self.timed("integrate", self.saved[key["_integrate"]])
+        scans.Scans.scan = self.timed("scans", self.saved[key["scan"]])
         return self
 
     def __exit__(self, *exc):
-        from automaton import planner
-
-        for name, value in self.saved.items():
-            setattr(planner, name, value)
-        for name, value in self.saved_methods.items():
-            setattr(planner._Automaton, name, value)
+        for (mod, name), value in self.saved.items():
+            setattr(mod, name, value)
 
     def shares(self) -> dict[str, float]:
         """Exclusive seconds per :data:`BREAKDOWN` category (sums to ``total``)."""

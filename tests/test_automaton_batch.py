@@ -2,7 +2,7 @@
 
 The FF / SA scans evaluate their grid points in batches
 (``FacesEngine.many_b_ranges`` / ``many_u_ranges`` and
-``_Automaton._ff_many``) and root-find one point at a time
+``FollowSearch._ff_many`` of :mod:`automaton.follow`) and root-find one point at a time
 (``b_ranges`` / ``u_ranges`` / ``ff_margins``); both must give the same answer
 or a scan could stop at a different place than its root finder. They perform
 the same floating-point operations on the same per-xi floats, so they agree
@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from automaton.engine import FacesEngine, FacesEngine2D, make_engine
-from automaton.planner import _Automaton
+from automaton.machine import Automaton
 from formulations.oracle import Oracle
 from formulations.scenario_io import load_scenario
 
@@ -64,22 +64,23 @@ def test_many_b_and_u_ranges_match_one_xi(setup):
 
 def test_batched_ff_margins_match_one_point(setup):
     sc, eng = setup
-    auto = _Automaton(sc, eng, sc.length / 128, sc.length / 512, 1e-8)
+    auto = Automaton(sc, eng, sc.length / 128, sc.length / 512, 1e-8)
+    ctx, ff_sa = auto.ctx, auto.ff
     checked = 0
-    for j, stances in enumerate(auto.set_lists):
+    for j, stances in enumerate(ctx.set_lists):
         if not stances:
             continue
-        a, c = float(auto.bps[j]), float(auto.bps[j + 1])
+        a, c = float(ctx.bps[j]), float(ctx.bps[j + 1])
         xs = np.linspace(a, c, 9)
-        batch = auto._ff_many(xs, j)
+        batch = ff_sa._ff_many(xs, j)
         assert batch is not None
         for x, (ff, ms) in zip(xs.tolist(), batch, strict=True):
-            ref = auto.ff_margins(x, j)
+            ref = ff_sa.ff_margins(x, j)
             assert _close(ff[1], ref[1], 1e-14)  # MVC
             assert _close(ff[2], ref[2], 1e-8)  # its slope
             assert _close(ff[0], ref[0], 1e-8)  # the two FF margins
             assert ff[3] == ref[3]  # stance label
-            assert _close(ms, auto.min_speed(x, j), 1e-14)
+            assert _close(ms, ctx.min_speed(x, j), 1e-14)
             checked += 1
     assert checked >= 9
 

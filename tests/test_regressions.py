@@ -79,7 +79,9 @@ from pathlib import Path
 import pytest
 
 from automaton import plan_automaton
-from automaton import planner as planner_module
+from automaton.extremal import Extremal
+from automaton.follow import FollowSearch
+from automaton.states import Piece
 from comparisons.fuzz import BACKEND_REL_TOL
 from formulations.plan import PlanStatus
 from formulations.scenario_io import load_scenario
@@ -162,13 +164,14 @@ def test_a_revisit_is_a_solver_error_at_once(monkeypatch: pytest.MonkeyPatch) ->
     not the transition cap, ends it, within milliseconds."""
 
     def follow(self, x0):  # FF always forced to decelerate where it starts
-        return planner_module._Piece("FF"), "decel", x0, self.mvc(x0, self.window(x0, 1))
+        ctx = self.ctx
+        return Piece("FF"), "decel", x0, ctx.mvc(x0, ctx.window(x0, 1))
 
     def extremal(self, x0, b0, sigma, state, ref=None, first_extra=-1):  # AF on the MVC at once
         return [], "mvc", x0, b0
 
-    monkeypatch.setattr(planner_module._Automaton, "follow", follow)
-    monkeypatch.setattr(planner_module._Automaton, "extremal", extremal)
+    monkeypatch.setattr(FollowSearch, "follow", follow)
+    monkeypatch.setattr(Extremal, "extremal", extremal)
     sc = load_scenario("double_integrator_capped")
     t0 = time.perf_counter()
     plan = plan_automaton(sc)

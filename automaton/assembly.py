@@ -1,0 +1,142 @@
+"""Plan assembly: the profile pieces as one sample sequence, and its duration.
+
+Durations: ``T = int dxi / sqrt(b)`` per sample interval by 5-point
+Gauss-Legendre on the exact dense output of the AF/DB pieces (on a cubic
+Hermite of ``(b, db/dxi)`` for FF and sliding pieces), with the samples
+graded geometrically where ``b`` changes fast (rest at a path end, where
+the constant-``u`` rule ``dt = 2 dxi / (s_k + s_{k+1})`` of
+:meth:`Plan.times` is used); about 1e-6 relative on the built-ins with the
+defaults (``Plan.times()`` on the same samples agrees to ~1e-5).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from formulations.timelaw import interval_times
+
+from .states import Piece
+
+
+def increasing(xs: list[float], tol: float) -> bool:
+    """Every ``xs[i + 1] > xs[i] + tol`` (the merge test of the sample loops, all at once)."""
+    a = np.array(xs)
+    return bool(np.all(a[1:] > a[:-1] + tol))
+
+
+def assemble(pieces: list[Piece], L: float):
+    """Concatenate the profile pieces into one sample sequence (xi increasing).
+
+    A sample within ``1e-14 max(1, L)`` of the last kept one is dropped (a
+    piece junction keeps the lower ``b`` of the two: a splice point). Per
+    interval: ``db/dxi`` at both ends from its own piece, the stance label, the
+    state and how its duration is integrated (``fid``: ``-1`` chord rule for a
+    gap between pieces, ``-2`` cubic Hermite of a curve piece, else the index
+    of the piece's exact ``b(xi)`` in ``fn_list``; pieces sharing one ``b(xi)``
+    share the index). Returns arrays ``xi, b, d_left, d_right, fid``, then
+    ``fn_list, labels, states``.
+    """
+    tol = 1e-14 * max(1.0, L)
+    xi, b, labels, states, fid = [], [], [], [], []
+    d_left, d_right = [], []
+    fn_list: list = []
+    fn_index: dict[int, int] = {}
+    for p in pieces:
+        if p.fn is None:
+            f = -2
+        else:
+            f = fn_index.get(id(p.fn))
+            if f is None:
+                f = fn_index[id(p.fn)] = len(fn_list)
+                fn_list.append(p.fn)
+        px = p.xi
+        m = len(px)
+        i0 = 0
+        if xi:
+            last = xi[-1] + tol
+            while i0 < m and px[i0] <= last:
+                i0 += 1
+            if i0 > 0:  # piece junction: the lower of the two (a splice point)
+                b[-1] = min(b[-1], p.b[0])
+        if i0 < m and (m - i0 < 2 or increasing(px[i0:], tol)):
+            # Bulk: every sample from i0 on is kept (xi increases by more than tol).
+            if xi:
+                # Intervals ending at samples i0..m-1 (i = 0: a gap between pieces).
+                if i0 == 0:
+                    fid.append(-1)
+                    d_left.append(0.0)
+                    d_right.append(p.db[0])
+                    labels.append(p.labels[0] if p.labels else (labels[-1] if labels else ""))
+                    states.append(p.state)
+                    start = 1
+                else:
+                    start = i0
+            else:
+                start = 1
+            n = m - start
+            if n > 0:
+                fid.extend([f] * n)
+                d_left.extend(p.db[start - 1:m - 1])
+                d_right.extend(p.db[start:m])
+                labels.extend(p.labels[start - 1:m - 1])
+                states.extend([p.state] * n)
+            xi.extend(px[i0:])
+            b.extend(p.b[i0:])
+            continue
+        for i in range(i0, m):
+            if xi and px[i] <= xi[-1] + tol:
+                continue
+            if xi:
+                # An interval inside one piece (its left sample may have been merged
+                # with the previous piece's last one) uses that piece's exact b(xi);
+                # a gap between pieces (a splice) keeps the chord rule.
+                fid.append(f if i > 0 else -1)
+                d_left.append(p.db[i - 1] if i > 0 else 0.0)
+                d_right.append(p.db[i])
+                if i > 0:
+                    labels.append(p.labels[i - 1])
+                else:
+                    labels.append(p.labels[0] if p.labels else (labels[-1] if labels else ""))
+                states.append(p.state)
+            xi.append(px[i])
+            b.append(p.b[i])
+    return (np.array(xi), np.array(b), np.array(d_left), np.array(d_right),
+            np.array(fid, dtype=int), fn_list, labels, states)
+
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
+
+
+def duration(xi: np.ndarray, b: np.ndarray, d_left: np.ndarray, d_right: np.ndarray,
+              fid: np.ndarray, fn_list: list) -> float:
+    """``T = int dxi / sqrt(b)`` over the samples, more accurately than the chord rule.
+
+    Per interval: 5-point Gauss-Legendre on the exact ``b(xi)`` of an integrated
+    (AF/DB) piece (``fid >= 0``: ``fn_list[fid]``), or on the cubic Hermite
+    interpolant of ``(b, db/dxi)`` of a curve piece (FF, sliding; ``fid = -2``);
+    an interval touching ``b = 0`` (rest), or where ``b`` varies by more than
+    5%, or a gap between pieces (``fid = -1``), keeps the constant-``u`` rule
+    ``2 dxi / (s_k + s_{k+1})`` (exact for linear ``b``, the behaviour at rest;
+    the samples are graded there).
+    """
+    h = np.diff(xi)
+    chord = interval_times(xi, np.sqrt(b))  # the one time law's chord rule
+    lo_b, hi_b = np.minimum(b[:-1], b[1:]), np.maximum(b[:-1], b[1:])
+    smooth = (lo_b > 0) & (hi_b <= 1.05 * lo_b) & (h > 0) & (fid != -1)
+    nodes = 0.5 * (_GL_X + 1.0)  # on [0, 1]
+    T = np.where(smooth, 0.0, chord)
+    idx = np.flatnonzero(smooth)
+    if idx.size:
+        x_nodes = xi[idx, None] + h[idx, None] * nodes[None, :]
+        # Hermite basis on [0, 1].
+        t = nodes[None, :]
+        h00, h10 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t
+        h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
+        bb = (h00 * b[idx, None] + h10 * (h[idx] * d_left[idx])[:, None]
+              + h01 * b[idx + 1, None] + h11 * (h[idx] * d_right[idx])[:, None])
+        f_idx = fid[idx]
+        for g in np.unique(f_idx[f_idx >= 0]).tolist():
+            rows = np.flatnonzero(f_idx == g)
+            bb[rows] = np.asarray(fn_list[g](x_nodes[rows].ravel())).reshape(len(rows), -1)
+        T[idx] = 0.5 * h[idx] * np.sum(_GL_W[None, :] / np.sqrt(np.maximum(bb, 1e-300)), axis=1)
+    return float(np.sum(T))

@@ -1,0 +1,267 @@
+"""Scans along a curve ``beta(xi)``, and the sliding modes of AF / DB on a stance's own curve.
+
+Where the profile lies on a curve -- FF on the MVC (:mod:`automaton.follow`), and
+AF/DB on one stance's own ``b_max,S`` or ``b_min,S`` curve, a Filippov sliding
+mode on the discontinuity of ``p`` in ``b`` -- the profile is the curve
+``beta(xi)`` itself and nothing is integrated. :meth:`Scans.scan` walks along
+``xi`` (step ``scan_step``) over the margins that keep the sliding mode alive
+(inner side pushes into the curve, outer side pushes back, e.g. for FF
+``2 max U^- >= beta' >= 2 min U^-`` with ``U^-`` the union of slices just
+below the curve) and locates the first sign change by ``brentq``. ``beta'``
+is a central finite difference of the exact curve (``FD_STEP``, 1e-6 m). A
+margin that dips below zero and recovers within one scan step is missed: that
+is the one place where an event can be stepped over (state the step with
+``scan_step``). A scan's root is bracketed from its probe point and classified
+by the margin failing just past it.
+
+Chatter labels are ``"A|B"``: in a sliding mode the stance below the curve and
+the one above it (in FF see :mod:`automaton.follow`). A scan interval carries
+the stances of both its ends (the holding stance or pair can change inside a
+step), so a one-interval ``"A|B"`` also marks a plain switch on the curve.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+
+from formulations.plan import CHATTER_SEPARATOR
+
+from .context import Context
+from .states import KEEP_BOT, KEEP_TOP, Piece, memo
+from .tolerances import DEEP
+
+
+class Scans:
+    """The scan along a curve and the sliding modes on a stance's own curve."""
+
+    def __init__(self, ctx: Context):
+        self.ctx = ctx
+
+    def scan(self, x0, x_end, sigma, margin_fn, piece, sample_fn, skip_start=False,
+              prefetch=None, holders=None, curve=None):
+        """Walk from ``x0`` towards ``x_end`` until a margin of ``margin_fn`` drops to <= 0.
+
+        Samples ``piece`` with ``sample_fn(x) -> (margins, beta, d_beta, label, ...)``.
+        Returns ``(x_stop, index of the margin that failed or None at x_end)``.
+        ``prefetch(xs)``, if given, evaluates the scan's grid points ahead in
+        batches (8, 16, ... 64 points: a scan that stops early wastes little);
+        root finding between them stays one point at a time. ``holders(x)``, if
+        given, names the stances that can hold the curve alone at ``x`` (see
+        :meth:`_fill`).
+        """
+        span = abs(x_end - x0)
+        n = max(1, int(math.ceil(span / self.ctx.scan_step)))
+        xs = x0 + sigma * np.linspace(0.0, span, n + 1)
+        ahead = [0, 8]  # grid points prefetched, next batch size
+
+        def ensure(i):
+            if prefetch is not None and i >= ahead[0]:
+                stop = min(len(xs), ahead[0] + ahead[1])
+                prefetch(xs[ahead[0]:stop])
+                ahead[0], ahead[1] = stop, min(2 * ahead[1], 64)
+
+        ensure(0)
+        m_prev = margin_fn(xs[0])
+        samples = []
+
+        def record(x):
+            _, beta, d_beta, label = sample_fn(x)[:4]
+            samples.append((x, beta, d_beta, label))
+
+        # Left end of the next root bracket.
+        x_left = float(xs[0])
+        if skip_start and span > 0:
+            # The start is a root of a margin (a tangency): decide just past it,
+            # and bracket the next root from there (the margin is zero to within
+            # rounding at the start itself).
+            x_probe = x0 + sigma * min(1e-9 * max(1.0, self.ctx.L), 0.5 * span)
+            m_prev = margin_fn(x_probe)
+            record(xs[0])
+            if m_prev.min() > 0:
+                x_left = x_probe
+            if m_prev.min() <= 0:
+                self._fill(piece, samples, sigma, holders, curve)
+                return float(xs[0]), int(np.argmin(m_prev))
+        elif m_prev.min() <= 0:
+            record(xs[0])
+            self._fill(piece, samples, sigma, holders, curve)
+            return float(xs[0]), int(np.argmin(m_prev))
+        else:
+            record(xs[0])
+        for i in range(1, len(xs)):
+            ensure(i)
+            x = xs[i]
+            m = margin_fn(x)
+            if m.min() <= 0:
+                x_prev = x_left
+                root = x_prev
+                if margin_fn(x_prev).min() > 0:
+                    root = brentq(lambda z: float(margin_fn(z).min()), x_prev, x,
+                                  xtol=1e-13, rtol=1e-15)
+                record(root)
+                self._fill(piece, samples, sigma, holders, curve)
+                # The margin that fails is the one failing just past the root
+                # (another may fail later in the same step and be the lowest at its
+                # end); brentq's root is within ~1e-13 of the sign change, on
+                # either side of it when the margin jumps.
+                m_root = margin_fn(root)
+                if m_root.min() > 0:
+                    z = root + sigma * 1e-12 * max(1.0, abs(root))
+                    m_z = margin_fn(z) if (z - x) * sigma < 0 else m
+                    m_root = m_z if m_z.min() <= 0 else m
+                return float(root), int(np.argmin(m_root))
+            record(x)
+            x_left = float(x)
+        self._fill(piece, samples, sigma, holders, curve)
+        return float(xs[-1]), None
+
+    def _fill(self, piece, samples, sigma, holders=None, curve=None):
+        """Add the scan's samples to ``piece``, with the label of each interval.
+
+        ``curve(x) -> (beta, d beta / dxi)``, if given, densifies intervals longer
+        than ``sample_step`` with points on the exact curve: the profile between
+        samples is read as constant ``u`` (the chord), which on a curved sliding
+        or MVC piece is off the curve by ``h^2 |beta''| / 8``; at the scan step
+        that could leave the convex hull of the stances holding the curve
+        (regression 1142: a 1.4 N dynamics residual), at ``sample_step`` it is
+        16 times smaller.
+        """
+        for i, (x, beta, d_beta, label) in enumerate(samples):
+            # The interval ending at sample i carries the stances of both its ends
+            # (the holding stance or chatter pair can change inside a scan step).
+            prev = samples[i - 1][3] if i > 0 else label
+            both = prev.split(CHATTER_SEPARATOR) + label.split(CHATTER_SEPARATOR)
+            names = {n for n in both if n}
+            if holders is not None and len(names) == 2 and len(both) == 2:
+                # Two single stances, the preferred one changing inside the step: when
+                # one of them holds the curve at both ends, the interval is that
+                # stance alone (a plain switch at a sample), not chatter.
+                if prev in holders(x):
+                    names = {prev}
+                elif label in holders(samples[i - 1][0]):
+                    names = {label}
+            joined = CHATTER_SEPARATOR.join(sorted(names))
+            if curve is not None and i > 0:
+                xa, beta_a, d_a = samples[i - 1][:3]
+                n = int(math.ceil(abs(x - xa) / self.ctx.sample_step))
+                pts = [(xa, beta_a, sigma * d_a)]
+                for m in range(1, n):
+                    z = xa + (x - xa) * m / n
+                    pts.append((z, *curve(z)))
+                pts.append((x, beta, sigma * d_beta))
+                for z, c, dc in self._refine_curve(pts, curve)[1:-1]:
+                    piece.add(z, max(c, 0.0), dc, joined)
+            # d_beta is in the travel direction; store d/dxi.
+            piece.add(x, max(beta, 0.0), sigma * d_beta, joined)
+
+    def _refine_curve(self, pts: list, curve) -> list:
+        """Bisect the intervals of curve samples ``(x, beta, dbeta/dxi)`` whose chord
+        misses the curve (the rule of :func:`automaton.integration.refine_chords`), up to 8 times: a
+        kink of a sliding curve or of the MVC between two samples (a vertex of the
+        polygon becoming the top) left a 0.5 N residual on its chord
+        (random_s1_087)."""
+        for _ in range(8):
+            out, split = [pts[0]], False
+            for (xa, ca, _), (xb, cb, db) in zip(pts[:-1], pts[1:], strict=True):
+                h = xb - xa
+                if abs(h) > 1e-9 * max(1.0, self.ctx.L):
+                    zm = 0.5 * (xa + xb)
+                    cm, dm = curve(zm)
+                    miss = self.ctx.chord_miss((cb - ca) / h, dm, 0.5 * (ca + cb), cm)
+                    if math.isfinite(cm) and miss > self.ctx.u_tol:
+                        out.append((zm, cm, dm))
+                        split = True
+                out.append((xb, cb, db))
+            pts = out
+            if not split:
+                break
+        return sorted(pts) if pts[0][0] <= pts[-1][0] else sorted(pts, reverse=True)
+
+    def slide_margins(self, xi, j, sigma, kind, k):
+        """Margins (> 0 keeps sliding) and the chatter label on stance ``k``'s curve."""
+        beta = self.ctx.curve(kind, k, xi, j)
+        if not np.isfinite(beta):
+            return np.array([-1.0, -1.0]), beta, 0.0, "", -1, -1
+        d_beta = sigma * self.ctx.slope(kind, k, xi, j, sigma)
+        b_in = self.ctx.below(beta) if kind == "max" else self.ctx.above(beta)
+        b_out = self.ctx.above(beta) if kind == "max" else self.ctx.below(beta)
+        lo_i, hi_i = self.ctx.slices(xi, b_in, j)
+        lo_o, hi_o = self.ctx.slices(xi, b_out, j)
+        p_in = self.ctx.push(lo_i, hi_i, sigma)
+        # The inner side also one DEEP step further in: a polygon whose top (bottom)
+        # edge is nearly flat reaches its full slice only ~1e-7 b inside the curve,
+        # and the tip probed at SIDE reads as not pushing into it (random_s1_087:
+        # a false exit from the sliding mode, then 13 N outside the polygon). A
+        # profile that close to the curve is on it for the check (m |x''| 1e-6 b N).
+        b_deep = beta - DEEP * max(1.0, beta) if kind == "max" else beta + DEEP * max(1.0, beta)
+        lo_d, hi_d = self.ctx.slices(xi, b_deep, j)
+        p_in = np.fmax(p_in, self.ctx.push(lo_d, hi_d, sigma))
+        p_out = self.ctx.push(lo_o, hi_o, sigma).copy()
+        # Outside its own curve stance k is not admissible (an LP backend's
+        # tolerance can still report a slice there), as in _leave.
+        p_out[k] = -np.inf
+        self.ctx.drop_on_curve(p_out, xi, beta, kind)
+        if not np.isfinite(p_in).any():
+            return np.array([-1.0, -1.0]), beta, d_beta, "", -1, -1
+        ji = int(np.argmax(p_in))
+        jo = int(np.argmax(p_out)) if np.isfinite(p_out).any() else -1
+        f_in = 2 * float(p_in[ji])
+        f_out = 2 * float(p_out[jo]) if jo >= 0 else (-math.inf if kind == "max" else math.inf)
+        if kind == "max":
+            margins = np.array([f_in - d_beta, d_beta - f_out])
+        else:
+            margins = np.array([d_beta - f_in, f_out - d_beta])
+        margins = np.where(np.isfinite(margins), margins, 1e9)
+        if jo < 0:
+            margins[1] = -1.0 if kind == "min" else margins[1]
+        label = (CHATTER_SEPARATOR.join(sorted({self.ctx.names[ji], self.ctx.names[jo]}))
+                 if jo >= 0 else self.ctx.names[ji])
+        return margins, beta, d_beta, label, ji, jo
+
+    def slide(self, x0, j, sigma, mode, state, ref):
+        """Sliding mode along stance ``k``'s ``b_max`` / ``b_min`` curve (chatter in AF / DB)."""
+        _, kind, k = mode
+        x_end = self.ctx.window_end(j, sigma)
+
+        # The scan asks for the margins and the sample at the same abscissae.
+        slm = memo(lambda x: self.slide_margins(x, j, sigma, kind, k))
+
+        def margin_fn(x):
+            m = slm(x)[0]
+            extra = []
+            beta = self.ctx.curve(kind, k, x, j)
+            extra.append(self.ctx.cap - beta)
+            if ref is not None:
+                f_ref, r_lo, r_hi = ref
+                if r_lo <= x <= r_hi:
+                    extra.append(float(f_ref(x)) - beta)
+            return np.concatenate([m, extra])
+
+        piece = Piece(state)
+        x_stop, idx = self.scan(x0, x_end, sigma, margin_fn, piece, slm,
+                                 curve=lambda z: (self.ctx.curve(kind, k, z, j),
+                                                  self.ctx.slope(kind, k, z, j)))
+        b_stop = self.ctx.curve(kind, k, x_stop, j)
+        if idx is None:
+            return piece, x_stop, b_stop, "window", None
+        if idx >= 3:
+            return piece, x_stop, b_stop, "intersection", None
+        if idx == 2:
+            return piece, x_stop, b_stop, "mvc", None
+        ended = self.ctx.vanished(x_stop, b_stop, j, sigma, k) if math.isfinite(b_stop) else None
+        if ended is not None:
+            return (piece, x_stop, b_stop) + ended
+        m, beta, d_beta, label, ji, jo = self.slide_margins(x_stop, j, sigma, kind, k)
+        if idx == 0:  # the inner side no longer pushes into the curve: leave inward
+            # (tangent to the curve at x_stop: its own event is inward past it)
+            keep = (KEEP_TOP if kind == "max" else KEEP_BOT) if ji == k else -1
+            return piece, x_stop, b_stop, "mode", ("stance", ji, keep)
+        if jo < 0:
+            if kind == "max":
+                return piece, x_stop, b_stop, "mvc", None
+            return piece, x_stop, b_stop, "fail", "zero or min speed"
+        return piece, x_stop, b_stop, "mode", ("stance", jo, ("x", k, kind))
+
