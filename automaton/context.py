@@ -16,7 +16,7 @@ from formulations.model import Scenario
 from formulations.plan import check_tolerances
 
 from .engine import Engine
-from .states import Abort, Piece, TraceRun
+from .states import Abort, Outcome, Piece, StanceMode, TraceRun
 from .tolerances import B_TOL, FD_STEP, KINK, M_TOL, PROBE, SIDE, TIE
 
 
@@ -195,10 +195,11 @@ class Context:
         """Append pieces to the exploration trace (for the algorithm figures)."""
         for p in pieces:
             if len(p.xi) > 1:
-                self.trace.append(TraceRun(p.state, np.array(p.xi),
+                self.trace.append(TraceRun(str(p.state), np.array(p.xi),
                                            np.sqrt(np.maximum(np.array(p.b), 0.0)),
                                            tuple(p.labels)))
 
+    # -- best stance, polygons ending, curves coinciding -------------------------
     def push(self, lo: np.ndarray, hi: np.ndarray, sigma: int) -> np.ndarray:
         return hi if sigma > 0 else -lo
 
@@ -231,7 +232,7 @@ class Context:
         blo, bhi = self.eng.b_ranges(x_p)
         return not blo[k] <= bhi[k]
 
-    def vanished(self, xi, b, j, sigma, k):
+    def vanished(self, xi: float, b: float, j: int, sigma: int, k: int):
         """Stance ``k``'s polygon ends at ``xi`` inside its window: hand over, or stop.
 
         A polygon can shrink to nothing inside its validity window (a contact
@@ -251,12 +252,12 @@ class Context:
         blo, bhi = self.eng.b_ranges(x_p)
         new = self.pick_mode(x_p, b, j, sigma, {k})
         if new >= 0:
-            return "mode", ("stance", new, -1)
+            return Outcome.MODE, StanceMode(new)
         top = max((float(bhi[i]) for i in self.sets[j] if i != k and blo[i] <= bhi[i]),
                   default=-math.inf)
         if b > top:
-            return "mvc", None
-        return "fail", "zero or min speed: below the minimum speed of every valid stance"
+            return Outcome.MVC, None
+        return Outcome.FAIL, "zero or min speed: below the minimum speed of every valid stance"
 
     def drop_on_curve(self, p_out: np.ndarray, xi: float, beta: float, kind: str) -> None:
         """Drop from ``p_out`` the stances whose own ``kind`` curve is on ``beta`` too.

@@ -56,7 +56,7 @@ from formulations.plan import PlanStatus
 from .context import Context
 from .integration import arc_samples, solve
 from .scans import Scans
-from .states import KEEP_BETTER, Abort, Piece
+from .states import KEEP_BETTER, Abort, Left, Mode, Outcome, Piece, SlideMode, StanceMode, State
 from .tolerances import B_TOL, COMMIT, M_TOL, PROBE, SAME_XI
 
 
@@ -68,22 +68,23 @@ class Extremal:
         self.ctx = ctx
         self.scans = scans
 
-    def extremal(self, x0: float, b0: float, sigma: int, state: str, ref=None, first_extra=-1):
+    def extremal(self, x0: float, b0: float, sigma: int, state: State, ref=None,
+                 first_keep: tuple[str, ...] = ()):
         """Integrate AF (sigma = +1) or DB (sigma = -1) from ``(x0, b0)``.
 
-        Returns ``(pieces, outcome, xi, b)`` with outcome one of ``end``,
-        ``mvc``, ``jump`` (the next window's MVC is below the speed),
-        ``intersection``; failures raise :class:`Abort`. Pieces are in the
-        direction of travel. ``first_extra``: the first mode's extra (events its
+        Returns ``(pieces, outcome, xi, b)`` with outcome one of ``END``,
+        ``MVC``, ``JUMP`` (the next window's MVC is below the speed),
+        ``INTERSECTION``; failures raise :class:`Abort`. Pieces are in the
+        direction of travel. ``first_keep``: the first mode's ``keep`` (events its
         caller knows to be inward just past ``x0``, see :meth:`_integrate`).
         """
         pieces: list[Piece] = []
         xi, b = x0, b0
         j = self.ctx.window(xi, sigma)
-        mode: tuple = ("stance", self.ctx.pick_mode(xi, b, j, sigma), first_extra)
+        mode: Mode = StanceMode(self.ctx.pick_mode(xi, b, j, sigma), first_keep)
         # Modes entered at the current xi (reset when xi advances): a mode entered
         # twice at one point is a cycle between event handlers.
-        here: list[tuple] = []
+        here: list[tuple[Mode, int]] = []
         x_here = xi
         tol_x = SAME_XI * max(1.0, self.ctx.L)
         while True:
@@ -95,58 +96,56 @@ class Extremal:
             here.append((mode, j))
             if len(self.ctx.sets[j]) == 0:
                 raise self.ctx.fail_no_stance(j)
-            if mode[0] == "stance" and mode[1] < 0:
+            if isinstance(mode, StanceMode) and mode.k < 0:
                 if b >= self.ctx.mvc(xi, j) * (1 - 1e-7):
-                    return pieces, "mvc", xi, b
+                    return pieces, Outcome.MVC, xi, b
                 raise Abort(xi, "zero or min speed: no valid stance admits the speed "
                              f"{math.sqrt(max(b, 0)):.6g} m/s")
-            if mode[0] == "stance":
-                piece, xi, b, what, info = self._integrate(xi, b, j, sigma, mode[1], state, ref,
-                                                           extra=mode[2])
+            if isinstance(mode, StanceMode):
+                piece, xi, b, what, info = self._integrate(xi, b, j, sigma, mode.k, state, ref,
+                                                           mode.keep, mode.left)
             else:
                 piece, xi, b, what, info = self.scans.slide(xi, j, sigma, mode, state, ref)
             if piece is not None and len(piece.xi) > 1:
                 pieces.append(piece)
-            if what == "mvc" and ref is not None and ref[1] <= xi <= ref[2] \
+            if what == Outcome.MVC and ref is not None and ref[1] <= xi <= ref[2] \
                     and b >= float(ref[0](xi)) - 1e-7 * max(1.0, b):
-                what = "intersection"  # met the forward trajectory where it lies on the MVC
-            if what in ("intersection", "mvc"):
+                what = Outcome.INTERSECTION  # met the forward trajectory where it lies on the MVC
+            if what in (Outcome.INTERSECTION, Outcome.MVC):
                 return pieces, what, xi, b
-            if what == "fail":
+            if what == Outcome.FAIL:
                 raise Abort(xi, info)
-            if what == "window":
+            if what == Outcome.WINDOW:
                 if (sigma > 0 and xi >= self.ctx.L) or (sigma < 0 and xi <= 0.0):
-                    return pieces, "end", xi, b
+                    return pieces, Outcome.END, xi, b
                 j = self.ctx.window(xi, sigma)
                 if len(self.ctx.sets[j]) == 0:
                     raise self.ctx.fail_no_stance(j)
                 if b > self.ctx.mvc(xi, j) * (1 + 1e-7) + 1e-12:
-                    return pieces, "jump", xi, b
-                mode = ("stance", self.ctx.pick_mode(xi, b, j, sigma), -1)
+                    return pieces, Outcome.JUMP, xi, b
+                mode = StanceMode(self.ctx.pick_mode(xi, b, j, sigma))
                 continue
             mode = info  # a new mode chosen by the event handler
 
-    def _mode_name(self, mode: tuple) -> str:
-        kind, a, k = mode
-        if kind == "stance":
-            return self.ctx.names[a] if a >= 0 else "(none)"
-        return f"slide on {self.ctx.names[k]} b_{a}"
+    def _mode_name(self, mode: Mode) -> str:
+        if isinstance(mode, StanceMode):
+            return self.ctx.names[mode.k] if mode.k >= 0 else "(none)"
+        return f"slide on {self.ctx.names[mode.k]} b_{mode.kind}"
 
-    def _integrate(self, x0, b0, j, sigma, k, state, ref, extra=-1):
+    def _integrate(self, x0: float, b0: float, j: int, sigma: int, k: int, state: State, ref,
+                   keep: tuple[str, ...] = (), left: Left | None = None):
         """One solve_ivp run in mode ``k`` until a terminal event or the window end.
 
-        ``extra`` (the mode's third entry): ``-1``; or the names of events the
+        ``keep`` (a :class:`StanceMode`'s): the names of events the
         caller knows to be inward just past ``x0`` (stance ``k`` confirmed best
         past a best-stance event; a sliding mode left inward at a tangency),
-        armed past the start even if they read as crossed at ``x0`` by rounding;
-        or ``("x", k_left, kind)``: the profile has just left stance
+        armed past the start even if they read as crossed at ``x0`` by rounding.
+        ``left = Left(k_left, kind)``: the profile has just left stance
         ``k_left``'s own ``b_kind`` curve outward, so ``k_left`` takes no part in
         the best-stance event (it is admissible at ``x0`` only by rounding, and
         the two would swap at one point forever) until the profile crosses back
         over that curve (event ``e_back``).
         """
-        keep = extra if isinstance(extra, tuple) and extra and extra[0] != "x" else ()
-        left = extra if isinstance(extra, tuple) and extra and extra[0] == "x" else None
         eng = self.ctx.eng
         x_end = self.ctx.window_end(j, sigma)
         span = abs(x_end - x0)
@@ -209,7 +208,7 @@ class Extremal:
 
         events = [e_top, e_bot, e_cap, e_better, e_zero]
         if left is not None:
-            _, k_left, kind_left = left
+            k_left, kind_left = left.k, left.kind
 
             def e_back(eta, y):
                 blo, bhi = eng.b_ranges(xi_of(eta))
@@ -228,7 +227,7 @@ class Extremal:
 
             events.append(e_int)
         if span <= 0:
-            return None, x0, b0, "window", None
+            return None, x0, b0, Outcome.WINDOW, None
         events, first_step, at_start = self._arm(events, rhs, b0, span,
                                                  keep=self._keep_distances(keep, left))
         if at_start is not None:
@@ -257,11 +256,11 @@ class Extremal:
         piece.extend(x0 + sigma * etas, np.maximum(bs, 0.0), sigma * d_eta, self.ctx.names[k])
         xi_f = xi_of(eta_f)
         if not fired:
-            return piece, (x_end if sol.status == 0 else xi_f), b_f, "window", None
+            return piece, (x_end if sol.status == 0 else xi_f), b_f, Outcome.WINDOW, None
         names = [ev.__name__ for ev in events]
         return self._fired(piece, xi_f, b_f, j, sigma, k, {names[i] for i in fired}, left)
 
-    def _keep_distances(self, keep: tuple, left) -> dict[str, float]:
+    def _keep_distances(self, keep: tuple[str, ...], left: Left | None) -> dict[str, float]:
         """Arming distance (m) of each event its caller knows to be inward at the start.
 
         Past a best-stance event the caller probed ``PROBE`` ahead; off a
@@ -324,16 +323,16 @@ class Extremal:
             short = short or ev.__name__ != "e_zero"
         return armed, (min(span, 1e-3 * self.ctx.scan_step) if short else None), None
 
-    def _fired(self, piece, xi_f, b_f, j, sigma, k, fired_names, left=None):
+    def _fired(self, piece, xi_f, b_f, j, sigma, k, fired_names, left: Left | None = None):
         """Outcome of an integration that stopped on the events ``fired_names``."""
         eng = self.ctx.eng
         one = getattr(eng, "u_extended_one", None)
         if "e_int" in fired_names:
-            return piece, xi_f, b_f, "intersection", None
+            return piece, xi_f, b_f, Outcome.INTERSECTION, None
         if "e_zero" in fired_names:
-            return piece, xi_f, b_f, "fail", "zero or min speed: the speed reaches zero"
+            return piece, xi_f, b_f, Outcome.FAIL, "zero or min speed: the speed reaches zero"
         if "e_cap" in fired_names:
-            return piece, xi_f, b_f, "mvc", None
+            return piece, xi_f, b_f, Outcome.MVC, None
         # k's polygon ending just ahead fires its b_min / b_max events, or the
         # best-stance event (k's own extension turns empty there)
         ended = self.ctx.vanished(xi_f, b_f, j, sigma, k)
@@ -375,13 +374,13 @@ class Extremal:
             else:
                 # k stays best just past xi_f: the event was rounding; integrate on
                 # with it armed past the start.
-                return piece, xi_f, b_f, "mode", ("stance", k, KEEP_BETTER)
-        return piece, xi_f, b_f, "mode", ("stance", new, -1)
+                return piece, xi_f, b_f, Outcome.MODE, StanceMode(k, KEEP_BETTER)
+        return piece, xi_f, b_f, Outcome.MODE, StanceMode(new)
 
-    def _leave(self, xi, b, j, sigma, k, kind, left=None):
+    def _leave(self, xi, b, j, sigma, k, kind, left: Left | None = None):
         """Stance ``k``'s own curve reached: cross it, slide along it, or stop.
 
-        ``left = ("x", k_left, kind_left)``: the profile left ``k_left``'s own
+        ``left = Left(k_left, kind_left)``: the profile left ``k_left``'s own
         ``kind_left`` curve outward just before; where that is the same side
         (two stances' ``b_max`` curves meeting at the MVC) ``k_left`` is not an
         option beyond ``k``'s curve either.
@@ -391,30 +390,30 @@ class Extremal:
         p_out = self.ctx.push(lo, hi, sigma).copy()
         p_out[k] = -np.inf  # leaving k's own range
         self.ctx.drop_on_curve(p_out, xi, b, kind)
-        if left is not None and left[2] == kind:
-            p_out[left[1]] = -np.inf
+        if left is not None and left.kind == kind:
+            p_out[left.k] = -np.inf
         if not np.isfinite(p_out).any():
             if kind == "max":
-                return "mvc", None
-            return "fail", "zero or min speed: below the minimum speed of every valid stance"
+                return Outcome.MVC, None
+            return Outcome.FAIL, "zero or min speed: below the minimum speed of every valid stance"
         jo = int(np.argmax(p_out))
         d_beta = sigma * self.ctx.slope(kind, k, xi, j, sigma)  # slope in the travel direction
         f_out = 2.0 * float(p_out[jo])
         tol = M_TOL * (1 + abs(d_beta))
         if kind == "max":
             if f_out >= d_beta - tol:
-                return "mode", ("stance", jo, ("x", k, kind))
-            return "mode", ("slide", kind, k)
+                return Outcome.MODE, StanceMode(jo, left=Left(k, kind))
+            return Outcome.MODE, SlideMode(kind, k)
         if f_out <= d_beta + tol:
-            return "mode", ("stance", jo, ("x", k, kind))
-        return "mode", ("slide", kind, k)
+            return Outcome.MODE, StanceMode(jo, left=Left(k, kind))
+        return Outcome.MODE, SlideMode(kind, k)
 
-    def _left_set(self, xi: float, left) -> set[int]:
-        """Stances a mode that just left ``left = ("x", k, kind)`` leaves behind at ``xi``:
+    def _left_set(self, xi: float, left: Left | None) -> set[int]:
+        """Stances a mode that just left ``left = Left(k, kind)`` leaves behind at ``xi``:
         ``k`` and every stance whose own ``kind`` curve lies on ``k``'s there."""
         if left is None:
             return set()
-        _, k, kind = left
+        k, kind = left.k, left.kind
         p = np.zeros(len(self.ctx.names))
         beta = self.ctx.curve(kind, k, xi, 0)
         if np.isfinite(beta):

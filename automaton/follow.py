@@ -28,7 +28,7 @@ from formulations.plan import CHATTER_SEPARATOR
 
 from .context import Context
 from .scans import Scans
-from .states import Abort, Piece, memo
+from .states import Abort, Outcome, Piece, State, memo
 from .tolerances import B_TOL, FD_STEP, M_TOL, SIDE, TIE
 
 
@@ -215,14 +215,14 @@ class FollowSearch:
 
     def follow(self, x0: float):
         """FF from ``(x0, MVC(x0))``; returns ``(piece, outcome, xi, b)``."""
-        piece = Piece("FF")
+        piece = Piece(State.FF)
         x = x0
         while True:
             j = self.ctx.window(x, 1)
             if len(self.ctx.sets[j]) == 0:
                 raise self.ctx.fail_no_stance(j)
             x_end = self.ctx.window_end(j, 1)
-            sub = Piece("FF")
+            sub = Piece(State.FF)
             # The scan asks for the margins and the sample at the same abscissae.
             ffm = memo(lambda z, j=j: self.ff_margins(z, j))
 
@@ -240,20 +240,20 @@ class FollowSearch:
                           (sub.labels[0] if sub.labels else ""))
             b_stop = self.ctx.mvc(x_stop, j)
             if idx == 0:
-                return piece, "decel", x_stop, b_stop
+                return piece, Outcome.DECEL, x_stop, b_stop
             if idx == 1:
-                return piece, "accel", x_stop, b_stop
+                return piece, Outcome.ACCEL, x_stop, b_stop
             if x_stop >= self.ctx.L:
-                return piece, "end", x_stop, b_stop
+                return piece, Outcome.END, x_stop, b_stop
             j2 = self.ctx.window(x_stop, 1)
             if len(self.ctx.sets[j2]) == 0:
                 raise self.ctx.fail_no_stance(j2)
             right = self.ctx.mvc(x_stop, j2)
             tol = 1e-7 * max(1.0, b_stop)
             if right < b_stop - tol:
-                return piece, "accel", x_stop, b_stop
+                return piece, Outcome.ACCEL, x_stop, b_stop
             if right > b_stop + tol:
-                return piece, "decel", x_stop, b_stop
+                return piece, Outcome.DECEL, x_stop, b_stop
             x = x_stop
 
     def search(self, x0: float, skip_first: bool = False):
@@ -285,7 +285,7 @@ class FollowSearch:
                     else:
                         cache.setdefault(z, (np.array([-m[1], 1.0]), beta))
 
-            sub = Piece("SA")
+            sub = Piece(State.SA)
             x_stop, idx = self.scans.scan(x, x_end, 1, lambda z, f=sam: f(z)[0], sub,
                                      lambda z, f=sam: (None, f(z)[1], 0.0, ""),
                                      skip_start=first, prefetch=prefetch)

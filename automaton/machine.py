@@ -49,7 +49,7 @@ from .engine import Engine
 from .extremal import Extremal
 from .follow import FollowSearch
 from .scans import Scans
-from .states import KEEP_TOP, Abort, Piece, TraceRun
+from .states import KEEP_TOP, Abort, Outcome, Piece, State, TraceRun
 from .tolerances import CP_OFFSET, MAX_TRANSITIONS, SAME_XI
 
 
@@ -72,26 +72,30 @@ class Automaton:
         """The runs made so far, in order (``plan.extras["trace"]``)."""
         return self.ctx.trace
 
-    def enter(self, state: str, xi: float, b: float) -> None:
+    def enter(self, state: State, xi: float, b: float, skip: bool = False) -> None:
         """Record that ``state`` starts at ``(xi, b)``; a revisit is a cycle: abort at once.
 
-        ``state`` names the automaton state with its internal state where that
-        decides what happens next (``AF``, ``FF``, ``SA``, ``SA+skip``, ``DB``;
-        the extremal's modes are checked inside :meth:`Extremal.extremal`).
+        A visit is the automaton state with its internal state where that decides
+        what happens next (``AF``, ``FF``, ``SA``, ``SA+skip`` for an SA that
+        searches past its start, ``DB``; the extremal's modes are checked inside
+        :meth:`Extremal.extremal`).
         """
+        label = f"{state}+skip" if skip else str(state)
         tol_x = SAME_XI * max(1.0, self.ctx.L)
         for st, x, bb in self.visits:
-            if st == state and abs(x - xi) <= tol_x and abs(bb - b) <= 1e-9 * max(1.0, abs(b)):
-                raise Abort(xi, f"automaton cycle: {state} re-entered at xi = {xi:.9g} m, "
+            if st == label and abs(x - xi) <= tol_x and abs(bb - b) <= 1e-9 * max(1.0, abs(b)):
+                raise Abort(xi, f"automaton cycle: {label} re-entered at xi = {xi:.9g} m, "
                              f"speed {math.sqrt(max(b, 0.0)):.9g} m/s after "
                              f"{self.transitions} transitions", PlanStatus.SOLVER_ERROR)
-        self.visits.append((state, float(xi), float(b)))
+        self.visits.append((label, float(xi), float(b)))
 
-    def event(self, xi: float, b: float, source: str, target: str, reason: str) -> None:
+    def event(self, xi: float, b: float, source: State, target: State, reason: str) -> None:
+        """Log the transition ``source -> target`` at ``(xi, b)`` (states as plain strings)."""
         self.transitions += 1
         if self.transitions > MAX_TRANSITIONS:
             raise Abort(xi, "too many automaton transitions", PlanStatus.SOLVER_ERROR)
-        self.events.append(Event(float(xi), float(math.sqrt(max(b, 0.0))), source, target, reason))
+        self.events.append(Event(float(xi), float(math.sqrt(max(b, 0.0))), str(source),
+                                 str(target), reason))
 
     # -- main loop --------------------------------------------------------------
     def run(self):
@@ -108,10 +112,10 @@ class Automaton:
             if bb < self.ctx.min_speed(x, j) * (1 - 1e-9) - 1e-12:
                 raise Abort(x, f"{what} speed below the minimum speed of every valid stance")
         forward: list[Piece] = []
-        state, x, b = "AF", 0.0, b_start
+        state, x, b = State.AF, 0.0, b_start
         if b_start >= self.ctx.mvc(0.0, j0) * (1 - 1e-9):
             m, *_ = self.ff.ff_margins(0.0, j0)
-            state = "SA" if m[1] < 0 else "FF"
+            state = State.SA if m[1] < 0 else State.FF
         sa_skip = False
         last_cp = None
         # After a DB from a critical point on the MVC the plan continues in FF from
@@ -121,112 +125,110 @@ class Automaton:
         bridge, b_cp = False, 0.0
         decel_at: float | None = None  # xi of FF's last forced deceleration
         while True:
-            if state in ("AF", "FF"):
+            if state in (State.AF, State.FF):
                 self.enter(state, x, b)
-            if state == "AF":
+            if state == State.AF:
                 x_start, b_start = x, b
-                pieces, outcome, x, b = self.arcs.extremal(x, b, 1, "AF")
-                if outcome == "mvc" and decel_at == x_start and x == x_start:
+                pieces, outcome, x, b = self.arcs.extremal(x, b, 1, State.AF)
+                if outcome == Outcome.MVC and decel_at == x_start and x == x_start:
                     # FF's scan found the MVC unfollowable here (forced deceleration),
                     # yet AF read its own stance's curve as reached at once: at a
                     # V-kink of the MVC, where two stances' b_max cross, rounding of
                     # an LP backend picked the one whose curve falls ahead
                     # (terrain_s0_073 on lp-warm). FF's verdict stands: AF leaves the
                     # curve inward, its curve events armed past COMMIT.
-                    pieces, outcome, x, b = self.arcs.extremal(x_start, b_start, 1, "AF",
-                                                          first_extra=KEEP_TOP)
+                    pieces, outcome, x, b = self.arcs.extremal(x_start, b_start, 1, State.AF,
+                                                               first_keep=KEEP_TOP)
                 decel_at = None
-                if bridge and (outcome != "mvc" or x - x_start > self.ctx.scan_step):
+                if bridge and (outcome != Outcome.MVC or x - x_start > self.ctx.scan_step):
                     # Not a short climb back onto the curve: FF at the critical point
                     # was forced to decelerate at once.
-                    self.event(x_start, b_cp, "FF", "AF", "forced deceleration")
+                    self.event(x_start, b_cp, State.FF, State.AF, "forced deceleration")
                     bridge = False
                 if bridge:
                     for p in pieces:
-                        p.state = "FF"
+                        p.state = State.FF
                 self.ctx.record(pieces)
                 forward.extend(pieces)
-                source = "FF" if bridge else "AF"
-                if outcome == "end":
-                    self.event(x, b, source, "DB", "end of path reached")
-                    state = "DB_END"
-                elif outcome == "jump":
-                    self.event(x, b, source, "SA", "forced acceleration" if bridge
+                source = State.FF if bridge else State.AF
+                if outcome == Outcome.END:
+                    self.event(x, b, source, State.DB, "end of path reached")
+                    return self.finish(forward, b_end)
+                elif outcome == Outcome.JUMP:
+                    self.event(x, b, source, State.SA, "forced acceleration" if bridge
                                else "non-followable max speed")
-                    state = "SA"
+                    state = State.SA
                 else:  # on the MVC
                     j = self.ctx.window(x, 1)
                     m, *_ = self.ff.ff_margins(x, j)
                     if m[1] < 0:
-                        self.event(x, b, source, "SA", "forced acceleration" if bridge
+                        self.event(x, b, source, State.SA, "forced acceleration" if bridge
                                    else "non-followable max speed")
-                        state = "SA"
+                        state = State.SA
                     else:
                         if not bridge:
-                            self.event(x, b, "AF", "FF", "followable max speed")
-                        state = "FF"
+                            self.event(x, b, State.AF, State.FF, "followable max speed")
+                        state = State.FF
                         b = self.ctx.mvc(x, j)
                 bridge = False
-            elif state == "FF":
+            elif state == State.FF:
                 piece, outcome, x, b = self.ff.follow(x)
                 self.ctx.record([piece])
                 if len(piece.xi) > 1:
                     forward.append(piece)
-                if outcome == "end":
-                    self.event(x, b, "FF", "DB", "end of path reached")
-                    state = "DB_END"
-                elif outcome == "decel":
-                    self.event(x, b, "FF", "AF", "forced deceleration")
-                    state = "AF"
+                if outcome == Outcome.END:
+                    self.event(x, b, State.FF, State.DB, "end of path reached")
+                    return self.finish(forward, b_end)
+                elif outcome == Outcome.DECEL:
+                    self.event(x, b, State.FF, State.AF, "forced deceleration")
+                    state = State.AF
                     decel_at = x
                 else:
-                    self.event(x, b, "FF", "SA", "forced acceleration")
-                    state = "SA"
-            elif state == "SA":
+                    self.event(x, b, State.FF, State.SA, "forced acceleration")
+                    state = State.SA
+            elif state == State.SA:
                 # A search starting at the critical point just handled (FF off it
                 # was forced to accelerate again: a tangency of the margin) looks
                 # past it, or it would find the same point forever.
                 again = last_cp is not None and abs(x - last_cp) <= 1e-12 * max(1.0, self.ctx.L)
-                self.enter("SA+skip" if sa_skip or again else "SA", x, 0.0)
+                self.enter(State.SA, x, 0.0, skip=sa_skip or again)
                 found = self.ff.search(x, skip_first=sa_skip or again)
                 sa_skip = False
                 if found is None:
-                    self.event(self.ctx.L, b_end, "SA", "DB", "end of path reached")
-                    state = "DB_END"
-                    continue
+                    self.event(self.ctx.L, b_end, State.SA, State.DB, "end of path reached")
+                    return self.finish(forward, b_end)
                 xc, bc, jc = found
                 last_cp = xc
-                self.event(xc, bc, "SA", "DB", "critical point located")
+                self.event(xc, bc, State.SA, State.DB, "critical point located")
                 b0 = bc * (1 - CP_OFFSET) if bc > 0 else bc
                 ref = self.reference(forward)
-                self.enter("DB", xc, max(b0, 0.0))
+                self.enter(State.DB, xc, max(b0, 0.0))
                 try:
-                    pieces, outcome, xi_i, b_i = self.arcs.extremal(xc, max(b0, 0.0), -1, "DB", ref)
+                    pieces, outcome, xi_i, b_i = self.arcs.extremal(xc, max(b0, 0.0), -1,
+                                                                    State.DB, ref)
                 except Abort as exc:
-                    self.event(exc.xi, 0.0, "DB", "F", "zero or min speed")
+                    self.event(exc.xi, 0.0, State.DB, State.F, "zero or min speed")
                     raise
                 self.ctx.record(pieces)
-                if outcome == "intersection":
+                if outcome == Outcome.INTERSECTION:
                     forward = self.splice(forward, pieces, xi_i)
-                    self.event(xi_i, b_i, "DB", "FF", "intersection found")
+                    self.event(xi_i, b_i, State.DB, State.FF, "intersection found")
                     jr = self.ctx.window(xc, 1)
                     x = xc
                     # Continue from the DB's own start (xc, b0): the profile stays
                     # continuous (a jump of CP_OFFSET b at one sample is a huge u).
                     if bc < self.ctx.mvc(xc, jr) * (1 - 1e-7):
-                        self.event(xc, bc, "FF", "AF", "forced deceleration")
+                        self.event(xc, bc, State.FF, State.AF, "forced deceleration")
                     else:
                         bridge, b_cp = True, bc
-                    state, b = "AF", max(b0, 0.0)
-                elif outcome == "end":
-                    self.event(0.0, b_i, "DB", "F", "no intersection")
+                    state, b = State.AF, max(b0, 0.0)
+                elif outcome == Outcome.END:
+                    self.event(0.0, b_i, State.DB, State.F, "no intersection")
                     raise Abort(0.0, "no intersection: the start speed is too high to "
                                  f"slow down for the critical point at xi = {xc:.6g} m")
                 else:
-                    self.event(xi_i, b_i, "DB", "SA", "no intersection")
-                    state, x, sa_skip = "SA", xc, True
-            elif state == "DB_END":
-                return self.finish(forward, b_end)
+                    self.event(xi_i, b_i, State.DB, State.SA, "no intersection")
+                    state, x, sa_skip = State.SA, xc, True
 
     def reference(self, forward: list[Piece]):
         """The forward trajectory as ``(b_forward(xi), xi_lo, xi_hi)`` for DB's intersection test.
@@ -306,23 +308,23 @@ class Automaton:
         if reached:
             b_f = float(ref[0](self.ctx.L))
             if b_end > b_f + tol:
-                self.event(self.ctx.L, b_end, "DB", "F", "no intersection")
+                self.event(self.ctx.L, b_end, State.DB, State.F, "no intersection")
                 raise Abort(self.ctx.L, f"end speed {math.sqrt(b_end):.6g} m/s is not reachable "
                              f"(at most {math.sqrt(max(b_f, 0)):.6g} m/s)")
             if b_end >= b_f - tol:
-                self.event(self.ctx.L, b_end, "DB", "S", "final intersection")
+                self.event(self.ctx.L, b_end, State.DB, State.S, "final intersection")
                 return forward
         try:
-            pieces, outcome, xi_i, b_i = self.arcs.extremal(self.ctx.L, b_end, -1, "DB", ref)
+            pieces, outcome, xi_i, b_i = self.arcs.extremal(self.ctx.L, b_end, -1, State.DB, ref)
         except Abort as exc:
-            self.event(exc.xi, 0.0, "DB", "F", "zero or min speed")
+            self.event(exc.xi, 0.0, State.DB, State.F, "zero or min speed")
             raise
         self.ctx.record(pieces)
-        if outcome != "intersection":
-            self.event(xi_i, b_i, "DB", "F", "no intersection")
+        if outcome != Outcome.INTERSECTION:
+            self.event(xi_i, b_i, State.DB, State.F, "no intersection")
             raise Abort(xi_i, "no intersection: the final deceleration does not meet the "
                          "forward trajectory")
-        self.event(xi_i, b_i, "DB", "S", "final intersection")
+        self.event(xi_i, b_i, State.DB, State.S, "final intersection")
         return self.splice(forward, pieces, xi_i)
 
 

@@ -49,7 +49,7 @@ from formulations.plan import Event, Failure, Plan, PlanStatus, Segment
 from .assembly import assemble, duration
 from .engine import Engine, make_engine
 from .machine import Automaton
-from .states import Abort
+from .states import Abort, State
 
 __all__ = ["plan_automaton"]
 
@@ -103,9 +103,10 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
             raise Abort(auto.events[-1].xi if auto.events else 0.0, f"oracle failed: {exc}",
                          PlanStatus.SOLVER_ERROR) from exc
     except Abort as exc:
-        if not auto.events or auto.events[-1].target != "F":
-            source = auto.events[-1].target if auto.events else "AF"
-            auto.events.append(Event(float(exc.xi), 0.0, source, "F", "zero or min speed"))
+        if not auto.events or auto.events[-1].target != State.F:
+            source = auto.events[-1].target if auto.events else str(State.AF)
+            auto.events.append(Event(float(exc.xi), 0.0, source, str(State.F),
+                                     "zero or min speed"))
         return Plan(scenario=scenario, method="automaton", status=exc.status,
                     failure=Failure(float(exc.xi), exc.reason), events=auto.events,
                     solve_time=time.perf_counter() - t0, build_time=t_build,
@@ -118,7 +119,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     k = 0
     for (st, lab), run in groupby(zip(states, labels, strict=True)):
         n = sum(1 for _ in run)
-        segments.append((st, xi_a[k], xi_a[k + n], lab))
+        segments.append((str(st), xi_a[k], xi_a[k + n], lab))
         k += n
     plan = Plan(scenario=scenario, method="automaton", status=PlanStatus.SUCCESS, xi=xi_a,
                 speed=speed, stance=labels, events=auto.events, duration=T,

@@ -30,7 +30,7 @@ from scipy.optimize import brentq
 from formulations.plan import CHATTER_SEPARATOR
 
 from .context import Context
-from .states import KEEP_BOT, KEEP_TOP, Piece, memo
+from .states import KEEP_BOT, KEEP_TOP, Left, Outcome, Piece, SlideMode, StanceMode, State, memo
 from .tolerances import DEEP
 
 
@@ -221,9 +221,9 @@ class Scans:
                  if jo >= 0 else self.ctx.names[ji])
         return margins, beta, d_beta, label, ji, jo
 
-    def slide(self, x0, j, sigma, mode, state, ref):
+    def slide(self, x0: float, j: int, sigma: int, mode: SlideMode, state: State, ref):
         """Sliding mode along stance ``k``'s ``b_max`` / ``b_min`` curve (chatter in AF / DB)."""
-        _, kind, k = mode
+        kind, k = mode.kind, mode.k
         x_end = self.ctx.window_end(j, sigma)
 
         # The scan asks for the margins and the sample at the same abscissae.
@@ -246,22 +246,22 @@ class Scans:
                                                   self.ctx.slope(kind, k, z, j)))
         b_stop = self.ctx.curve(kind, k, x_stop, j)
         if idx is None:
-            return piece, x_stop, b_stop, "window", None
+            return piece, x_stop, b_stop, Outcome.WINDOW, None
         if idx >= 3:
-            return piece, x_stop, b_stop, "intersection", None
+            return piece, x_stop, b_stop, Outcome.INTERSECTION, None
         if idx == 2:
-            return piece, x_stop, b_stop, "mvc", None
+            return piece, x_stop, b_stop, Outcome.MVC, None
         ended = self.ctx.vanished(x_stop, b_stop, j, sigma, k) if math.isfinite(b_stop) else None
         if ended is not None:
             return (piece, x_stop, b_stop) + ended
         m, beta, d_beta, label, ji, jo = self.slide_margins(x_stop, j, sigma, kind, k)
         if idx == 0:  # the inner side no longer pushes into the curve: leave inward
             # (tangent to the curve at x_stop: its own event is inward past it)
-            keep = (KEEP_TOP if kind == "max" else KEEP_BOT) if ji == k else -1
-            return piece, x_stop, b_stop, "mode", ("stance", ji, keep)
+            keep = (KEEP_TOP if kind == "max" else KEEP_BOT) if ji == k else ()
+            return piece, x_stop, b_stop, Outcome.MODE, StanceMode(ji, keep)
         if jo < 0:
             if kind == "max":
-                return piece, x_stop, b_stop, "mvc", None
-            return piece, x_stop, b_stop, "fail", "zero or min speed"
-        return piece, x_stop, b_stop, "mode", ("stance", jo, ("x", k, kind))
+                return piece, x_stop, b_stop, Outcome.MVC, None
+            return piece, x_stop, b_stop, Outcome.FAIL, "zero or min speed"
+        return piece, x_stop, b_stop, Outcome.MODE, StanceMode(jo, left=Left(k, kind))
 

@@ -1,18 +1,95 @@
-"""The automaton's vocabulary: profile pieces, the exploration trace, aborts and modes."""
+"""The automaton's vocabulary: states, outcomes, modes, profile pieces, the trace, aborts."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
 from formulations.plan import PlanStatus
 
-# Third entry of a stance mode: -1, or the names of the events that the caller
-# knows to be inward at the mode's start (armed past it, see Extremal._arm).
+
+class State(StrEnum):
+    """States of the automaton (paper Fig. 7); the values are the strings of
+    ``Event.source`` / ``Event.target``, ``Segment.state`` and ``TraceRun.state``.
+
+    AF: accelerate forward with ``u_max``; FF: follow the maximum velocity curve;
+    SA: search ahead along the MVC for the critical point that ends a
+    forced-acceleration stretch; DB: decelerate backward with ``u_min`` until the
+    curve meets the forward trajectory; S: success; F: failure.
+    """
+
+    AF = "AF"
+    FF = "FF"
+    SA = "SA"
+    DB = "DB"
+    S = "S"
+    F = "F"
+
+
+class Outcome(StrEnum):
+    """How an arc (:mod:`automaton.extremal`), a slide or a scan ended.
+
+    END: the path end; MVC: on the maximum velocity curve (or above every other
+    stance's range); JUMP: at a window end whose next MVC is below the speed;
+    INTERSECTION: met the forward trajectory (DB); DECEL / ACCEL: FF forced to
+    decelerate / accelerate; WINDOW: at the window end (internal to an arc);
+    FAIL: zero or minimum speed (with a reason); MODE: a new mode at the point
+    (with the mode).
+    """
+
+    END = "end"
+    MVC = "mvc"
+    JUMP = "jump"
+    INTERSECTION = "intersection"
+    DECEL = "decel"
+    ACCEL = "accel"
+    WINDOW = "window"
+    FAIL = "fail"
+    MODE = "mode"
+
+
+# Events of a stance mode that the caller knows to be inward at the mode's start
+# (armed past it, see Extremal._arm): past a confirmed best-stance event, off a
+# sliding mode's b_max / b_min curve at a tangency.
 KEEP_BETTER = ("e_better",)
 KEEP_TOP = ("e_top", "e_cap")
 KEEP_BOT = ("e_bot",)
+
+
+@dataclass(frozen=True)
+class Left:
+    """The profile has just left stance ``k``'s own ``b_kind`` curve outward (``kind``
+    ``"max"`` or ``"min"``): ``k`` takes no part in the best-stance event until the
+    profile crosses back over that curve (see :meth:`Extremal._integrate`)."""
+
+    k: int
+    kind: str
+
+
+@dataclass(frozen=True)
+class StanceMode:
+    """Integrate stance ``k``'s extremal (``k = -1``: no stance admits the speed).
+
+    ``keep``: names of events inward just past the start (armed past it);
+    ``left``: the curve the profile has just left outward, if any.
+    """
+
+    k: int
+    keep: tuple[str, ...] = ()
+    left: Left | None = None
+
+
+@dataclass(frozen=True)
+class SlideMode:
+    """Slide along stance ``k``'s own ``b_kind`` curve (a Filippov sliding mode)."""
+
+    kind: str
+    k: int
+
+
+Mode = StanceMode | SlideMode
 
 
 def memo(fn):
@@ -51,7 +128,7 @@ class TraceRun:
     splice discarded and the SA searches along the MVC.
     """
 
-    state: str
+    state: str  # a State's value
     xi: np.ndarray
     speed: np.ndarray
     stance: tuple[str, ...]
@@ -61,7 +138,7 @@ class TraceRun:
 class Piece:
     """Samples of one profile piece (xi increasing), with state and stance labels."""
 
-    state: str
+    state: State
     xi: list[float] = field(default_factory=list)
     b: list[float] = field(default_factory=list)
     db: list[float] = field(default_factory=list)

@@ -81,7 +81,7 @@ import pytest
 from automaton import plan_automaton
 from automaton.extremal import Extremal
 from automaton.follow import FollowSearch
-from automaton.states import Piece
+from automaton.states import Outcome, Piece, State
 from comparisons.fuzz import BACKEND_REL_TOL
 from formulations.plan import PlanStatus
 from formulations.scenario_io import load_scenario
@@ -165,10 +165,10 @@ def test_a_revisit_is_a_solver_error_at_once(monkeypatch: pytest.MonkeyPatch) ->
 
     def follow(self, x0):  # FF always forced to decelerate where it starts
         ctx = self.ctx
-        return Piece("FF"), "decel", x0, ctx.mvc(x0, ctx.window(x0, 1))
+        return Piece(State.FF), Outcome.DECEL, x0, ctx.mvc(x0, ctx.window(x0, 1))
 
-    def extremal(self, x0, b0, sigma, state, ref=None, first_extra=-1):  # AF on the MVC at once
-        return [], "mvc", x0, b0
+    def extremal(self, x0, b0, sigma, state, ref=None, first_keep=()):  # AF on the MVC at once
+        return [], Outcome.MVC, x0, b0
 
     monkeypatch.setattr(FollowSearch, "follow", follow)
     monkeypatch.setattr(Extremal, "extremal", extremal)
