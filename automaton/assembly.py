@@ -108,7 +108,7 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
 
 def duration(xi: np.ndarray, b: np.ndarray, d_left: np.ndarray, d_right: np.ndarray,
-              fid: np.ndarray, fn_list: list) -> float:
+             fid: np.ndarray, fn_list: list) -> float:
     """``T = int dxi / sqrt(b)`` over the samples, more accurately than the chord rule.
 
     Per interval: 5-point Gauss-Legendre on the exact ``b(xi)`` of an integrated

@@ -2,8 +2,24 @@
 
 The extremal arcs (:mod:`automaton.extremal`), the scans along curves
 (:mod:`automaton.scans`, :mod:`automaton.follow`) and the state machine
-(:mod:`automaton.machine`) all hold one :class:`Context` and ask it about curves
-and slices; none of them asks the engine for a curve directly.
+(:mod:`automaton.machine`) all hold one :class:`Context` and ask it about
+windows, curves and slices.
+
+* **Validity-interval ends are known numbers**: the path is split at every
+  stance validity end, each window ``[xi_j, xi_{j+1}]`` has a fixed stance set
+  (validity at its midpoint), and every integration and scan stops exactly at
+  the window end, where the MVC may jump.
+* **Slopes** ``beta'`` are central finite differences of the exact curve
+  (``FD_STEP``), one-sided at a kink of a stance's own curve (on the side the
+  profile travels into) and where a polygon empties inside its validity window
+  (the curve drops to ``-inf``); the MVC's slope below the cap is that of the
+  stance curve achieving it, so critical points at V-kinks of the MVC are exact
+  (a central difference across the kink moved them up to 1e-6 m).
+* **Hand-over rules at one point** shared by arcs and slides: the best stance
+  (:meth:`Context.pick_mode`, ties broken a little ahead), a polygon ending
+  right ahead (:meth:`Context.ends_ahead`, :meth:`Context.vanished`), and
+  stances whose own curve coincides with the one being left
+  (:meth:`Context.drop_on_curve`).
 """
 
 from __future__ import annotations

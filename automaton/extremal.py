@@ -92,7 +92,7 @@ class Extremal:
                 here, x_here = [], xi
             if (mode, j) in here:
                 raise Abort(xi, f"automaton cycle: {state} mode {self._mode_name(mode)} "
-                             f"re-entered at xi = {xi:.9g} m", PlanStatus.SOLVER_ERROR)
+                            f"re-entered at xi = {xi:.9g} m", PlanStatus.SOLVER_ERROR)
             here.append((mode, j))
             if len(self.ctx.sets[j]) == 0:
                 raise self.ctx.fail_no_stance(j)
@@ -100,7 +100,7 @@ class Extremal:
                 if b >= self.ctx.mvc(xi, j) * (1 - 1e-7):
                     return pieces, Outcome.MVC, xi, b
                 raise Abort(xi, "zero or min speed: no valid stance admits the speed "
-                             f"{math.sqrt(max(b, 0)):.6g} m/s")
+                            f"{math.sqrt(max(b, 0)):.6g} m/s")
             if isinstance(mode, StanceMode):
                 piece, xi, b, what, info = self._integrate(xi, b, j, sigma, mode.k, state, ref,
                                                            mode.keep, mode.left)

@@ -182,7 +182,7 @@ class FollowSearch:
                      | (~at_cap & ~below & ~(np.isfinite(f_a) & np.isfinite(f_c))))
         b_below = beta - SIDE * np.maximum(1.0, beta)
         lo, hi = self.ctx.eng.many_u_ranges(tuple(v[:N] for v in rows), blo[:N], bhi[:N],
-                                        np.where(one_point, 0.0, b_below))
+                                            np.where(one_point, 0.0, b_below))
         out = self.ctx.masks[j]
         lo[:, out], hi[:, out] = np.inf, -np.inf
         ok = np.isfinite(hi)
@@ -214,7 +214,12 @@ class FollowSearch:
         return results
 
     def follow(self, x0: float):
-        """FF from ``(x0, MVC(x0))``; returns ``(piece, outcome, xi, b)``."""
+        """FF from ``(x0, MVC(x0))``; returns ``(piece, outcome, xi, b)``.
+
+        ``outcome``: ``Outcome.DECEL`` (forced deceleration, or the MVC jumps up at a
+        window end), ``Outcome.ACCEL`` (forced acceleration, or the MVC jumps down)
+        or ``Outcome.END`` (the path end).
+        """
         piece = Piece(State.FF)
         x = x0
         while True:
@@ -231,10 +236,10 @@ class FollowSearch:
                     cache.setdefault(z, ff)
 
             x_stop, idx = self.scans.scan(x, x_end, 1, lambda z, f=ffm: f(z)[0], sub, ffm,
-                                     skip_start=True, prefetch=prefetch,
-                                     holders=lambda z, j=j: self.ff_holders(z, j),
-                                     curve=lambda z, j=j: (self.ctx.mvc(z, j),
-                                                           self.ctx.slope("mvc", -1, z, j)))
+                                          skip_start=True, prefetch=prefetch,
+                                          holders=lambda z, j=j: self.ff_holders(z, j),
+                                          curve=lambda z, j=j: (self.ctx.mvc(z, j),
+                                                                self.ctx.slope("mvc", -1, z, j)))
             for i in range(len(sub.xi)):
                 piece.add(sub.xi[i], sub.b[i], sub.db[i], sub.labels[i - 1] if i else
                           (sub.labels[0] if sub.labels else ""))
@@ -257,7 +262,11 @@ class FollowSearch:
             x = x_stop
 
     def search(self, x0: float, skip_first: bool = False):
-        """SA from ``x0`` along the MVC: the next critical point ``(xi, b, window)`` or the end."""
+        """SA from ``x0`` along the MVC: the next critical point ``(xi, b, window)``, or
+        ``None`` at the path end. Every search decides just past its start (the
+        first window's scan has ``skip_start``); ``skip_first`` (the start is the
+        critical point just handled) is not read here, it keys the revisit rule
+        (``SA+skip``, :meth:`Automaton.enter`)."""
         x = x0
         first = True
         while True:
@@ -287,13 +296,13 @@ class FollowSearch:
 
             sub = Piece(State.SA)
             x_stop, idx = self.scans.scan(x, x_end, 1, lambda z, f=sam: f(z)[0], sub,
-                                     lambda z, f=sam: (None, f(z)[1], 0.0, ""),
-                                     skip_start=first, prefetch=prefetch)
+                                          lambda z, f=sam: (None, f(z)[1], 0.0, ""),
+                                          skip_start=first, prefetch=prefetch)
             self.ctx.record([sub])
             first = False
             if idx == 1:
                 raise Abort(x_stop, "zero or min speed: no valid stance admits any speed "
-                             "(minimum speed curve above the maximum)")
+                            "(minimum speed curve above the maximum)")
             if idx == 0:
                 return x_stop, self.ctx.mvc(x_stop, j), j
             if x_stop >= self.ctx.L:

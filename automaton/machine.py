@@ -85,8 +85,8 @@ class Automaton:
         for st, x, bb in self.visits:
             if st == label and abs(x - xi) <= tol_x and abs(bb - b) <= 1e-9 * max(1.0, abs(b)):
                 raise Abort(xi, f"automaton cycle: {label} re-entered at xi = {xi:.9g} m, "
-                             f"speed {math.sqrt(max(b, 0.0)):.9g} m/s after "
-                             f"{self.transitions} transitions", PlanStatus.SOLVER_ERROR)
+                            f"speed {math.sqrt(max(b, 0.0)):.9g} m/s after "
+                            f"{self.transitions} transitions", PlanStatus.SOLVER_ERROR)
         self.visits.append((label, float(xi), float(b)))
 
     def event(self, xi: float, b: float, source: State, target: State, reason: str) -> None:
@@ -225,7 +225,7 @@ class Automaton:
                 elif outcome == Outcome.END:
                     self.event(0.0, b_i, State.DB, State.F, "no intersection")
                     raise Abort(0.0, "no intersection: the start speed is too high to "
-                                 f"slow down for the critical point at xi = {xc:.6g} m")
+                                f"slow down for the critical point at xi = {xc:.6g} m")
                 else:
                     self.event(xi_i, b_i, State.DB, State.SA, "no intersection")
                     state, x, sa_skip = State.SA, xc, True
@@ -310,7 +310,7 @@ class Automaton:
             if b_end > b_f + tol:
                 self.event(self.ctx.L, b_end, State.DB, State.F, "no intersection")
                 raise Abort(self.ctx.L, f"end speed {math.sqrt(b_end):.6g} m/s is not reachable "
-                             f"(at most {math.sqrt(max(b_f, 0)):.6g} m/s)")
+                            f"(at most {math.sqrt(max(b_f, 0)):.6g} m/s)")
             if b_end >= b_f - tol:
                 self.event(self.ctx.L, b_end, State.DB, State.S, "final intersection")
                 return forward
@@ -323,7 +323,7 @@ class Automaton:
         if outcome != Outcome.INTERSECTION:
             self.event(xi_i, b_i, State.DB, State.F, "no intersection")
             raise Abort(xi_i, "no intersection: the final deceleration does not meet the "
-                         "forward trajectory")
+                        "forward trajectory")
         self.event(xi_i, b_i, State.DB, State.S, "final intersection")
         return self.splice(forward, pieces, xi_i)
 

@@ -101,7 +101,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
             pieces = auto.run()
         except MctoppError as exc:  # an oracle/LP failure: a status, never an exception
             raise Abort(auto.events[-1].xi if auto.events else 0.0, f"oracle failed: {exc}",
-                         PlanStatus.SOLVER_ERROR) from exc
+                        PlanStatus.SOLVER_ERROR) from exc
     except Abort as exc:
         if not auto.events or auto.events[-1].target != State.F:
             source = auto.events[-1].target if auto.events else str(State.AF)

@@ -41,7 +41,7 @@ class Scans:
         self.ctx = ctx
 
     def scan(self, x0, x_end, sigma, margin_fn, piece, sample_fn, skip_start=False,
-              prefetch=None, holders=None, curve=None):
+             prefetch=None, holders=None, curve=None):
         """Walk from ``x0`` towards ``x_end`` until a margin of ``margin_fn`` drops to <= 0.
 
         Samples ``piece`` with ``sample_fn(x) -> (margins, beta, d_beta, label, ...)``.
@@ -201,7 +201,7 @@ class Scans:
         p_in = np.fmax(p_in, self.ctx.push(lo_d, hi_d, sigma))
         p_out = self.ctx.push(lo_o, hi_o, sigma).copy()
         # Outside its own curve stance k is not admissible (an LP backend's
-        # tolerance can still report a slice there), as in _leave.
+        # tolerance can still report a slice there), as in Extremal._leave.
         p_out[k] = -np.inf
         self.ctx.drop_on_curve(p_out, xi, beta, kind)
         if not np.isfinite(p_in).any():
@@ -242,8 +242,8 @@ class Scans:
 
         piece = Piece(state)
         x_stop, idx = self.scan(x0, x_end, sigma, margin_fn, piece, slm,
-                                 curve=lambda z: (self.ctx.curve(kind, k, z, j),
-                                                  self.ctx.slope(kind, k, z, j)))
+                                curve=lambda z: (self.ctx.curve(kind, k, z, j),
+                                                 self.ctx.slope(kind, k, z, j)))
         b_stop = self.ctx.curve(kind, k, x_stop, j)
         if idx is None:
             return piece, x_stop, b_stop, Outcome.WINDOW, None
