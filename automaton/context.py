@@ -48,7 +48,7 @@ class Context:
     """
 
     def __init__(self, scenario: Scenario, engine: Engine, scan_step: float, sample_step: float,
-                 rtol: float):
+                 rtol: float, compiled: bool = True):
         self.sc = scenario
         self.eng = engine
         self.L = scenario.length
@@ -86,6 +86,11 @@ class Context:
         self.b_lists = getattr(engine, "b_lists", engine.b_ranges)
         self.u_lists = getattr(engine, "u_lists", None)
         self.out_lists = [np.flatnonzero(m).tolist() for m in self.masks]
+        # The compiled kernels' packed scenario data (automaton.kernels), where the
+        # engine has them and they are wanted; None: every query through the engine.
+        self.kernel_data = getattr(engine, "kernel_data", None) if compiled else None
+        # The window stance sets as the kernels take them.
+        self.st_arrays = [np.array(st, np.int64) for st in self.set_lists]
 
     # -- windows ------------------------------------------------------------
     def window(self, xi: float, sigma: int) -> int:

@@ -557,72 +557,64 @@ class FacesEngine(Engine):
 
 
 class FacesEngine2D(FacesEngine):
-    """Plain-float version of :class:`FacesEngine` for planar scenarios.
+    """The planar ``faces`` engine on compiled kernels (:mod:`automaton.kernels`).
 
-    Same maths and the same tolerances, row for row: at one ``xi`` the
-    half-planes ``G (u, b) <= g`` of every stance are a few dozen rows, where
-    numpy's per-call overhead (~1 µs per operation, dozens of operations per
-    query) dominates; plain Python floats on these small lists are several
-    times faster. Per ``xi``: ``A(xi), c(xi)`` (``ScalarWrenchMap.floats2d`` of the model),
-    then per row ``G = (H A)``, ``g = h - H c`` and its envelope line
+    Same maths and the same tolerances as :class:`FacesEngine`, row for row: per
+    ``xi`` the wrench map ``M = [A | c]`` of eq. (5) (the spline's pieces by
+    Horner), then per row ``G = H A``, ``g = h - H c`` and its envelope line
     ``u <= c_r - s_r b`` (``a > eps``) or ``u >= c_r - s_r b`` (``a < -eps``)
-    with ``c_r = g / a``, ``s_r = G_b / a``, or a pure ``b`` bound. The exact
+    with ``c_r = g / a``, ``s_r = G_b / a``, or a pure ``b`` bound; the exact
     b-range is the pairwise-width rule of :meth:`FacesEngine._b_width` (all
-    pairs of an upper and a lower line, few rows). Results agree with the
-    numpy path to rounding (sums in a different order: ~1e-16 relative;
-    measured 0 on the built-ins), except that, like :class:`OracleEngine`,
-    stances not valid at ``xi`` (closed intervals, 1e-9 L slack) are reported
-    empty: the planner only uses the stances of the current window.
-    :meth:`u_extended_one` forms one stance's rows only (the ODE right-hand
-    side, evaluated at new abscissae).
+    pairs of an upper and a lower line). Results agree with the numpy path to
+    rounding, except that, like :class:`OracleEngine`, stances not valid at
+    ``xi`` (closed intervals, 1e-9 L slack) are reported empty: the planner only
+    uses the stances of the current window. :meth:`u_extended_one` forms one
+    stance's rows only (the ODE right-hand side, evaluated at new abscissae).
 
-    Used when the scenario is planar, no stance has equality rows (no
-    lower-dimensional wrench set) and every stance has at most
+    The scenario travels to the kernels as one tuple, :attr:`kernel_data`
+    (numba freezes globals at compile time): the planner's compiled scans and
+    arcs take it, the one-``xi`` Python queries below call the same kernels. A
+    stance with a non-trivial equality row at some ``xi`` (a lower-dimensional
+    wrench set, e.g. the LIPM's point foot) is answered there by the numpy path.
+
+    Used when the scenario is planar and every stance has at most
     ``_PAIR_ROWS`` rows; otherwise :class:`FacesEngine`.
     """
 
     def __init__(self, oracle: Oracle):
         super().__init__(oracle)
         sc = self.scenario
-        u_box = float(sc.u_bound())
-        # All stances' rows stacked: one 3x3 product per xi gives (a, G_b, H c).
-        self.H_all = np.vstack([so.faces.H for so in oracle.stances])
-        self.h_all = np.concatenate([so.faces.h for so in oracle.stances]).tolist()
-        self.counts = [so.faces.H.shape[0] for so in oracle.stances]
-        # Equality rows E w = e (lower-dimensional wrench sets), stacked likewise.
-        self.E_all = np.vstack([so.faces.E.reshape(-1, 3) for so in oracle.stances])
-        self.e_all = np.concatenate([so.faces.e for so in oracle.stances]).tolist()
-        self.e_counts = [so.faces.E.shape[0] for so in oracle.stances]
-        self.tols = [_TOL * float(v) for v in self.scale]
-        self.h_off = np.concatenate([[0], np.cumsum(self.counts)[:-1]]).astype(int).tolist()
-        self.e_off = np.concatenate([[0], np.cumsum(self.e_counts)[:-1]]).astype(int).tolist()
-        # Box rows (u <= u_box, -u <= u_box, b <= cap, -b <= 0) in the same form.
-        self.box_up = [(u_box * 1.0, 0.0 * 1.0)]
-        self.box_lw = [(u_box * -1.0, 0.0 * -1.0)]
-        self.box_zero = [(1.0, float(sc.b_cap)), (-1.0, 0.0)]
+        self.u_box = float(sc.u_bound())
+        self.cap = float(sc.b_cap)
         self.eps = float(self.a_eps)
+        # All stances' rows stacked, with each stance's offset and count; the
+        # equality rows E w = e (lower-dimensional wrench sets) likewise.
+        counts = [so.faces.H.shape[0] for so in oracle.stances]
+        e_counts = [so.faces.E.shape[0] for so in oracle.stances]
+        self.counts = counts
+        self.h_off = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        self.E_all = np.vstack([so.faces.E.reshape(-1, 3) for so in oracle.stances])
+        self.e_counts = e_counts
+        self.e_off = np.concatenate([[0], np.cumsum(e_counts)[:-1]]).astype(np.int64)
+        self.tols = [_TOL * float(v) for v in self.scale]
+        self.k_H = np.ascontiguousarray(np.vstack([so.faces.H for so in oracle.stances]),
+                                        dtype=float)
+        self.h_arr = np.concatenate([so.faces.h for so in oracle.stances]).astype(float)
         self._py = _Cache()
         self._pyb = _Cache()
-        # Scatter of the stacked rows into a padded (stance, row) layout for the
-        # many-xi queries of the scans (padding rows 0 u + 0 b <= 1).
-        self.pad_k = np.repeat(np.arange(self.n), self.counts)
-        self.pad_r = np.concatenate([np.arange(c) for c in self.counts]).astype(int)
-        self.pad_rows = max(self.counts)
-        self.h_arr = np.array(self.h_all)
-        self.box_a = np.array([1.0, -1.0, 0.0, 0.0])
-        self.box_gb = np.array([0.0, 0.0, 1.0, -1.0])
-        self.box_g = np.array([u_box, u_box, float(sc.b_cap), 0.0])
-        # The compiled kernels' arguments (automaton.kernels): the spline's pieces
-        # and every stance's rows as contiguous arrays.
         wm = self.wmap
         self.k_path = (float(wm.L), np.array(wm.tx_list), np.array(wm.tx_coef),
                        np.array(wm.c_list), np.array(wm.c_coef, float),
                        float(sc.mass), float(sc.gravity[0]), float(sc.gravity[1]))
-        self.k_H = np.ascontiguousarray(self.H_all, dtype=float)
-        self.k_offsets = np.array(self.h_off, np.int64)
-        self.k_counts = np.array(self.counts, np.int64)
-        self.u_box = u_box
-        self.cap = float(sc.b_cap)
+        iv = [(lo, hi, k) for k, ivs in enumerate(self.valid_iv) for lo, hi in ivs]
+        self.kernel_data = self.k_path + (
+            self.k_H, self.h_arr, self.h_off, np.array(counts, np.int64),
+            np.ascontiguousarray(self.E_all, dtype=float),
+            np.concatenate([so.faces.e for so in oracle.stances]).astype(float),
+            self.e_off, np.array(e_counts, np.int64), np.array(self.tols, float),
+            np.array([v[0] for v in iv], float), np.array([v[1] for v in iv], float),
+            np.array([v[2] for v in iv], np.int64),
+            self.eps, self.u_box, self.cap, _TOL)
 
     @staticmethod
     def eligible(oracle: Oracle) -> bool:
@@ -635,38 +627,24 @@ class FacesEngine2D(FacesEngine):
         return kernels.wrench_2d(xi, *self.k_path)
 
     def _lines(self, xi: float):
-        """Envelope lines of every stance at ``xi`` (:func:`automaton.kernels.lines_2d`)
-        and the mask of stances that have them, or ``False`` where an equality row is
+        """Envelope lines of every stance at ``xi``, the mask of stances that have
+        them and ``M`` (:func:`automaton.kernels.point_2d`, which also gives the
+        b-ranges, cached for :meth:`_b_py`), or ``False`` where an equality row is
         non-trivial (the numpy path then answers this ``xi``)."""
         hit = self._py.get(xi)
         if hit is not None:
             return hit
         self.evaluations += 1
-        M = self._M(xi)
-        active = np.array([any(lo <= xi <= hi for lo, hi in ivs) for ivs in self.valid_iv])
-        if self.E_all.shape[0]:
-            # Equalities (M_u, M_b) z = e - E c per stance: all trivial keeps the
-            # plain path, a trivially infeasible one empties its stance; a real
-            # line or more hands this xi to the numpy path (False).
-            eq = (self.E_all @ M).tolist()
-            e_all = self.e_all
-            j = 0
-            for k, (ne, tol) in enumerate(zip(self.e_counts, self.tols, strict=True)):
-                for r in range(j, j + ne):
-                    mu, mb, ec = eq[r]
-                    if abs(mu) > tol or abs(mb) > tol:
-                        self._py.put(xi, False)
-                        return False
-                    if abs(e_all[r] - ec) > tol:
-                        active[k] = False
-                j += ne
         # Stances not valid at xi are reported empty, as OracleEngine does (the
         # planner only uses the stances valid on the current window; the slack
         # keeps them when a stage abscissa rounds past a window end).
-        lines = kernels.lines_2d(M, self.k_H, self.h_arr, self.k_offsets, self.k_counts,
-                                 active, self.eps, self.u_box, self.cap)
+        status, M, lines, active, blo, bhi = kernels.point_2d(self.kernel_data, xi)
+        if status:
+            self._py.put(xi, False)
+            return False
         hit = (lines, active, M)
         self._py.put(xi, hit)
+        self._pyb.put(xi, (blo, bhi, blo.tolist(), bhi.tolist()))
         return hit
 
     def u_extended_one(self, xi, b, k):
@@ -678,19 +656,11 @@ class FacesEngine2D(FacesEngine):
         hit = self._py.get(xi)
         if hit is None:
             self.evaluations += 1
-            M = self._M(xi)
-            ne = self.e_counts[k]
-            if ne:
-                j = self.e_off[k]
-                eq = (self.E_all[j:j + ne] @ M).tolist()
-                tol = self.tols[k]
-                if any(abs(mu) > tol or abs(mb) > tol for mu, mb, _ in eq):
-                    lo, hi = FacesEngine.u_extended(self, xi, b)
-                    return float(lo[k]), float(hi[k])
-                if any(abs(self.e_all[j + r] - ec) > tol for r, (_, _, ec) in enumerate(eq)):
-                    return EMPTY_LO, EMPTY_HI
-            return kernels.u_one_2d(M, self.k_H, self.h_arr, self.h_off[k], self.counts[k],
-                                    self.eps, self.u_box, b)
+            status, lo, hi = kernels.u_extended_one_2d(self.kernel_data, xi, b, k)
+            if status:
+                lo_a, hi_a = FacesEngine.u_extended(self, xi, b)
+                return float(lo_a[k]), float(hi_a[k])
+            return lo, hi
         if hit is False:
             lo, hi = FacesEngine.u_extended(self, xi, b)
             return float(lo[k]), float(hi[k])
@@ -704,18 +674,16 @@ class FacesEngine2D(FacesEngine):
         hit = self._pyb.get(xi)
         if hit is not None:
             return hit
-        got = self._lines(xi)
-        if got is False:
+        if self._lines(xi) is False:
             a, c = FacesEngine._b_data(self, xi)
             hit = (a, c, a.tolist(), c.tolist())
             self._pyb.put(xi, hit)
             return hit
-        lines, active, M = got
-        # The ballistic point is kept by every valid stance (see ballistic()).
-        b_b = kernels.ballistic_2d(M, float(self.scenario.mass), self.cap, _TOL)[1]
-        blo, bhi = kernels.b_ranges_2d(*lines, active, _TOL, b_b)
-        hit = (blo, bhi, blo.tolist(), bhi.tolist())
-        self._pyb.put(xi, hit)
+        hit = self._pyb.get(xi)
+        if hit is None:  # evicted between the two caches' clearings: compute again
+            _, _, _, _, blo, bhi = kernels.point_2d(self.kernel_data, xi)
+            hit = (blo, bhi, blo.tolist(), bhi.tolist())
+            self._pyb.put(xi, hit)
         return hit
 
     def ballistic(self, xi: float) -> tuple[float, float] | None:
@@ -752,72 +720,10 @@ class FacesEngine2D(FacesEngine):
             return FacesEngine.u_extended(self, xi, b)
         return np.array(res[0]), np.array(res[1])
 
-    # -- many abscissae at once (the scans along the MVC) -------------------------
-    def _many(self, xs: np.ndarray):
-        """Per-``xi`` rows of every stance, padded: ``(a, G_b, g)`` of shape ``(N, n, K)``.
-
-        ``None`` when a stance's equality rows are non-trivial at some ``xi``.
-
-        The same floats as :meth:`_lines` (``floats2d`` per ``xi``, one 3 x 3
-        product per ``xi`` in a stacked matmul), so the queries below agree with
-        the one-``xi`` path to rounding; ``valid`` (``(N, n)``) is the validity
-        rule of :meth:`_lines`.
-        """
-        f = np.array([self.wmap.floats2d(x) for x in xs.tolist()])  # (N, 9)
-        M = f[:, [0, 1, 6, 2, 3, 7, 4, 5, 8]].reshape(-1, 3, 3)
-        P = np.matmul(self.H_all[None], M)  # (N, R, 3): rows (a, G_b, H c)
-        N, K = len(xs), self.pad_rows
-        a = np.zeros((N, self.n, K + 4))
-        gb = np.zeros((N, self.n, K + 4))
-        g = np.ones((N, self.n, K + 4))
-        a[:, self.pad_k, self.pad_r] = P[:, :, 0]
-        gb[:, self.pad_k, self.pad_r] = P[:, :, 1]
-        g[:, self.pad_k, self.pad_r] = self.h_arr - P[:, :, 2]
-        a[:, :, K:], gb[:, :, K:], g[:, :, K:] = self.box_a, self.box_gb, self.box_g
-        valid = self._valid_many(xs)
-        if self.E_all.shape[0]:
-            # Equalities as in _empty_by_equality: all trivial, or None (numpy path);
-            # a trivially infeasible one empties its stance.
-            eq = np.matmul(self.E_all[None], M)  # (N, rows, 3)
-            tol = np.repeat(self.tols, self.e_counts)
-            if np.any((np.abs(eq[:, :, 0]) > tol) | (np.abs(eq[:, :, 1]) > tol)):
-                return None
-            infeasible = np.abs(np.array(self.e_all) - eq[:, :, 2]) > tol
-            for k, (j, ne) in enumerate(zip(self.e_off, self.e_counts, strict=True)):
-                if ne:
-                    valid[:, k] &= ~infeasible[:, j:j + ne].any(axis=1)
-        return a, gb, g, valid
-
-    def many_b_ranges(self, xs: np.ndarray):
-        """:meth:`b_ranges` at every ``xi`` of ``xs``: ``(N, n)`` arrays, or ``None``
-        when an equality row is non-trivial somewhere (then only the one-``xi``
-        path applies).
-
-        The pairwise-width rule of :meth:`_b_width` on the rows of
-        :meth:`_many`, per (``xi``, stance), then the clipping at ``b >= 0``.
-        """
-        many = self._many(xs)
-        if many is None:
-            return None
-        self.evaluations += len(xs)
-        a, gb, g, valid = many
-        pos, neg = a > self.eps, a < -self.eps
-        inv_a = np.divide(1.0, a, out=np.zeros_like(a), where=pos | neg)
-        lo = hi = np.zeros(0)
-        if valid.any():  # only the valid (xi, stance) pairs (the others are reported empty)
-            G = np.stack((a[valid], gb[valid]), axis=-1)
-            lo, hi = self._b_width(G, g[valid], pos[valid], neg[valid], inv_a[valid])
-        blo, bhi = self._scatter_b(valid, lo, hi)
-        for i, x in enumerate(xs.tolist()):  # the ballistic point, as in _keep_ballistic
-            point = self.ballistic(x)
-            if point is None:
-                continue
-            v, b_b = valid[i], point[1]
-            empty = v & (blo[i] > bhi[i])
-            blo[i, empty] = bhi[i, empty] = b_b
-            bhi[i, v & (bhi[i] < b_b)] = b_b
-            blo[i, v & (blo[i] > b_b)] = b_b
-        return blo, bhi, (a, gb, g, pos, neg, inv_a, valid)
+    # The scans' batched queries on this engine are the compiled kernels
+    # (automaton.kernels.ff_2d, curve_fill_2d); without them (``compiled=False``)
+    # the scans ask one point at a time, through the Python queries below.
+    many_b_ranges = None
 
     def u_ranges(self, xi, b):
         lo, hi = self.u_lists(xi, b)

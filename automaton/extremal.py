@@ -53,11 +53,12 @@ import numpy as np
 
 from formulations.plan import PlanStatus
 
+from . import compiled
 from .context import Context
 from .integration import arc_samples, solve
 from .scans import Scans
 from .states import KEEP_BETTER, Abort, Left, Mode, Outcome, Piece, SlideMode, StanceMode, State
-from .tolerances import B_TOL, COMMIT, M_TOL, PROBE, SAME_XI
+from .tolerances import B_TOL, COMMIT, DEFECT_AT, DEFECT_RUNS, M_TOL, PROBE, SAME_XI, STIFF_STEPS
 
 
 class Extremal:
@@ -217,7 +218,7 @@ class Extremal:
 
             events.append(e_back)
         if ref is not None:
-            f_ref, r_lo, r_hi = ref
+            f_ref, r_lo, r_hi = ref[:3]
 
             def e_int(eta, y):
                 x = xi_of(eta)
@@ -228,22 +229,55 @@ class Extremal:
             events.append(e_int)
         if span <= 0:
             return None, x0, b0, Outcome.WINDOW, None
-        events, first_step, at_start = self._arm(events, rhs, b0, span,
-                                                 keep=self._keep_distances(keep, left))
-        if at_start is not None:
-            # An event surface is crossed outward right at the start (the mode is
-            # not admissible just past x0): no integration, the handler decides.
-            return self._fired(None, x0, b0, j, sigma, k, {at_start}, left)
-        for ev in events:
-            ev.terminal = True
-            ev.direction = 1
+        keep_at = self._keep_distances(keep, left)
+        names = [ev.__name__ for ev in events]
         # A curve left outward (e_back armed) is typically re-entered and, where both
         # curves run onto the s_max^2 cap, met again within one long RK45 step: the
         # event's two sign changes cancel at the step ends and the better stance inside
         # is missed (random_s0_175: DB 2e-5 s slow on faces, right on lp-warm). Such an
         # arc is stepped at most sample_step, the resolution of the plan's output.
         max_step = self.ctx.sample_step if left is not None else math.inf
-        sol = solve(self.ctx, rhs, span, b0, events, first_step, x0, max_step)
+        sol = None
+        data = self.ctx.kernel_data
+        packed = None if ref is None else ref[3]
+        if data is not None and (ref is None or packed is not None):
+            # The compiled arc (automaton.compiled): the same events in the kernels'
+            # slots, the same arming, scipy's RK45 compiled; None hands it back.
+            arc = compiled.arc_data(k, sigma, x0, self.ctx.b_floor, M_TOL, others, ending,
+                                    soon, left, ref is not None,
+                                    0.0 if ref is None else ref[1],
+                                    0.0 if ref is None else ref[2], eng.n)
+            packed = compiled.empty_reference(cap) if packed is None else packed
+            slots = [compiled.EVENT_NAMES.index(nm) for nm in names]
+
+            def values_at(eta, b):
+                status, f, vals = compiled.values(data, arc, packed, eta, b)
+                return status, f, [float(vals[i]) for i in slots]
+
+            armed = self._arm_rule(names, values_at, b0, span, keep_at)
+            if armed is not None:
+                arming, first_step, at_start = armed
+                if at_start is not None:
+                    return self._fired(None, x0, b0, j, sigma, k, {at_start}, left)
+                sol = compiled.solve(data, compiled.armed(arc, arming), packed, span, b0,
+                                     first_step, max_step, self.ctx.rtol,
+                                     1e-15 * max(1.0, cap), self.ctx.u_tol,
+                                     1e-6 * max(1.0, self.ctx.L), DEFECT_RUNS, STIFF_STEPS,
+                                     DEFECT_AT)
+                if sol is not None:
+                    names = list(compiled.EVENT_NAMES)
+                    if sol.status < 0:
+                        raise Abort(x0, "integrator failed", PlanStatus.SOLVER_ERROR)
+        if sol is None:
+            events, first_step, at_start = self._arm(events, rhs, b0, span, keep=keep_at)
+            if at_start is not None:
+                # An event surface is crossed outward right at the start (the mode is
+                # not admissible just past x0): no integration, the handler decides.
+                return self._fired(None, x0, b0, j, sigma, k, {at_start}, left)
+            for ev in events:
+                ev.terminal = True
+                ev.direction = 1
+            sol = solve(self.ctx, rhs, span, b0, events, first_step, x0, max_step)
         eta_f = float(sol.t[-1])
         b_f = float(sol.y[0, -1])
         fired = [i for i, te in enumerate(sol.t_events)
@@ -251,13 +285,15 @@ class Extremal:
         etas, bs, d_eta = arc_samples(self.ctx, sol, span)
         bs[0], bs[-1] = b0, b_f
         piece = Piece(state)
-        dense = sol.sol
-        piece.fn = lambda x: dense(np.clip(sigma * (np.asarray(x) - x0), 0.0, span))[0]
+        if isinstance(sol, compiled.ArcSolution):
+            piece.fn = compiled.DenseArc(sol, x0, sigma, span)
+        else:
+            dense = sol.sol
+            piece.fn = lambda x: dense(np.clip(sigma * (np.asarray(x) - x0), 0.0, span))[0]
         piece.extend(x0 + sigma * etas, np.maximum(bs, 0.0), sigma * d_eta, self.ctx.names[k])
         xi_f = xi_of(eta_f)
         if not fired:
             return piece, (x_end if sol.status == 0 else xi_f), b_f, Outcome.WINDOW, None
-        names = [ev.__name__ for ev in events]
         return self._fired(piece, xi_f, b_f, j, sigma, k, {names[i] for i in fired}, left)
 
     def _keep_distances(self, keep: tuple[str, ...], left: Left | None) -> dict[str, float]:
@@ -275,7 +311,7 @@ class Extremal:
             out["e_back"] = COMMIT * scale
         return out
 
-    def _arm(self, events, rhs, b0, span, keep=None):
+    def _arm_rule(self, names, values_at, b0, span, keep):
         """Events that start on or beyond their surface, armed so they mean a crossing.
 
         scipy fires a direction-+1 event on any sign change ``g <= 0 -> g >= 0``
@@ -291,37 +327,62 @@ class Extremal:
         armed only past ``delta`` and offset by ``max(g0, 0)`` (rounding beyond
         the surface), so it fires where the profile comes back, and the first
         step is kept short (``first_step``) so the integrator resolves the dip.
-        Returns ``(events, first_step, at_start)``.
+        ``values_at(eta, b) -> (status, db/deta, [values of the events names])``;
+        status != 0: the caller cannot answer (the result is then ``None``).
+        Returns ``({name: (arm distance, offset)}, first_step, at_start)``; events
+        not named are not armed (they fire on any crossing).
         """
         delta = 1e-9 * max(1.0, self.ctx.L)
         if delta >= span:
-            return events, None, None
+            return {}, None, None
         band = B_TOL * max(1.0, abs(b0))
-        b_d = b0 + rhs(0.0, [b0])[0] * delta
-        armed, short = [], False
-        for ev in events:
-            g0 = ev(0.0, [b0])
+        status, f0, g0s = values_at(0.0, b0)
+        if status:
+            return None
+        b_d = b0 + f0 * delta
+        status, _, g_ds = values_at(delta, b_d)
+        if status:
+            return None
+        keep = keep or {}
+        arming, short = {}, False
+        for name, g0, g_d in zip(names, g0s, g_ds, strict=True):
             if g0 < -band:
-                armed.append(ev)
                 continue
-            g_d = ev(delta, [b_d])
             outward = g_d > g0 or (g_d == g0 and g0 > band)
-            keep = keep or {}
-            if outward and ev.__name__ not in keep:
-                return events, None, ev.__name__
+            if outward and name not in keep:
+                return {}, None, name
             # A kept event (known inward just past the start by the caller) is
             # armed from its distance on, without offset if it reads as outward.
-            offset = 0.0 if outward else max(g0, 0.0)
-            arm = keep.get(ev.__name__, delta)
+            arming[name] = (keep.get(name, delta), 0.0 if outward else max(g0, 0.0))
+            # Leaving rest (b0 = 0 under e_zero) needs no short step: b grows linearly.
+            short = short or name != "e_zero"
+        return arming, (min(span, 1e-3 * self.ctx.scan_step) if short else None), None
+
+    def _arm(self, events, rhs, b0, span, keep=None):
+        """:meth:`_arm_rule` on Python event functions: ``(events armed, first_step,
+        at_start)``, each armed event ``ev - offset`` from its distance on, ``-1``
+        before (so it means a crossing, not the start on its surface)."""
+
+        def values_at(eta, b):
+            return 0, rhs(eta, [b])[0], [ev(eta, [b]) for ev in events]
+
+        arming, first_step, at_start = self._arm_rule([ev.__name__ for ev in events],
+                                                      values_at, b0, span, keep)
+        if at_start is not None:
+            return events, None, at_start
+        armed = []
+        for ev in events:
+            if ev.__name__ not in arming:
+                armed.append(ev)
+                continue
+            arm, offset = arming[ev.__name__]
 
             def late(eta, y, ev=ev, offset=offset, arm=arm):
                 return ev(eta, y) - offset if eta >= arm else -1.0
 
             late.__name__ = ev.__name__
             armed.append(late)
-            # Leaving rest (b0 = 0 under e_zero) needs no short step: b grows linearly.
-            short = short or ev.__name__ != "e_zero"
-        return armed, (min(span, 1e-3 * self.ctx.scan_step) if short else None), None
+        return armed, first_step, None
 
     def _fired(self, piece, xi_f, b_f, j, sigma, k, fired_names, left: Left | None = None):
         """Outcome of an integration that stopped on the events ``fired_names``."""

@@ -13,9 +13,11 @@ forced-acceleration stretch (Brent on the scan), or the bottom of an MVC jump
 at a window end. The MVC's slope is that of the stance curve achieving it
 (:meth:`Context.slope`), so critical points at V-kinks of the MVC are exact.
 
-The scans evaluate their grid points ahead in batches (:meth:`FollowSearch._ff_many`
-on the engine's many-``xi`` queries, the same floats as the one-point path) and
-root-find one point at a time.
+The scans evaluate their grid points ahead in batches (:meth:`FollowSearch._ff_many`)
+and root-find one point at a time: on the planar ``faces`` engine every point goes
+through the compiled kernel :func:`automaton.kernels.ff_2d`
+(:meth:`FollowSearch.compiled_ff`), elsewhere through the engine's many-``xi``
+queries (the same floats as its one-point path).
 """
 
 from __future__ import annotations
@@ -26,10 +28,11 @@ import numpy as np
 
 from formulations.plan import CHATTER_SEPARATOR
 
+from . import kernels
 from .context import Context
-from .scans import Scans
+from .scans import Curve, Scans
 from .states import Abort, Outcome, Piece, State, memo
-from .tolerances import B_TOL, FD_STEP, M_TOL, SIDE, TIE
+from .tolerances import B_TOL, FD_STEP, KINK, M_TOL, SIDE, TIE
 
 
 class FollowSearch:
@@ -40,44 +43,34 @@ class FollowSearch:
         self.scans = scans
         self._no_many = False  # the engine declined many-xi queries (equality rows)
 
-    def _slices_lists(self, xi: float, b: float, j: int):
-        """:meth:`Context.slices` as lists of floats (engines with ``u_lists``)."""
-        lo, hi = self.ctx.u_lists(xi, b)
-        for k in self.ctx.out_lists[j]:
-            lo[k], hi[k] = math.inf, -math.inf
-        return lo, hi
-
-    def _ff_margins_lists(self, x, j, beta, d_beta):
-        """The rest of :meth:`ff_margins` on plain floats (same operations, same order).
-
-        ``None`` where the float path would differ from numpy's (a NaN slice).
-        """
-        lo, hi = self._slices_lists(x, self.ctx.below(beta), j)
-        isfinite = math.isfinite
-        ok = [k for k, v in enumerate(hi) if isfinite(v)]
-        if not ok:
-            lo, hi = self._slices_lists(x, beta, j)
-            ok = [k for k, v in enumerate(hi) if isfinite(v)]
-            if not ok:
-                return np.array([-1.0, -1.0]), beta, d_beta, ""
-        if any(v != v for v in lo) or any(v != v for v in hi):
+    def compiled_ff(self, xs: np.ndarray, j: int):
+        """``((margins, beta, d_beta, label), min_speed, holds)`` at every ``x`` of ``xs``
+        by :func:`automaton.kernels.ff_2d` (the rules of :meth:`ff_margins`,
+        :meth:`Context.min_speed` and :meth:`ff_holders`, compiled; ``holds`` a mask
+        over the stances), ``None`` for a point the kernel leaves to the Python path
+        (an equality row, a NaN slice); ``None`` without kernels."""
+        data = self.ctx.kernel_data
+        if data is None or not self.ctx.set_lists[j]:
             return None
-        need, tol = self._ff_need(d_beta)
-        m0 = max([hi[k] for k in ok]) - need + tol
-        m1 = need - min([lo[k] for k in ok]) + tol
-        # inf - inf (an unbounded slice against an infinite slope): undecided, count
-        # it as failing so the scan stops there rather than feeding NaN to brentq.
-        margins = np.array([-1.0 if m0 != m0 else m0, -1.0 if m1 != m1 else m1])
-        up, down = need + tol, need - tol
-        holds = [k for k in ok if lo[k] <= up and hi[k] >= down]
-        if holds:
-            # max / min return the first extreme, as argmax / argmin do.
-            label = self.ctx.names[max(holds, key=hi.__getitem__)]
-        else:
-            n = range(len(hi))
-            label = CHATTER_SEPARATOR.join(sorted({self.ctx.names[max(n, key=hi.__getitem__)],
-                                                   self.ctx.names[min(n, key=lo.__getitem__)]}))
-        return margins, beta, d_beta, label
+        status, margins, beta, d_beta, kind, la, lb, holds, ms = kernels.ff_2d(
+            data, np.ascontiguousarray(xs, dtype=float), self.ctx.st_arrays[j],
+            self.ctx.masks[j], float(self.ctx.bps[j]), float(self.ctx.bps[j + 1]), SIDE, M_TOL,
+            FD_STEP, B_TOL, TIE, KINK)
+        names = self.ctx.names
+        out = []
+        for i in range(len(xs)):
+            if status[i]:
+                out.append(None)
+                continue
+            if kind[i] == kernels.LABEL_ONE:
+                label = names[int(la[i])]
+            elif kind[i] == kernels.LABEL_PAIR:
+                label = CHATTER_SEPARATOR.join(sorted({names[int(la[i])], names[int(lb[i])]}))
+            else:
+                label = ""
+            out.append(((margins[i].copy(), float(beta[i]), float(d_beta[i]), label),
+                        float(ms[i]), holds[i]))
+        return out
 
     def _ff_slices(self, x, j, beta):
         """Slices ``(lo, hi, ok)`` of :meth:`ff_margins`: just below the MVC ``beta``,
@@ -104,6 +97,9 @@ class FollowSearch:
 
     def ff_holders(self, x, j) -> set[str]:
         """Stances that can hold the MVC alone at ``x`` (the ``holds`` of :meth:`ff_margins`)."""
+        fast = self.compiled_ff(np.array([x]), j)
+        if fast is not None and fast[0] is not None:
+            return {self.ctx.names[int(k)] for k in np.flatnonzero(fast[0][2])}
         beta = self.ctx.mvc(x, j)
         if not math.isfinite(beta) or beta <= 0:
             return set()
@@ -116,14 +112,13 @@ class FollowSearch:
 
     def ff_margins(self, x, j):
         """FF margins on the MVC: (not forced decel, not forced accel) and the label."""
+        fast = self.compiled_ff(np.array([x]), j)
+        if fast is not None and fast[0] is not None:
+            return fast[0][0]
         beta = self.ctx.mvc(x, j)
         if not math.isfinite(beta) or beta <= 0:
             return np.array([-1.0, -1.0]), beta, 0.0, ""
         d_beta = self.ctx.slope("mvc", -1, x, j)
-        if self.ctx.u_lists is not None:
-            res = self._ff_margins_lists(x, j, beta, d_beta)
-            if res is not None:
-                return res
         sl = self._ff_slices(x, j, beta)
         if sl is None:
             return np.array([-1.0, -1.0]), beta, d_beta, ""
@@ -151,6 +146,12 @@ class FollowSearch:
         slope, no slice just below the curve) go through the one-point methods.
         ``None`` when the engine has no many-``xi`` queries.
         """
+        if len(xs) and self.ctx.kernel_data is not None:
+            fast = self.compiled_ff(xs, j)
+            if fast is not None:
+                return [(r[0], r[1]) if r is not None else
+                        (self.ff_margins(x, j), self.ctx.min_speed(x, j))
+                        for x, r in zip(xs.tolist(), fast, strict=True)]
         many = getattr(self.ctx.eng, "many_b_ranges", None)
         st = self.ctx.set_lists[j]
         if many is None or self._no_many or not st or len(xs) == 0:
@@ -238,8 +239,7 @@ class FollowSearch:
             x_stop, idx = self.scans.scan(x, x_end, 1, lambda z, f=ffm: f(z)[0], sub, ffm,
                                           skip_start=True, prefetch=prefetch,
                                           holders=lambda z, j=j: self.ff_holders(z, j),
-                                          curve=lambda z, j=j: (self.ctx.mvc(z, j),
-                                                                self.ctx.slope("mvc", -1, z, j)))
+                                          curve=Curve(self.ctx, "mvc", -1, j))
             for i in range(len(sub.xi)):
                 piece.add(sub.xi[i], sub.b[i], sub.db[i], sub.labels[i - 1] if i else
                           (sub.labels[0] if sub.labels else ""))

@@ -22,6 +22,7 @@ from scipy.integrate import solve_ivp
 
 from formulations.plan import PlanStatus
 
+from . import kernels
 from .context import Context
 from .states import Abort
 from .tolerances import DEFECT_AT, DEFECT_RUNS, STIFF_STEPS
@@ -143,15 +144,8 @@ def resolvable(ctx: Context, etas, bs):
     h_min = h_acc(ctx, bs)
     if np.all(np.diff(etas) >= h_min[1:]):
         return None
-    keep = [0]
-    for i in range(1, len(etas) - 1):
-        if etas[i] - etas[keep[-1]] >= h_min[i]:
-            keep.append(i)
-    last = len(etas) - 1
-    if len(keep) > 1 and etas[last] - etas[keep[-1]] < h_min[last]:
-        keep.pop()
-    keep.append(last)
-    return np.array(keep)
+    return kernels.resolvable_keep(np.ascontiguousarray(etas, dtype=float),
+                                   np.ascontiguousarray(h_min, dtype=float))
 
 def refine_chords(ctx: Context, etas, bs, d_eta, sample):
     """Bisect sample intervals whose chord misses the exact profile.

@@ -36,10 +36,43 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 
 EMPTY_LO = math.inf
 EMPTY_HI = -math.inf
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM's fma: the FMA instruction where the CPU has
+    one, a correctly rounded software fma otherwise)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+# The small products below are written out as BLAS computes them (measured: OpenBLAS's
+# dgemm of (rows x 3) by (3 x 3) and its ddot of up to 8 terms are exactly a sequential
+# fused multiply-add chain ``fma(x_n, y_n, ... fma(x_1, y_1, x_0 y_0))``), so the
+# compiled path rounds as numpy's ``H @ M`` and scipy's RK45 do, without a BLAS call
+# (and its allocation) per product.
+@njit(cache=True)
+def _dot3(H, r: int, M, c: int) -> float:
+    """``(H @ M)[r, c]`` of a row of ``H`` (3 columns) and a column of ``M``."""
+    return _fma(H[r, 2], M[2, c], _fma(H[r, 1], M[1, c], H[r, 0] * M[0, c]))
+
+
+@njit(cache=True)
+def _ddot(x, y, n: int) -> float:
+    """``np.dot(x[:n], y[:n])`` of 1-D arrays, rounded as BLAS ddot."""
+    acc = x[0] * y[0]
+    for i in range(1, n):
+        acc = _fma(x[i], y[i], acc)
+    return acc
 
 
 @njit(cache=True)
@@ -101,8 +134,7 @@ def lines_2d(M: np.ndarray, H: np.ndarray, h: np.ndarray, offsets: np.ndarray,
     stances have no lines.
     """
     n = counts.shape[0]
-    # rows (a, G_b, H c) = H [A | c]: one matrix product (BLAS, as numpy's)
-    P = np.dot(H, M)
+    # rows (a, G_b, H c) = H [A | c], rounded as numpy's matrix product
     width = 2
     for k in range(n):
         width = max(width, counts[k] + 2)
@@ -124,8 +156,8 @@ def lines_2d(M: np.ndarray, H: np.ndarray, h: np.ndarray, offsets: np.ndarray,
         z_gb[k, 1], z_g[k, 1] = -1.0, 0.0
         iu, il, iz = 1, 1, 2
         for r in range(offsets[k], offsets[k] + counts[k]):
-            a, gb = P[r, 0], P[r, 1]
-            g = h[r] - P[r, 2]
+            a, gb = _dot3(H, r, M, 0), _dot3(H, r, M, 1)
+            g = h[r] - _dot3(H, r, M, 2)
             if a > eps:
                 inv = 1.0 / a
                 up_c[k, iu], up_s[k, iu] = g * inv, gb * inv
@@ -238,11 +270,10 @@ def u_one_2d(M: np.ndarray, H: np.ndarray, h: np.ndarray, offset: int, count: in
     side at a new abscissa): the lines of :func:`lines_2d` for that stance, fused."""
     v_hi = u_box * 1.0 - (0.0 * 1.0) * b
     v_lo = u_box * -1.0 - (0.0 * -1.0) * b
-    P = np.dot(H[offset:offset + count], M)
     for i in range(count):
-        a = P[i, 0]
+        a = _dot3(H, offset + i, M, 0)
         if a > eps or a < -eps:
-            gb, hc = P[i, 1], P[i, 2]
+            gb, hc = _dot3(H, offset + i, M, 1), _dot3(H, offset + i, M, 2)
             inv = 1.0 / a
             v = (h[offset + i] - hc) * inv - (gb * inv) * b
             if a > eps:
@@ -269,3 +300,830 @@ def ballistic_2d(M: np.ndarray, mass: float, cap: float, tol: float):
     if not -tol * max(1.0, cap) <= b_b <= cap * (1 + tol):
         return math.nan, math.nan
     return u_b, min(max(b_b, 0.0), cap)
+
+
+# -- fused per-xi queries on packed scenario data ------------------------------------
+# ``data`` is the tuple built by :meth:`automaton.engine.FacesEngine2D.kernel_data`:
+# (length, tx_breaks, tx_coef, c_breaks, c_coef, mass, g0, g1,        -- the path
+#  H, h, offsets, counts,                                              -- face rows
+#  E, e, e_offsets, e_counts, e_tols,                                  -- equality rows
+#  iv_lo, iv_hi, iv_stance,                                            -- validity
+#  eps, u_box, cap, tol)
+# Every function below returns a status first: 0 answered, 1 the one-xi Python
+# path must answer (a non-trivial equality row: a lower-dimensional wrench set).
+
+_ANSWERED = 0
+_FALLBACK = 1
+
+
+@njit(cache=True)
+def _active_at(xi: float, iv_lo, iv_hi, iv_stance, n: int) -> np.ndarray:
+    """Stances valid at ``xi``: inside one of their closed validity intervals."""
+    active = np.zeros(n, np.bool_)
+    for i in range(iv_lo.shape[0]):
+        if iv_lo[i] <= xi <= iv_hi[i]:
+            active[iv_stance[i]] = True
+    return active
+
+
+@njit(cache=True)
+def point_2d(data, xi: float):
+    """``(status, M, lines, active, blo, bhi)`` at ``xi``: the wrench map, every valid
+    stance's envelope lines and exact b-range (the ballistic point kept)."""
+    (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
+    n = cnt.shape[0]
+    M = wrench_2d(xi, length, txb, txc, cb, cc, mass, g0, g1)
+    active = _active_at(xi, iv_lo, iv_hi, iv_k, n)
+    status = _ANSWERED
+    if E.shape[0] > 0:
+        # Equalities (M_u, M_b) z = e - E c: a trivially infeasible one empties its
+        # stance, a real line hands this xi to the Python path.
+        for k in range(n):
+            for r in range(e_off[k], e_off[k] + e_cnt[k]):
+                if abs(_dot3(E, r, M, 0)) > e_tol[k] or abs(_dot3(E, r, M, 1)) > e_tol[k]:
+                    status = _FALLBACK
+                if abs(e[r] - _dot3(E, r, M, 2)) > e_tol[k]:
+                    active[k] = False
+    lines = lines_2d(M, H, h, off, cnt, active, eps, u_box, cap)
+    b_b = ballistic_2d(M, mass, cap, tol)[1]
+    up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z = lines
+    blo, bhi = b_ranges_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z, active, tol,
+                           b_b)
+    return status, M, lines, active, blo, bhi
+
+
+@njit(cache=True)
+def _exact_slices(lines, active, blo, bhi, b: float, tol: float, out_mask):
+    """Exact ``(u_min, u_max)`` per stance at ``b``: the line slice where ``b`` is in the
+    stance's range (to ``tol max(1, |b|)``), else empty; stances in ``out_mask`` empty."""
+    up_c, up_s, n_up, lw_c, lw_s, n_lw = lines[0], lines[1], lines[2], lines[3], lines[4], \
+        lines[5]
+    lo, hi = slices_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, active, b)
+    t = tol * max(1.0, abs(b))
+    for k in range(lo.shape[0]):
+        if blo[k] - t <= b <= bhi[k] + t:
+            if lo[k] > hi[k]:
+                hi[k] = lo[k]
+        else:
+            lo[k], hi[k] = EMPTY_LO, EMPTY_HI
+        if out_mask[k]:
+            lo[k], hi[k] = EMPTY_LO, EMPTY_HI
+    return lo, hi
+
+
+# Curve kinds of :func:`curve_at`: the MVC of a window, a stance's b_max or b_min.
+CURVE_MVC = 0
+CURVE_MAX = 1
+CURVE_MIN = 2
+
+
+@njit(cache=True)
+def _curve_value(blo, bhi, kind: int, k: int, stances, cap: float) -> float:
+    if kind == CURVE_MVC:
+        if stances.shape[0] == 0:
+            return -math.inf
+        best = bhi[stances[0]]
+        for i in range(1, stances.shape[0]):
+            v = bhi[stances[i]]
+            if v > best:
+                best = v
+        return min(cap, best)
+    return bhi[k] if kind == CURVE_MAX else blo[k]
+
+
+@njit(cache=True)
+def _curve_only(data, x: float, kind: int, k: int, stances):
+    st, _, _, _, blo, bhi = point_2d(data, x)
+    return st, _curve_value(blo, bhi, kind, k, stances, data[22])
+
+
+# Constants of the planner's curve rules (automaton.planner: _FD_STEP, _B_TOL, _TIE,
+# _KINK), passed in so they stay defined in one place.
+@njit(cache=True)
+def _own_slope(data, x: float, kind: int, k: int, stances, x_lo: float, x_hi: float,
+               sigma: int, fd: float, kink: float):
+    """Central difference of a curve inside ``[x_lo, x_hi]`` with the planner's rules
+    (one-sided at a kink on the travel side, where the curve ends one-sided)."""
+    a = max(x - fd, x_lo)
+    c = min(x + fd, x_hi)
+    s_a, f_a = _curve_only(data, a, kind, k, stances)
+    s_c, f_c = _curve_only(data, c, kind, k, stances)
+    status = max(s_a, s_c)
+    if sigma != 0 and kind != CURVE_MVC and math.isfinite(f_a) and math.isfinite(f_c) \
+            and a < x < c:
+        s_x, f_x = _curve_only(data, x, kind, k, stances)
+        status = max(status, s_x)
+        left, right = (f_x - f_a) / (x - a), (f_c - f_x) / (c - x)
+        if abs(left - right) > kink * (1.0 + abs(left) + abs(right)):
+            return status, (right if sigma > 0 else left)
+    if not math.isfinite(f_c) or not math.isfinite(f_a):
+        s_x, f_x = _curve_only(data, x, kind, k, stances)
+        status = max(status, s_x)
+        if math.isfinite(f_x) and math.isfinite(f_a) and a < x:
+            return status, (f_x - f_a) / (x - a)
+        if math.isfinite(f_x) and math.isfinite(f_c) and c > x:
+            return status, (f_c - f_x) / (c - x)
+        return status, 0.0
+    return status, (f_c - f_a) / (c - a)
+
+
+@njit(cache=True)
+def _slope(data, x: float, bhi, kind: int, k: int, stances, x_lo: float, x_hi: float,
+           sigma: int, fd: float, b_tol: float, tie: float, kink: float):
+    """``d beta / d xi`` of a curve at ``x`` (``bhi``: the b-range tops at ``x``), the
+    rules of :meth:`automaton.planner._Automaton.slope`: below the cap the MVC's slope
+    is the steepest of the stance curves achieving it, on the cap 0."""
+    cap = data[22]
+    if kind == CURVE_MVC:
+        if stances.shape[0] == 0:
+            return _ANSWERED, 0.0
+        beta = _curve_value(bhi, bhi, CURVE_MVC, -1, stances, cap)
+        if beta < cap * (1 - b_tol):
+            best = bhi[stances[0]]
+            for i in range(1, stances.shape[0]):
+                if bhi[stances[i]] > best:
+                    best = bhi[stances[i]]
+            t = tie * max(1.0, abs(best))
+            status, out = _ANSWERED, -math.inf
+            for i in range(stances.shape[0]):
+                kk = stances[i]
+                if bhi[kk] >= best - t:
+                    s, v = _own_slope(data, x, CURVE_MAX, kk, stances, x_lo, x_hi, 0, fd,
+                                      kink)
+                    status = max(status, s)
+                    if v > out:
+                        out = v
+            return status, out
+        s_a, f_a = _curve_only(data, max(x - fd, x_lo), CURVE_MVC, -1, stances)
+        s_c, f_c = _curve_only(data, min(x + fd, x_hi), CURVE_MVC, -1, stances)
+        if f_a >= cap * (1 - b_tol) and f_c >= cap * (1 - b_tol):
+            return max(s_a, s_c), 0.0
+    return _own_slope(data, x, kind, k, stances, x_lo, x_hi, sigma, fd, kink)
+
+
+@njit(cache=True)
+def curves_2d(data, xs, kind: int, k: int, stances, x_lo: float, x_hi: float, sigma: int,
+              fd: float, b_tol: float, tie: float, kink: float):
+    """A curve and its slope at every ``x`` of ``xs`` (``(status, beta, d beta / d xi)``
+    arrays): the planner's ``curve`` and ``slope`` of one window, compiled."""
+    N = xs.shape[0]
+    status = np.zeros(N, np.int64)
+    beta = np.empty(N)
+    slope = np.empty(N)
+    for i in range(N):
+        s, _, _, _, blo, bhi = point_2d(data, xs[i])
+        beta[i] = _curve_value(blo, bhi, kind, k, stances, data[22])
+        s2, slope[i] = _slope(data, xs[i], bhi, kind, k, stances, x_lo, x_hi, sigma, fd,
+                              b_tol, tie, kink)
+        status[i] = max(s, s2)
+    return status, beta, slope
+
+
+# Label kinds of :func:`ff_2d`: none (no admissible slice), one stance holding the
+# MVC alone, or the chatter pair (largest u_max, smallest u_min).
+LABEL_NONE = 0
+LABEL_ONE = 1
+LABEL_PAIR = 2
+
+
+@njit(cache=True)
+def ff_2d(data, xs, stances, out_mask, x_lo: float, x_hi: float, side: float, m_tol: float,
+          fd: float, b_tol: float, tie: float, kink: float):
+    """FF's margins on the MVC at every ``x`` of ``xs`` (one window), compiled.
+
+    The rules of :meth:`automaton.planner._Automaton.ff_margins` and ``min_speed``:
+    ``beta`` the MVC, ``need = beta' / 2`` with ``tol = m_tol (1 + |need|)``, the exact
+    slices of the window's stances just below the curve (``side`` relative; on it
+    where nothing is admissible below), margins ``max u_max - need + tol`` (not forced
+    to decelerate) and ``need - min u_min + tol`` (not forced to accelerate), NaN as
+    -1; ``holds[i, k]`` where stance ``k``'s slice contains ``need``.
+
+    Returns ``(status, margins (N, 2), beta, d_beta, label_kind, label_a, label_b,
+    holds (N, n), min_speed)``; status 1 (Python path) also where a slice is NaN.
+    """
+    N = xs.shape[0]
+    n = out_mask.shape[0]
+    tol = data[23]
+    cap = data[22]
+    status = np.zeros(N, np.int64)
+    margins = np.full((N, 2), -1.0)
+    beta_out = np.empty(N)
+    d_out = np.zeros(N)
+    kind = np.zeros(N, np.int64)
+    la = np.full(N, -1, np.int64)
+    lb = np.full(N, -1, np.int64)
+    holds = np.zeros((N, n), np.bool_)
+    min_speed = np.full(N, math.inf)
+    for i in range(N):
+        x = xs[i]
+        s, M, lines, active, blo, bhi = point_2d(data, x)
+        beta = _curve_value(blo, bhi, CURVE_MVC, -1, stances, cap)
+        beta_out[i] = beta
+        for q in range(stances.shape[0]):
+            kk = stances[q]
+            if blo[kk] <= bhi[kk] and blo[kk] < min_speed[i]:
+                min_speed[i] = blo[kk]
+        if not math.isfinite(beta) or beta <= 0:
+            status[i] = s
+            continue
+        s2, d_beta = _slope(data, x, bhi, CURVE_MVC, -1, stances, x_lo, x_hi, 0, fd, b_tol,
+                            tie, kink)
+        d_out[i] = d_beta
+        status[i] = max(s, s2)
+        lo, hi = _exact_slices(lines, active, blo, bhi, beta - side * max(1.0, beta), tol,
+                               out_mask)
+        n_ok = 0
+        for kk in range(n):
+            if math.isfinite(hi[kk]):
+                n_ok += 1
+        if n_ok == 0:
+            lo, hi = _exact_slices(lines, active, blo, bhi, beta, tol, out_mask)
+            for kk in range(n):
+                if math.isfinite(hi[kk]):
+                    n_ok += 1
+            if n_ok == 0:
+                continue
+        nan = False
+        for kk in range(n):
+            if lo[kk] != lo[kk] or hi[kk] != hi[kk]:
+                nan = True
+        if nan:
+            status[i] = _FALLBACK
+            continue
+        need = 0.5 * d_beta
+        t = m_tol * (1 + abs(need))
+        top, bot = -math.inf, math.inf
+        for kk in range(n):
+            if math.isfinite(hi[kk]):
+                if hi[kk] > top:
+                    top = hi[kk]
+                if lo[kk] < bot:
+                    bot = lo[kk]
+        m0 = top - need + t
+        m1 = need - bot + t
+        margins[i, 0] = -1.0 if m0 != m0 else m0
+        margins[i, 1] = -1.0 if m1 != m1 else m1
+        up, down = need + t, need - t
+        best = -1
+        for kk in range(n):
+            if math.isfinite(hi[kk]) and lo[kk] <= up and hi[kk] >= down:
+                holds[i, kk] = True
+                if best < 0 or hi[kk] > hi[best]:
+                    best = kk
+        if best >= 0:
+            kind[i], la[i] = LABEL_ONE, best
+        else:
+            i_hi, i_lo = 0, 0
+            for kk in range(1, n):
+                if hi[kk] > hi[i_hi]:
+                    i_hi = kk
+                if lo[kk] < lo[i_lo]:
+                    i_lo = kk
+            kind[i], la[i], lb[i] = LABEL_PAIR, i_hi, i_lo
+    return status, margins, beta_out, d_out, kind, la, lb, holds, min_speed
+
+
+@njit(cache=True)
+def _sample_curve(data, x: float, kind: int, k: int, stances, x_lo: float, x_hi: float,
+                  fd: float, b_tol: float, tie: float, kink: float):
+    s, _, _, _, blo, bhi = point_2d(data, x)
+    c = _curve_value(blo, bhi, kind, k, stances, data[22])
+    s2, d = _slope(data, x, bhi, kind, k, stances, x_lo, x_hi, 0, fd, b_tol, tie, kink)
+    return max(s, s2), c, d
+
+
+@njit(cache=True)
+def curve_fill_2d(data, kind: int, k: int, stances, x_lo: float, x_hi: float, xa, ca, da,
+                  xb, cb, db, sample_step: float, min_h: float, kappa: float, u_tol: float,
+                  fd: float, b_tol: float, tie: float, kink: float):
+    """Points on a sliding curve or the MVC inside each sample interval, compiled.
+
+    Interval ``i`` runs from ``(xa, ca, da)`` to ``(xb, cb, db)`` (abscissa, curve,
+    slope ``d/dxi``): it gets ``ceil(|xb - xa| / sample_step) - 1`` evenly spaced points
+    on the exact curve, and then, up to 8 times, the midpoint of every sub-interval
+    longer than ``min_h`` whose chord misses the curve by more than ``u_tol``
+    (``|chord slope - beta'(mid)| / 2 + kappa |chord mean - beta(mid)|``, the rule of
+    the planner's ``_refine_curve``). Returns ``(status, z, beta, slope, counts)``: the
+    interior points of all intervals in order, ``counts[i]`` of them in interval ``i``.
+    """
+    m_int = xa.shape[0]
+    counts = np.zeros(m_int, np.int64)
+    zs, cs, ds = [0.0], [0.0], [0.0]
+    status = _ANSWERED
+    for i in range(m_int):
+        n = max(1, int(math.ceil(abs(xb[i] - xa[i]) / sample_step)))
+        X = np.empty(n + 1)
+        C = np.empty(n + 1)
+        D = np.empty(n + 1)
+        X[0], C[0], D[0] = xa[i], ca[i], da[i]
+        for m in range(1, n):
+            z = xa[i] + (xb[i] - xa[i]) * m / n
+            s, c, d = _sample_curve(data, z, kind, k, stances, x_lo, x_hi, fd, b_tol, tie,
+                                    kink)
+            status = max(status, s)
+            X[m], C[m], D[m] = z, c, d
+        X[n], C[n], D[n] = xb[i], cb[i], db[i]
+        for _ in range(8):
+            size = X.shape[0]
+            X2 = np.empty(2 * size - 1)
+            C2 = np.empty(2 * size - 1)
+            D2 = np.empty(2 * size - 1)
+            X2[0], C2[0], D2[0] = X[0], C[0], D[0]
+            w = 1
+            split = False
+            for q in range(size - 1):
+                h = X[q + 1] - X[q]
+                if abs(h) > min_h:
+                    zm = 0.5 * (X[q] + X[q + 1])
+                    s, cm, dm = _sample_curve(data, zm, kind, k, stances, x_lo, x_hi, fd,
+                                              b_tol, tie, kink)
+                    status = max(status, s)
+                    miss = 0.5 * abs((C[q + 1] - C[q]) / h - dm) \
+                        + kappa * abs(0.5 * (C[q] + C[q + 1]) - cm)
+                    if math.isfinite(cm) and miss > u_tol:
+                        X2[w], C2[w], D2[w] = zm, cm, dm
+                        w += 1
+                        split = True
+                X2[w], C2[w], D2[w] = X[q + 1], C[q + 1], D[q + 1]
+                w += 1
+            X, C, D = X2[:w], C2[:w], D2[:w]
+            if not split:
+                break
+        order = np.argsort(X, kind="mergesort")
+        if X[0] > X[X.shape[0] - 1]:
+            order = order[::-1]
+        for q in range(1, X.shape[0] - 1):
+            zs.append(X[order[q]])
+            cs.append(C[order[q]])
+            ds.append(D[order[q]])
+        counts[i] = X.shape[0] - 2
+    return status, np.array(zs[1:]), np.array(cs[1:]), np.array(ds[1:]), counts
+
+
+# -- AF / DB extremal arcs: RK45 with dense output and terminal events ---------------
+# The Dormand-Prince 5(4) pair with the step control, error norm, initial step and
+# quartic dense output of scipy.integrate's RK45, and scipy's rule for events
+# (a sign change g <= 0 -> g >= 0 between step ends, the root by Brent's method on
+# the dense output to 4 eps): the same steps and event points as
+# ``solve_ivp(method="RK45", dense_output=True)`` to rounding, without a Python
+# call per step.
+_RK_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
+_RK_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0],
+    [1 / 5, 0.0, 0.0, 0.0, 0.0],
+    [3 / 40, 9 / 40, 0.0, 0.0, 0.0],
+    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]])
+_RK_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
+_RK_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525,
+                  1 / 40])
+_RK_P = np.array([
+    [1.0, -8048581381 / 2820520608, 8663915743 / 2820520608,
+     -12715105075 / 11282082432],
+    [0.0, 0.0, 0.0, 0.0],
+    [0.0, 131558114200 / 32700410799, -68118460800 / 10900136933,
+     87487479700 / 32700410799],
+    [0.0, -1754552775 / 470086768, 14199869525 / 1410260304,
+     -10690763975 / 1880347072],
+    [0.0, 127303824393 / 49829197408, -318862633887 / 49829197408,
+     701980252875 / 199316789632],
+    [0.0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
+    [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]])
+_EPS = np.finfo(np.float64).eps
+# Event slots of an arc (the planner's names in this order): own top, own floor,
+# speed cap, best-stance change, zero speed, back over a curve left, intersection
+# with the forward trajectory.
+N_EVENTS = 7
+E_TOP, E_BOT, E_CAP, E_BETTER, E_ZERO, E_BACK, E_INT = 0, 1, 2, 3, 4, 5, 6
+# Run outcomes besides the solver's 0 (end reached) / 1 (event): the Python path
+# must redo the arc (an equality row, or a stiff stretch for LSODA).
+RUN_FALLBACK = 2
+RUN_STIFF = 3
+RUN_FAILED = -1
+
+
+@njit(cache=True)
+def _hermite_eval(xk, ck, x: float) -> float:
+    """A piecewise cubic (scipy PPoly layout: ``ck`` (4, m), highest power first) at x."""
+    i = np.searchsorted(xk, x, side="right") - 1
+    i = min(max(i, 0), xk.shape[0] - 2)
+    d = x - xk[i]
+    return ((ck[0, i] * d + ck[1, i]) * d + ck[2, i]) * d + ck[3, i]
+
+
+@njit(cache=True)
+def _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t: float, p) -> float:
+    """One RK45 run's dense output at ``t`` (scipy's OdeSolution segment rule); ``p``:
+    scratch of 4 floats (no allocation per point)."""
+    nseg = seg_t.shape[0]
+    s = np.searchsorted(ts, t, side="left") - 1
+    s = min(max(s, 0), nseg - 1)
+    x = (t - seg_t[s]) / seg_h[s]
+    p[0] = x
+    p[1] = p[0] * x
+    p[2] = p[1] * x
+    p[3] = p[2] * x
+    # rounded as numpy's Q . p in scipy's dense output (a ddot)
+    return seg_h[s] * _ddot(seg_q[s], p, 4) + seg_y[s]
+
+
+@njit(cache=True)
+def _reference(ref, x: float) -> float:
+    """The forward trajectory ``b(xi)`` of DB's intersection event, capped at ``cap``.
+
+    One part per forward piece (chosen by its start in ``xi``): a cubic Hermite of
+    its samples (``kind`` 1, scipy's PPoly layout) or the dense output of its RK45
+    runs (``kind`` 0) in the piece's own ``eta = sigma (xi - x0)`` clipped to
+    ``[0, span]``, the run chosen by its start in ``eta``.
+    """
+    (starts, kinds, sigmas, x0s, spans, run_lo, run_hi, run_start, seg_lo, seg_hi,
+     ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all, herm_lo, herm_hi, herm_x, herm_c,
+     cap) = ref
+    i = max(np.searchsorted(starts, x, side="right") - 1, 0)
+    if kinds[i] == 0:
+        eta = min(max(sigmas[i] * (x - x0s[i]), 0.0), spans[i])
+        r0, r1 = run_lo[i], run_hi[i]
+        r = r0 + np.searchsorted(run_start[r0:r1], eta, side="right") - 1
+        r = min(max(r, r0), r1 - 1)
+        a, c = seg_lo[r], seg_hi[r]
+        v = _dense_eval(seg_t[a:c], seg_h[a:c], seg_y[a:c], seg_q[a:c],
+                        ts_all[ts_lo[r]:ts_lo[r] + c - a + 1], eta, np.empty(4))
+    else:
+        a, c = herm_lo[i], herm_hi[i]
+        v = _hermite_eval(herm_x[a:c + 1], herm_c[:, a:c], x)
+    return min(v, cap)
+
+
+@njit(cache=True)
+def u_extended_one_2d(data, x: float, b: float, k: int):
+    """``(status, u_min, u_max)`` of stance ``k`` at ``(x, b)`` from its own rows, the
+    continuous extension of :func:`u_one_2d` (empty where an equality row is
+    trivially infeasible; status 1 where one is a real line)."""
+    (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
+    M = wrench_2d(x, length, txb, txc, cb, cc, mass, g0, g1)
+    for r in range(e_off[k], e_off[k] + e_cnt[k]):
+        if abs(_dot3(E, r, M, 0)) > e_tol[k] or abs(_dot3(E, r, M, 1)) > e_tol[k]:
+            return _FALLBACK, EMPTY_LO, EMPTY_HI
+    for r in range(e_off[k], e_off[k] + e_cnt[k]):
+        if abs(e[r] - _dot3(E, r, M, 2)) > e_tol[k]:
+            return _ANSWERED, EMPTY_LO, EMPTY_HI
+    lo, hi = u_one_2d(M, H, h, off[k], cnt[k], eps, u_box, b)
+    return _ANSWERED, lo, hi
+
+
+@njit(cache=True)
+def _rhs(data, k: int, sigma: int, x: float, b: float):
+    """``(status, 2 p)``: the extremal's ``db/deta`` with ``p = u_max,k`` forward,
+    ``-u_min,k`` backward (the continuous extension of the stance's rows; 0 where
+    the stance is empty)."""
+    status, lo, hi = u_extended_one_2d(data, x, b, k)
+    v = hi if sigma > 0 else -lo
+    if not math.isfinite(v):
+        v = 0.0
+    return status, 2.0 * v
+
+
+@njit(cache=True)
+def _events(data, arc, ref, eta: float, b: float, out):
+    """The arc's event values at ``(eta, b)`` into ``out`` (armed: ``-1`` before
+    ``arm[i]``, less ``offset[i]`` after; slots not in use ``-1``); returns the status."""
+    (k, sigma, x0, b_floor, m_tol, others, ending, soon, k_left, kind_left, use_ref,
+     r_lo, r_hi, arm, offset, used) = arc
+    x = x0 + sigma * eta
+    status, M, lines, active, blo, bhi = point_2d(data, x)
+    cap, tol = data[22], data[23]
+    for i in range(N_EVENTS):
+        out[i] = -1.0
+    out[E_TOP] = b - bhi[k] if math.isfinite(bhi[k]) else 1.0
+    out[E_BOT] = blo[k] - b if math.isfinite(blo[k]) else 1.0
+    out[E_CAP] = b - cap
+    out[E_ZERO] = b_floor - b
+    if others.shape[0] > 0:
+        no_mask = np.zeros(blo.shape[0], np.bool_)
+        lo, hi = _exact_slices(lines, active, blo, bhi, b, tol, no_mask)
+        up_c, up_s, n_up, lw_c, lw_s, n_lw = lines[0], lines[1], lines[2], lines[3], \
+            lines[4], lines[5]
+        if active[k]:
+            lo_k, hi_k = slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k, b)
+        else:
+            lo_k, hi_k = EMPTY_LO, EMPTY_HI
+        pk = hi_k if sigma > 0 else -lo_k
+        best = -math.inf
+        first = True
+        for q in range(others.shape[0]):
+            i = others[q]
+            if eta > soon or not ending[i]:
+                v = hi[i] if sigma > 0 else -lo[i]
+                if first or v > best:
+                    best = v
+                    first = False
+        if not math.isfinite(best):
+            out[E_BETTER] = -1.0
+        elif not math.isfinite(pk):
+            out[E_BETTER] = 1.0 if pk < 0 else -1.0
+        else:
+            out[E_BETTER] = best - pk - m_tol * (1 + abs(pk))
+    if kind_left != 0:
+        v = bhi[k_left] - b if kind_left == CURVE_MAX else b - blo[k_left]
+        out[E_BACK] = v if math.isfinite(v) else -1.0
+    if use_ref:
+        out[E_INT] = -1.0 if (x < r_lo or x > r_hi) else b - _reference(ref, x)
+    for i in range(N_EVENTS):
+        if not used[i]:
+            out[i] = -1.0
+        elif eta >= arm[i]:
+            out[i] = out[i] - offset[i]
+        else:
+            out[i] = -1.0
+    return status
+
+
+@njit(cache=True)
+def arc_values(data, arc, ref, eta: float, b: float):
+    """``(status, db/deta, event values)`` of an arc at one point (for the arming rule)."""
+    out = np.empty(N_EVENTS)
+    s1 = _events(data, arc, ref, eta, b, out)
+    s2, f = _rhs(data, arc[0], arc[1], arc[2] + arc[1] * eta, b)
+    return max(s1, s2), f, out
+
+
+@njit(cache=True)
+def _event_at(data, arc, ref, i: int, seg_t, seg_h, seg_y, seg_q, ts, t: float, buf):
+    b = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t, buf[N_EVENTS:])
+    _events(data, arc, ref, t, b, buf)
+    return buf[i]
+
+
+@njit(cache=True)
+def _brent_event(data, arc, ref, i: int, seg_t, seg_h, seg_y, seg_q, ts, xa: float,
+                 xb: float, buf):
+    """Root of event ``i`` on the dense output in ``[xa, xb]``: Brent's method with
+    scipy's brentq iteration (xtol = rtol = 4 eps)."""
+    xtol = 4 * _EPS
+    rtol = 4 * _EPS
+    xpre, xcur = xa, xb
+    fpre = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xpre, buf)
+    fcur = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xcur, buf)
+    if fpre == 0:
+        return xpre
+    if fcur == 0:
+        return xcur
+    xblk, fblk, spre, scur = 0.0, 0.0, 0.0, 0.0
+    for _ in range(100):
+        if fpre != 0 and fcur != 0 and (fpre < 0) != (fcur < 0):
+            xblk, fblk = xpre, fpre
+            spre = scur = xcur - xpre
+        if abs(fblk) < abs(fcur):
+            xpre, xcur, xblk = xcur, xblk, xcur
+            fpre, fcur, fblk = fcur, fblk, fcur
+        delta = (xtol + rtol * abs(xcur)) / 2
+        sbis = (xblk - xcur) / 2
+        if fcur == 0 or abs(sbis) < delta:
+            return xcur
+        if abs(spre) > delta and abs(fcur) < abs(fpre):
+            if xpre == xblk:
+                stry = -fcur * (xcur - xpre) / (fcur - fpre)
+            else:
+                dpre = (fpre - fcur) / (xpre - xcur)
+                dblk = (fblk - fcur) / (xblk - xcur)
+                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+            if 2 * abs(stry) < min(abs(spre), 3 * abs(sbis) - delta):
+                spre, scur = scur, stry
+            else:
+                spre, scur = sbis, sbis
+        else:
+            spre, scur = sbis, sbis
+        xpre, fpre = xcur, fcur
+        if abs(scur) > delta:
+            xcur += scur
+        else:
+            xcur += delta if sbis > 0 else -delta
+        fcur = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xcur, buf)
+    return xcur
+
+
+@njit(cache=True)
+def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: float,
+              max_step: float, rtol: float, atol: float, max_steps: int):
+    """One solve_ivp(RK45) run from ``(t0, y0)`` to ``t_bound`` with the arc's events
+    (all terminal, direction +1). ``first_step`` <= 0: scipy's initial step rule.
+
+    Returns ``(status, fired event or -1, ts, ys, seg_t, seg_h, seg_y, seg_q)``: the
+    step ends (the last one the event root), the per-step dense output; status
+    ``RUN_STIFF`` as soon as the run has more than ``max_steps`` points.
+    """
+    k, sigma, x0 = arc[0], arc[1], arc[2]
+    ts = [t0]
+    ys = [y0]
+    st_t = [0.0]
+    st_h = [0.0]
+    st_y = [0.0]
+    st_q = [np.zeros(4)]
+    empty = np.zeros(0)
+    K = np.empty(7)
+    s, f = _rhs(data, k, sigma, x0 + sigma * t0, y0)
+    if s != _ANSWERED:
+        return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
+    interval = abs(t_bound - t0)
+    if first_step > 0:
+        h_abs = first_step
+    elif interval == 0.0:
+        h_abs = 0.0
+    else:
+        scale = atol + abs(y0) * rtol
+        d0 = math.sqrt((y0 / scale) * (y0 / scale))
+        d1 = math.sqrt((f / scale) * (f / scale))
+        h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        h0 = min(h0, interval)
+        s, f1 = _rhs(data, k, sigma, x0 + sigma * (t0 + h0), y0 + h0 * f)
+        if s != _ANSWERED:
+            return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
+        d2 = math.sqrt(((f1 - f) / scale) * ((f1 - f) / scale)) / h0
+        if d1 <= 1e-15 and d2 <= 1e-15:
+            h1 = max(1e-6, h0 * 1e-3)
+        else:
+            h1 = (0.01 / max(d1, d2)) ** (1 / 5)
+        h_abs = min(100 * h0, h1, interval, max_step)
+    g = np.empty(N_EVENTS)
+    g_new = np.empty(N_EVENTS)
+    buf = np.empty(N_EVENTS + 4)  # event values, then the dense output's scratch
+    if _events(data, arc, ref, t0, y0, g) != _ANSWERED:
+        return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
+    t, y = t0, y0
+    status, fired = -5, -1
+    n_steps = 0
+    while status == -5:
+        if t == t_bound:
+            status = 0
+            break
+        min_step = 10 * abs(np.nextafter(t, np.inf) - t)
+        if h_abs > max_step:
+            h_abs = max_step
+        elif h_abs < min_step:
+            h_abs = min_step
+        rejected = False
+        while True:
+            if h_abs < min_step:
+                status = RUN_FAILED
+                break
+            t_new = t + h_abs
+            if t_new - t_bound > 0:
+                t_new = t_bound
+            h = t_new - t
+            h_abs = abs(h)
+            K[0] = f
+            bad = False
+            # The stage sums round as the dot products of scipy's rk_step (ddot): a
+            # plain loop rounds differently, and the step control turns that into a
+            # different step sequence.
+            for st in range(1, 6):
+                dy = _ddot(K, _RK_A[st], st) * h
+                s, K[st] = _rhs(data, k, sigma, x0 + sigma * (t + _RK_C[st] * h), y + dy)
+                bad = bad or s != _ANSWERED
+            y_new = y + h * _ddot(K, _RK_B, 6)
+            s, f_new = _rhs(data, k, sigma, x0 + sigma * (t + h), y_new)
+            bad = bad or s != _ANSWERED
+            if bad:
+                return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
+            K[6] = f_new
+            scale = atol + max(abs(y), abs(y_new)) * rtol
+            e_n = _ddot(K, _RK_E, 7) * h / scale
+            error_norm = math.sqrt(e_n * e_n)  # scipy's RMS norm of one component
+            if error_norm < 1:
+                if error_norm == 0:
+                    factor = 10.0
+                else:
+                    factor = min(10.0, 0.9 * error_norm ** (-1 / 5))
+                if rejected:
+                    factor = min(1.0, factor)
+                h_abs *= factor
+                break
+            h_abs *= max(0.2, 0.9 * error_norm ** (-1 / 5))
+            rejected = True
+        if status == RUN_FAILED:
+            break
+        q4 = np.dot(K, _RK_P)  # BLAS gemv, as numpy's K.T . P
+        st_t.append(t)
+        st_h.append(h)
+        st_y.append(y)
+        st_q.append(q4)
+        t_old = t
+        t, y, f = t_new, y_new, f_new
+        n_steps += 1
+        if t - t_bound >= 0:
+            status = 0
+        if _events(data, arc, ref, t, y, g_new) != _ANSWERED:
+            return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
+        # events that changed sign upwards in this step: the earliest root ends the run
+        crossed = False
+        for i in range(N_EVENTS):
+            if g[i] <= 0 and g_new[i] >= 0:
+                crossed = True
+        if crossed:
+            n_seg = len(st_t) - 1
+            seg_t = np.array(st_t[1:])
+            seg_h = np.array(st_h[1:])
+            seg_y = np.array(st_y[1:])
+            seg_q = np.empty((n_seg, 4))
+            for r in range(n_seg):
+                seg_q[r] = st_q[r + 1]
+            ts_arr = np.array(ts + [t])
+            root, which = math.inf, -1
+            for i in range(N_EVENTS):
+                if g[i] <= 0 and g_new[i] >= 0:
+                    r_i = _brent_event(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts_arr,
+                                       t_old, t, buf)
+                    if r_i < root:
+                        root, which = r_i, i
+            status, fired = 1, which
+            t = root
+            y = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts_arr, t, buf[N_EVENTS:])
+        for i in range(N_EVENTS):
+            g[i] = g_new[i]
+        if len(ts) > 1 and ts[len(ts) - 1] == t:
+            st_t.pop()
+            st_h.pop()
+            st_y.pop()
+            st_q.pop()
+        else:
+            ts.append(t)
+            ys.append(y)
+        if len(ts) > max_steps:
+            status = RUN_STIFF  # the caller retries with LSODA
+    n_seg = len(st_t) - 1
+    seg_q = np.empty((n_seg, 4))
+    for r in range(n_seg):
+        seg_q[r] = st_q[r + 1]
+    return (status, fired, np.array(ts), np.array(ys), np.array(st_t[1:]),
+            np.array(st_h[1:]), np.array(st_y[1:]), seg_q)
+
+
+@njit(cache=True)
+def defect_2d(data, arc, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float,
+              floor: float) -> int:
+    """First step of a run longer than ``floor`` whose dense output misses the ODE by
+    more than ``u_tol`` (m/s^2) at a probe (fractions ``probes_at`` of the step), or
+    -1: ``|db/deta / 2 - p|`` with the slope a central difference of the output
+    (the planner's defect control, see its ``_solve``). -2: an equality row."""
+    n = ts.shape[0]
+    if n < 2:
+        return -1
+    d = 1e-7 * max(1.0, ts[n - 1])
+    k, sigma, x0 = arc[0], arc[1], arc[2]
+    p = np.empty(4)
+    for i in range(n - 1):
+        h = ts[i + 1] - ts[i]
+        worst = 0.0
+        for q in range(probes_at.shape[0]):
+            e = ts[i] + h * probes_at[q]
+            v = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e, p)
+            slope = (_dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e + d, p)
+                     - _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e - d, p)) / (2 * d)
+            s, f = _rhs(data, k, sigma, x0 + sigma * e, v)
+            if s != _ANSWERED:
+                return -2
+            dev = abs(0.5 * slope - 0.5 * f)
+            if dev > worst:
+                worst = dev
+        if worst > u_tol and h > floor:
+            return i
+    return -1
+
+
+@njit(cache=True)
+def dense_many(seg_t, seg_h, seg_y, seg_q, ts, etas):
+    """A run's dense output at every ``eta`` of ``etas`` (the segment rule of
+    :func:`_dense_eval`; the quartic by Horner, within an ulp of the ddot form: the
+    output samples, which no step control or root depends on)."""
+    out = np.empty(etas.shape[0])
+    nseg = seg_t.shape[0]
+    for i in range(etas.shape[0]):
+        t = etas[i]
+        s = np.searchsorted(ts, t, side="left") - 1
+        s = min(max(s, 0), nseg - 1)
+        x = (t - seg_t[s]) / seg_h[s]
+        q = seg_q[s]
+        out[i] = seg_h[s] * ((((q[3] * x + q[2]) * x + q[1]) * x + q[0]) * x) + seg_y[s]
+    return out
+
+
+@njit(cache=True)
+def resolvable_keep(etas, h_min):
+    """Indices of the samples to keep so that no interval is shorter than ``h_min``
+    (per sample; the first and last always kept): the planner's ``_resolvable``."""
+    n = etas.shape[0]
+    keep = np.empty(n, np.int64)
+    keep[0] = 0
+    m = 1
+    for i in range(1, n - 1):
+        if etas[i] - etas[keep[m - 1]] >= h_min[i]:
+            keep[m] = i
+            m += 1
+    last = n - 1
+    if m > 1 and etas[last] - etas[keep[m - 1]] < h_min[last]:
+        m -= 1
+    keep[m] = last
+    return keep[:m + 1]

@@ -44,6 +44,7 @@ from scipy.interpolate import CubicHermiteSpline
 from formulations.model import Scenario
 from formulations.plan import Event, PlanStatus
 
+from . import compiled
 from .context import Context
 from .engine import Engine
 from .extremal import Extremal
@@ -58,8 +59,8 @@ class Automaton:
     :class:`Extremal` arcs and the :class:`FollowSearch` scans of one :class:`Context`."""
 
     def __init__(self, scenario: Scenario, engine: Engine, scan_step: float, sample_step: float,
-                 rtol: float):
-        self.ctx = Context(scenario, engine, scan_step, sample_step, rtol)
+                 rtol: float, compiled: bool = True):
+        self.ctx = Context(scenario, engine, scan_step, sample_step, rtol, compiled)
         self.scans = Scans(self.ctx)
         self.arcs = Extremal(self.ctx, self.scans)
         self.ff = FollowSearch(self.ctx, self.scans)
@@ -262,7 +263,11 @@ class Automaton:
             i = max(int(np.searchsorted(starts, x, side="right")) - 1, 0)
             return min(float(np.asarray(parts[i][2](x))), cap)
 
-        return b_forward, parts[0][0], parts[-1][1]
+        # The compiled DB arcs read the same parts packed (None: a part they cannot,
+        # e.g. an arc integrated by scipy; that DB then runs through scipy too).
+        packed = (compiled.pack_reference(parts, cap) if self.ctx.kernel_data is not None
+                  else None)
+        return b_forward, parts[0][0], parts[-1][1], packed
 
     def splice(self, forward, db_pieces, xi_cut):
         kept = []

@@ -57,7 +57,7 @@ __all__ = ["plan_automaton"]
 def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: float | None = None,
                    sample_step: float | None = None, rtol: float = 1e-8,
                    oracle: Oracle | None = None, engine: Engine | None = None,
-                   verify: bool = True) -> Plan:
+                   verify: bool = True, compiled: bool = True) -> Plan:
     """Minimum-time speed profile by the hybrid bang-bang automaton (paper §IV, Fig. 7).
 
     Parameters
@@ -78,6 +78,11 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
         (:func:`formulations.plan.check_tolerances`): the automaton is the
         reference of every bound, so it never reports an infeasible profile as
         a success. ``False`` for timing the planner alone (the benchmarks).
+    compiled : use the compiled kernels (:mod:`automaton.kernels`) where the engine
+        has them (the planar ``faces`` engine): FF / SA / sliding queries and the
+        AF / DB arcs (scipy's RK45, compiled). ``False``: every query through the
+        engine's Python methods and every arc through ``scipy.integrate.solve_ivp``
+        -- the same plan to rounding (``tests/test_kernels.py``), for cross-checks.
 
     Returns
     -------
@@ -95,7 +100,8 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     else:
         oracle = engine.oracle
     t_build = time.perf_counter() - t0
-    auto = Automaton(scenario, engine, scan_step or L / 128, sample_step or L / 512, rtol)
+    auto = Automaton(scenario, engine, scan_step or L / 128, sample_step or L / 512, rtol,
+                     compiled)
     try:
         try:
             pieces = auto.run()

@@ -29,9 +29,28 @@ from scipy.optimize import brentq
 
 from formulations.plan import CHATTER_SEPARATOR
 
+from . import kernels
 from .context import Context
 from .states import KEEP_BOT, KEEP_TOP, Left, Outcome, Piece, SlideMode, StanceMode, State, memo
-from .tolerances import DEEP
+from .tolerances import B_TOL, DEEP, FD_STEP, KINK, TIE
+
+
+class Curve:
+    """A sliding curve (stance ``k``'s ``b_max`` / ``b_min``, ``kind`` ``"max"`` /
+    ``"min"``) or the MVC of window ``j`` (``"mvc"``): ``curve(xi) -> (beta,
+    d beta / d xi)`` by the context's curve queries (central slope)."""
+
+    def __init__(self, ctx: Context, kind: str, k: int, j: int):
+        self.ctx, self.kind, self.k, self.j = ctx, kind, k, j
+
+    def __call__(self, z: float) -> tuple[float, float]:
+        c = self.ctx
+        if self.kind == "mvc":
+            return c.mvc(z, self.j), c.slope("mvc", -1, z, self.j)
+        return c.curve(self.kind, self.k, z, self.j), c.slope(self.kind, self.k, z, self.j)
+
+
+_CURVE_KINDS = {"mvc": kernels.CURVE_MVC, "max": kernels.CURVE_MAX, "min": kernels.CURVE_MIN}
 
 
 class Scans:
@@ -129,6 +148,7 @@ class Scans:
         (regression 1142: a 1.4 N dynamics residual), at ``sample_step`` it is
         16 times smaller.
         """
+        dense = self._densify(samples, sigma, curve) if curve is not None else None
         for i, (x, beta, d_beta, label) in enumerate(samples):
             # The interval ending at sample i carries the stances of both its ends
             # (the holding stance or chatter pair can change inside a scan step).
@@ -144,7 +164,10 @@ class Scans:
                 elif label in holders(samples[i - 1][0]):
                     names = {label}
             joined = CHATTER_SEPARATOR.join(sorted(names))
-            if curve is not None and i > 0:
+            if dense is not None and i > 0:
+                for z, c, dc in dense[i - 1]:
+                    piece.add(z, max(c, 0.0), dc, joined)
+            elif curve is not None and i > 0:
                 xa, beta_a, d_a = samples[i - 1][:3]
                 n = int(math.ceil(abs(x - xa) / self.ctx.sample_step))
                 pts = [(xa, beta_a, sigma * d_a)]
@@ -156,6 +179,32 @@ class Scans:
                     piece.add(z, max(c, 0.0), dc, joined)
             # d_beta is in the travel direction; store d/dxi.
             piece.add(x, max(beta, 0.0), sigma * d_beta, joined)
+
+    def _densify(self, samples, sigma, curve: Curve):
+        """:meth:`_fill`'s points on the curve inside every sample interval at once
+        by :func:`automaton.kernels.curve_fill_2d` (the per-interval loop and
+        :meth:`_refine_curve`, compiled: the same points), or ``None`` without kernels
+        or where the kernel leaves a point to the Python path."""
+        data = self.ctx.kernel_data
+        if data is None or len(samples) < 2:
+            return None
+        xs = np.array([smp[0] for smp in samples])
+        cs = np.array([smp[1] for smp in samples])
+        ds = sigma * np.array([smp[2] for smp in samples])
+        j = curve.j
+        status, z, c, dc, counts = kernels.curve_fill_2d(
+            data, _CURVE_KINDS[curve.kind], curve.k, self.ctx.st_arrays[j],
+            float(self.ctx.bps[j]), float(self.ctx.bps[j + 1]), xs[:-1], cs[:-1], ds[:-1],
+            xs[1:], cs[1:], ds[1:], self.ctx.sample_step, 1e-9 * max(1.0, self.ctx.L),
+            self.ctx.kappa, self.ctx.u_tol, FD_STEP, B_TOL, TIE, KINK)
+        if status:
+            return None
+        zl, cl, dl = z.tolist(), c.tolist(), dc.tolist()
+        out, at = [], 0
+        for m in counts.tolist():
+            out.append(list(zip(zl[at:at + m], cl[at:at + m], dl[at:at + m], strict=True)))
+            at += m
+        return out
 
     def _refine_curve(self, pts: list, curve) -> list:
         """Bisect the intervals of curve samples ``(x, beta, dbeta/dxi)`` whose chord
@@ -235,15 +284,14 @@ class Scans:
             beta = self.ctx.curve(kind, k, x, j)
             extra.append(self.ctx.cap - beta)
             if ref is not None:
-                f_ref, r_lo, r_hi = ref
+                f_ref, r_lo, r_hi = ref[:3]
                 if r_lo <= x <= r_hi:
                     extra.append(float(f_ref(x)) - beta)
             return np.concatenate([m, extra])
 
         piece = Piece(state)
         x_stop, idx = self.scan(x0, x_end, sigma, margin_fn, piece, slm,
-                                curve=lambda z: (self.ctx.curve(kind, k, z, j),
-                                                 self.ctx.slope(kind, k, z, j)))
+                                curve=Curve(self.ctx, kind, k, j))
         b_stop = self.ctx.curve(kind, k, x_stop, j)
         if idx is None:
             return piece, x_stop, b_stop, Outcome.WINDOW, None

@@ -1,7 +1,9 @@
-"""The automaton's many-xi (batched) queries agree with its one-xi queries.
+"""The numpy faces engine's many-xi (batched) queries agree with its one-xi queries.
 
-The FF / SA scans evaluate their grid points in batches
-(``FacesEngine.many_b_ranges`` / ``many_u_ranges`` and
+The FF / SA scans evaluate their grid points in batches (on the planar compiled
+engine by its kernels, see tests/test_kernels.py; on the numpy ``FacesEngine``, the
+3-D engine, here on 2-D and 3-D scenarios, by ``FacesEngine.many_b_ranges`` /
+``many_u_ranges`` and
 ``FollowSearch._ff_many`` of :mod:`automaton.follow`) and root-find one point at a time
 (``b_ranges`` / ``u_ranges`` / ``ff_margins``); both must give the same answer
 or a scan could stop at a different place than its root finder. They perform
@@ -33,16 +35,19 @@ def _close(a, b, rel):
     return bool(ok.all())
 
 
-@pytest.fixture(scope="module", params=["complex", "gap_hop", "double_integrator_capped",
+@pytest.fixture(scope="module", params=["complex", "gap_hop", "triskelion",
                                         "tripod_3d"])
 def setup(request):
     sc = load_scenario(request.param)
-    return sc, make_engine(Oracle(sc, "faces"))
+    return sc, FacesEngine(Oracle(sc, "faces"))
 
 
 def test_engine_kind(setup):
-    sc, eng = setup
+    sc, _ = setup
+    eng = make_engine(Oracle(sc, "faces"))
     assert isinstance(eng, FacesEngine2D if sc.dim == 2 else FacesEngine)
+    # the planar engine batches through its compiled kernels, not these queries
+    assert (eng.many_b_ranges is None) == (sc.dim == 2)
 
 
 def test_many_b_and_u_ranges_match_one_xi(setup):
@@ -89,5 +94,5 @@ def test_equality_rows_decline_the_batch():
     # The LIPM's point foot has a lower-dimensional wrench set whose equality is
     # not trivial: the batched query declines and the scans use one-xi queries.
     sc = load_scenario("lipm")
-    eng = make_engine(Oracle(sc, "faces"))
+    eng = FacesEngine(Oracle(sc, "faces"))
     assert eng.many_b_ranges(np.linspace(0.0, sc.length, 5)) is None

@@ -457,8 +457,7 @@ def test_automaton_engine_b_ranges_keep_the_ballistic_point():
     contact force the ballistic point ``(x'.g, x''.g / |x''|^2)`` is in every
     stance's polygon whenever its b lies in [0, s_max^2], and the engine keeps it
     (the pairwise widths of a point polygon come out negative by rounding: 12 of
-    1957 queries disagreed before). Its batched query gives the same floats.
-    Tolerance REL_TOL (the oracle agreement of this module)."""
+    1957 queries disagreed before). Tolerance REL_TOL (the oracle agreement of this module)."""
     from automaton.engine import FacesEngine2D, make_engine
 
     rng = np.random.default_rng(0)
@@ -470,9 +469,7 @@ def test_automaton_engine_b_ranges_keep_the_ballistic_point():
         plain += isinstance(engine, FacesEngine2D)
         lp = make_engine(Oracle(sc, "lp-warm"))
         xs = np.linspace(0.0, sc.length, 151)
-        many = engine.many_b_ranges(xs)
-        many_lo, many_hi = (many[0], many[1]) if many is not None else (None, None)
-        for i, x in enumerate(xs):
+        for x in xs:
             lo, hi = engine.b_ranges(x)
             lo_l, hi_l = lp.b_ranges(x)
             nonempty = lo_l <= hi_l
@@ -480,9 +477,6 @@ def test_automaton_engine_b_ranges_keep_the_ballistic_point():
             for a, b in ((lo, lo_l), (hi, hi_l)):
                 if nonempty.any():
                     assert _rel_err(a[nonempty], b[nonempty]) <= REL_TOL, (x, a, b)
-            if many is not None:
-                np.testing.assert_array_equal(many_lo[i], lo)
-                np.testing.assert_array_equal(many_hi[i], hi)
             queries += int(nonempty.sum())
             points += int(np.sum(nonempty & (hi_l - lo_l <= 1e-9 * np.maximum(1.0, hi_l))))
     assert plain >= 8 and queries > 1000 and points > 10  # point polygons were exercised

@@ -1,0 +1,249 @@
+"""Python side of the compiled AF / DB arcs (:mod:`automaton.kernels`).
+
+An extremal arc of the planner (``db/deta = 2 p(xi, b)`` in one stance, with
+its terminal events; see the planner's ``_integrate``) is integrated by
+:func:`automaton.kernels._rk45_run` -- scipy's RK45 step control, dense output
+and event rule, compiled -- under the planner's a posteriori defect control
+(:func:`solve`). The result, :class:`ArcSolution`, answers like the
+``solve_ivp`` solution it replaces (``t``, ``y``, ``t_events``, ``status``,
+``sol``), so sampling, chords and durations downstream are unchanged.
+
+The compiled path applies where the engine has packed data
+(:attr:`automaton.engine.FacesEngine2D.kernel_data`); it hands an arc back to
+scipy (``None``) where the kernels cannot answer: a non-trivial equality row
+(a lower-dimensional wrench set), a stiff stretch (more than ``stiff_steps``
+steps: the planner retries it with LSODA), or a DB whose forward trajectory
+contains a piece integrated by scipy (its dense output is not packed).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+
+# The planner's event names, in the kernels' slot order.
+EVENT_NAMES = ("e_top", "e_bot", "e_cap", "e_better", "e_zero", "e_back", "e_int")
+_NO_REF = None
+
+
+@dataclass
+class Run:
+    """One compiled RK45 run: step ends ``ts`` (the last one an event root), values
+    ``ys`` and the per-step dense output (start, length, start value, quartic
+    coefficients)."""
+
+    ts: np.ndarray
+    ys: np.ndarray
+    seg_t: np.ndarray
+    seg_h: np.ndarray
+    seg_y: np.ndarray
+    seg_q: np.ndarray
+
+    def __call__(self, eta: np.ndarray) -> np.ndarray:
+        """The dense output at ``eta`` (scipy's OdeSolution segment rule; a point's
+        ``Q . p`` is a ddot here, scipy's a row of a matrix product: equal to an ulp)."""
+        eta = np.ascontiguousarray(np.atleast_1d(np.asarray(eta, dtype=float)))
+        return kernels.dense_many(self.seg_t, self.seg_h, self.seg_y, self.seg_q, self.ts, eta)
+
+
+class ArcSolution:
+    """Consecutive compiled runs as one solution (the interface of ``solve_ivp``'s).
+
+    Each run keeps its first ``n`` steps (the defect control redoes a step with
+    shorter ones); the last run decides how the integration ended.
+    """
+
+    def __init__(self, parts: list[tuple[Run, int]], status: int, fired: int):
+        ts = [parts[0][0].ts[:parts[0][1]]]
+        for run, n in parts[1:]:
+            ts.append(run.ts[1:n])
+        self.t = np.concatenate(ts)
+        self.runs = [run for run, _ in parts]
+        self.starts = np.array([float(run.ts[0]) for run in self.runs])
+        last = parts[-1][0]
+        self.y = last.ys[None, :]
+        self.status = status
+        self.t_events = [np.array([last.ts[-1]]) if i == fired else np.zeros(0)
+                         for i in range(len(EVENT_NAMES))]
+
+    def sol(self, eta):
+        flat = np.atleast_1d(np.asarray(eta, dtype=float))
+        if len(self.runs) == 1:
+            out = self.runs[0](flat)
+        else:
+            idx = np.clip(np.searchsorted(self.starts, flat, side="right") - 1, 0,
+                          len(self.runs) - 1)
+            out = np.empty(flat.shape)
+            for i in np.unique(idx).tolist():
+                sel = idx == i
+                out[sel] = self.runs[i](flat[sel])
+        return out.reshape((1,) + np.shape(eta))
+
+
+class DenseArc:
+    """``b(xi)`` on an integrated piece: the arc's solution in ``eta = sigma (xi - x0)``
+    clipped to ``[0, span]`` (the piece's ``fn``, packable into a DB's reference)."""
+
+    def __init__(self, solution: ArcSolution, x0: float, sigma: int, span: float):
+        self.solution, self.x0, self.sigma, self.span = solution, x0, sigma, span
+
+    def __call__(self, x):
+        eta = np.clip(self.sigma * (np.asarray(x) - self.x0), 0.0, self.span)
+        return self.solution.sol(eta)[0]
+
+
+def arc_data(k: int, sigma: int, x0: float, b_floor: float, m_tol: float, others, ending,
+             soon: float, left, use_ref: bool, r_lo: float, r_hi: float, n: int,
+             arm=None, offset=None, used=None) -> tuple:
+    """The arc tuple of the kernels (see :func:`automaton.kernels._events`)."""
+    ending_mask = np.zeros(n, np.bool_)
+    for i in ending:
+        ending_mask[int(i)] = True
+    k_left, kind_left = -1, 0
+    if left is not None:  # a Left(k, kind): the curve the profile has left outward
+        k_left = int(left.k)
+        kind_left = kernels.CURVE_MAX if left.kind == "max" else kernels.CURVE_MIN
+    if used is None:
+        used = np.array([True] * 5 + [left is not None, use_ref])
+    return (int(k), int(sigma), float(x0), float(b_floor), float(m_tol),
+            np.array(others, np.int64), ending_mask, float(soon), k_left, kind_left,
+            bool(use_ref), float(r_lo), float(r_hi),
+            np.full(len(EVENT_NAMES), -math.inf) if arm is None else arm,
+            np.zeros(len(EVENT_NAMES)) if offset is None else offset, used)
+
+
+def armed(arc: tuple, arming: dict[str, tuple[float, float]]) -> tuple:
+    """``arc`` with the arming decisions of the planner's ``_arm_rule``: event ``name``
+    from distance ``arm`` on, less ``offset`` (the other events fire on any crossing)."""
+    arm = np.full(len(EVENT_NAMES), -math.inf)
+    offset = np.zeros(len(EVENT_NAMES))
+    for name, (a, off) in arming.items():
+        arm[EVENT_NAMES.index(name)] = a
+        offset[EVENT_NAMES.index(name)] = off
+    return arc[:13] + (arm, offset, arc[15])
+
+
+def pack_reference(parts: list[tuple[float, float, object]], cap: float):
+    """The forward reference of a DB (the planner's ``reference`` parts ``(xi_lo,
+    xi_hi, fn)``) as the kernels' tuple, or ``None`` if a part is not packable."""
+    starts, kinds, sigmas, x0s, spans = [], [], [], [], []
+    run_lo, run_hi, run_start, seg_lo, seg_hi, ts_lo = [], [], [], [], [], []
+    seg_t, seg_h, seg_y, seg_q, ts_all = [], [], [], [], []
+    herm_lo, herm_hi, herm_x, herm_c = [], [], [], []
+    n_seg = n_ts = n_knots = 0
+    for a, _, fn in parts:
+        starts.append(a)
+        if isinstance(fn, DenseArc):
+            kinds.append(0)
+            sigmas.append(fn.sigma)
+            x0s.append(fn.x0)
+            spans.append(fn.span)
+            run_lo.append(len(run_start))
+            for run, start in zip(fn.solution.runs, fn.solution.starts.tolist(), strict=True):
+                run_start.append(start)
+                seg_lo.append(n_seg)
+                n_seg += len(run.seg_t)
+                seg_hi.append(n_seg)
+                ts_lo.append(n_ts)
+                n_ts += len(run.ts)
+                seg_t.append(run.seg_t)
+                seg_h.append(run.seg_h)
+                seg_y.append(run.seg_y)
+                seg_q.append(run.seg_q)
+                ts_all.append(run.ts)
+            run_hi.append(len(run_start))
+            herm_lo.append(0)
+            herm_hi.append(0)
+        elif hasattr(fn, "c") and hasattr(fn, "x") and fn.c.shape[0] == 4:
+            kinds.append(1)
+            sigmas.append(1)
+            x0s.append(0.0)
+            spans.append(0.0)
+            run_lo.append(0)
+            run_hi.append(0)
+            herm_lo.append(n_knots)
+            m = fn.c.shape[1]
+            herm_hi.append(n_knots + m)
+            herm_x.append(np.asarray(fn.x, float)[:m + 1])
+            herm_c.append(np.asarray(fn.c, float).reshape(4, m))
+            n_knots += m + 1
+        else:
+            return None
+
+    def cat(arrs, shape=(0,)):
+        return np.ascontiguousarray(np.concatenate(arrs)) if arrs else np.zeros(shape)
+
+    # Hermite pieces are indexed by knot offsets: pad each piece's coefficients with
+    # one unused column so knots and columns share offsets.
+    herm_cols = [np.concatenate([c, np.zeros((4, 1))], axis=1) for c in herm_c]
+    return (np.array(starts, float), np.array(kinds, np.int64), np.array(sigmas, np.int64),
+            np.array(x0s, float), np.array(spans, float), np.array(run_lo, np.int64),
+            np.array(run_hi, np.int64), np.array(run_start, float),
+            np.array(seg_lo, np.int64), np.array(seg_hi, np.int64),
+            np.array(ts_lo, np.int64), cat(seg_t), cat(seg_h), cat(seg_y),
+            cat(seg_q, (0, 4)).reshape(-1, 4), cat(ts_all), np.array(herm_lo, np.int64),
+            np.array(herm_hi, np.int64), cat(herm_x),
+            np.ascontiguousarray(np.concatenate(herm_cols, axis=1)) if herm_cols
+            else np.zeros((4, 1)), float(cap))
+
+
+def empty_reference(cap: float):
+    """A reference tuple for arcs without one (keeps the kernels' types fixed)."""
+    z, zi = np.zeros(0), np.zeros(0, np.int64)
+    return (z, zi, zi, z, z, zi, zi, z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z, zi, zi, z,
+            np.zeros((4, 1)), float(cap))
+
+
+def values(data, arc, ref, eta: float, b: float) -> tuple[int, float, np.ndarray]:
+    """``(status, db/deta, event values)`` at one point of an arc."""
+    return kernels.arc_values(data, arc, ref, eta, b)
+
+
+def solve(data, arc, ref, span: float, b0: float, first_step: float | None, max_step: float,
+          rtol: float, atol: float, u_tol: float, floor: float, defect_runs: int,
+          stiff_steps: int, probes_at: np.ndarray) -> ArcSolution | None:
+    """RK45 runs under defect control (the planner's ``_solve`` rule), compiled.
+
+    From the first step whose dense output misses the ODE by more than ``u_tol``
+    the run is redone across that step with a quarter of its length as
+    ``max_step``, then continues with free steps. ``None``: hand the arc to scipy
+    (equality row, or a run of more than ``stiff_steps`` points at the free
+    ``max_step``, which the planner retries with LSODA).
+    """
+    parts: list[tuple[Run, int]] = []
+    t_a, b_a, fs, ms, until = 0.0, b0, first_step, max_step, span
+    status, fired = 0, -1
+    run = None
+    for _ in range(defect_runs):
+        limit = stiff_steps if ms == max_step else 2**62
+        out = kernels._rk45_run(data, arc, ref, t_a, until, b_a, fs or 0.0, ms, rtol, atol,
+                                limit)
+        status, fired = int(out[0]), int(out[1])
+        if status in (kernels.RUN_FALLBACK, kernels.RUN_STIFF):
+            return None
+        if status < 0:
+            return ArcSolution([(Run(*out[2:]), len(out[2]))], status, -1)
+        run = Run(*out[2:])
+        bad = kernels.defect_2d(data, arc, run.seg_t, run.seg_h, run.seg_y, run.seg_q,
+                                run.ts, probes_at, u_tol, floor)
+        if bad == -2:
+            return None
+        if bad < 0:
+            parts.append((run, len(run.ts)))
+            if status == 1 or run.ts[-1] >= span:
+                break
+            t_a, b_a, fs, ms, until = float(run.ts[-1]), float(run.ys[-1]), None, \
+                max_step, span
+            continue
+        if bad > 0:
+            parts.append((run, bad + 1))
+        t_a, b_a = float(run.ts[bad]), float(run.ys[bad])
+        ms = min(max_step, 0.25 * float(run.ts[bad + 1] - run.ts[bad]))
+        until, fs = float(run.ts[bad + 1]), None
+    else:
+        parts.append((run, len(run.ts)))
+    return ArcSolution(parts, status, fired)
