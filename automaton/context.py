@@ -89,8 +89,9 @@ class Context:
         # The compiled kernels' packed scenario data (automaton.kernels), where the
         # engine has them and they are wanted; None: every query through the engine.
         self.kernel_data = getattr(engine, "kernel_data", None) if compiled else None
-        # The window stance sets as the kernels take them.
+        # The window stance sets as the kernels take them, and the scans' rules.
         self.st_arrays = [np.array(st, np.int64) for st in self.set_lists]
+        self.scan_rules = np.array([SIDE, M_TOL, FD_STEP, B_TOL, TIE, KINK])
 
     # -- windows ------------------------------------------------------------
     def window(self, xi: float, sigma: int) -> int:

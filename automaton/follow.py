@@ -239,7 +239,8 @@ class FollowSearch:
             x_stop, idx = self.scans.scan(x, x_end, 1, lambda z, f=ffm: f(z)[0], sub, ffm,
                                           skip_start=True, prefetch=prefetch,
                                           holders=lambda z, j=j: self.ff_holders(z, j),
-                                          curve=Curve(self.ctx, "mvc", -1, j))
+                                          curve=Curve(self.ctx, "mvc", -1, j),
+                                          compiled=(kernels.SCAN_FF, j))
             for i in range(len(sub.xi)):
                 piece.add(sub.xi[i], sub.b[i], sub.db[i], sub.labels[i - 1] if i else
                           (sub.labels[0] if sub.labels else ""))
@@ -297,7 +298,8 @@ class FollowSearch:
             sub = Piece(State.SA)
             x_stop, idx = self.scans.scan(x, x_end, 1, lambda z, f=sam: f(z)[0], sub,
                                           lambda z, f=sam: (None, f(z)[1], 0.0, ""),
-                                          skip_start=first, prefetch=prefetch)
+                                          skip_start=first, prefetch=prefetch,
+                                          compiled=(kernels.SCAN_SA, j))
             self.ctx.record([sub])
             first = False
             if idx == 1:

@@ -488,100 +488,234 @@ LABEL_PAIR = 2
 
 
 @njit(cache=True)
+def _ff_point(data, x: float, stances, out_mask, x_lo: float, x_hi: float, side: float,
+              m_tol: float, fd: float, b_tol: float, tie: float, kink: float, holds):
+    """FF at one ``x`` (see :func:`ff_2d`): ``(status, m0, m1, beta, d_beta, label_kind,
+    label_a, label_b, min_speed)``, ``holds`` (one row per stance) filled in."""
+    n = out_mask.shape[0]
+    tol = data[23]
+    s, M, lines, active, blo, bhi = point_2d(data, x)
+    beta = _curve_value(blo, bhi, CURVE_MVC, -1, stances, data[22])
+    ms = math.inf
+    for q in range(stances.shape[0]):
+        kk = stances[q]
+        if blo[kk] <= bhi[kk] and blo[kk] < ms:
+            ms = blo[kk]
+    for kk in range(n):
+        holds[kk] = False
+    if not math.isfinite(beta) or beta <= 0:
+        return s, -1.0, -1.0, beta, 0.0, LABEL_NONE, -1, -1, ms
+    s2, d_beta = _slope(data, x, bhi, CURVE_MVC, -1, stances, x_lo, x_hi, 0, fd, b_tol, tie,
+                        kink)
+    status = max(s, s2)
+    lo, hi = _exact_slices(lines, active, blo, bhi, beta - side * max(1.0, beta), tol,
+                           out_mask)
+    n_ok = 0
+    for kk in range(n):
+        if math.isfinite(hi[kk]):
+            n_ok += 1
+    if n_ok == 0:
+        lo, hi = _exact_slices(lines, active, blo, bhi, beta, tol, out_mask)
+        for kk in range(n):
+            if math.isfinite(hi[kk]):
+                n_ok += 1
+        if n_ok == 0:
+            return status, -1.0, -1.0, beta, d_beta, LABEL_NONE, -1, -1, ms
+    for kk in range(n):
+        if lo[kk] != lo[kk] or hi[kk] != hi[kk]:
+            return _FALLBACK, -1.0, -1.0, beta, d_beta, LABEL_NONE, -1, -1, ms
+    need = 0.5 * d_beta
+    t = m_tol * (1 + abs(need))
+    top, bot = -math.inf, math.inf
+    for kk in range(n):
+        if math.isfinite(hi[kk]):
+            if hi[kk] > top:
+                top = hi[kk]
+            if lo[kk] < bot:
+                bot = lo[kk]
+    m0 = top - need + t
+    m1 = need - bot + t
+    m0 = -1.0 if m0 != m0 else m0
+    m1 = -1.0 if m1 != m1 else m1
+    up, down = need + t, need - t
+    best = -1
+    for kk in range(n):
+        if math.isfinite(hi[kk]) and lo[kk] <= up and hi[kk] >= down:
+            holds[kk] = True
+            if best < 0 or hi[kk] > hi[best]:
+                best = kk
+    if best >= 0:
+        return status, m0, m1, beta, d_beta, LABEL_ONE, best, -1, ms
+    i_hi, i_lo = 0, 0
+    for kk in range(1, n):
+        if hi[kk] > hi[i_hi]:
+            i_hi = kk
+        if lo[kk] < lo[i_lo]:
+            i_lo = kk
+    return status, m0, m1, beta, d_beta, LABEL_PAIR, i_hi, i_lo, ms
+
+
+@njit(cache=True)
 def ff_2d(data, xs, stances, out_mask, x_lo: float, x_hi: float, side: float, m_tol: float,
           fd: float, b_tol: float, tie: float, kink: float):
     """FF's margins on the MVC at every ``x`` of ``xs`` (one window), compiled.
 
-    The rules of :meth:`automaton.planner._Automaton.ff_margins` and ``min_speed``:
-    ``beta`` the MVC, ``need = beta' / 2`` with ``tol = m_tol (1 + |need|)``, the exact
-    slices of the window's stances just below the curve (``side`` relative; on it
-    where nothing is admissible below), margins ``max u_max - need + tol`` (not forced
-    to decelerate) and ``need - min u_min + tol`` (not forced to accelerate), NaN as
-    -1; ``holds[i, k]`` where stance ``k``'s slice contains ``need``.
+    The rules of :meth:`automaton.follow.FollowSearch.ff_margins` and
+    :meth:`automaton.context.Context.min_speed`: ``beta`` the MVC, ``need = beta' / 2``
+    with ``tol = m_tol (1 + |need|)``, the exact slices of the window's stances just
+    below the curve (``side`` relative; on it where nothing is admissible below),
+    margins ``max u_max - need + tol`` (not forced to decelerate) and
+    ``need - min u_min + tol`` (not forced to accelerate), NaN as -1; ``holds[i, k]``
+    where stance ``k``'s slice contains ``need``.
 
     Returns ``(status, margins (N, 2), beta, d_beta, label_kind, label_a, label_b,
     holds (N, n), min_speed)``; status 1 (Python path) also where a slice is NaN.
     """
     N = xs.shape[0]
     n = out_mask.shape[0]
-    tol = data[23]
-    cap = data[22]
     status = np.zeros(N, np.int64)
     margins = np.full((N, 2), -1.0)
-    beta_out = np.empty(N)
-    d_out = np.zeros(N)
+    beta = np.empty(N)
+    d_beta = np.zeros(N)
     kind = np.zeros(N, np.int64)
     la = np.full(N, -1, np.int64)
     lb = np.full(N, -1, np.int64)
     holds = np.zeros((N, n), np.bool_)
     min_speed = np.full(N, math.inf)
     for i in range(N):
-        x = xs[i]
-        s, M, lines, active, blo, bhi = point_2d(data, x)
-        beta = _curve_value(blo, bhi, CURVE_MVC, -1, stances, cap)
-        beta_out[i] = beta
-        for q in range(stances.shape[0]):
-            kk = stances[q]
-            if blo[kk] <= bhi[kk] and blo[kk] < min_speed[i]:
-                min_speed[i] = blo[kk]
-        if not math.isfinite(beta) or beta <= 0:
-            status[i] = s
-            continue
-        s2, d_beta = _slope(data, x, bhi, CURVE_MVC, -1, stances, x_lo, x_hi, 0, fd, b_tol,
-                            tie, kink)
-        d_out[i] = d_beta
-        status[i] = max(s, s2)
-        lo, hi = _exact_slices(lines, active, blo, bhi, beta - side * max(1.0, beta), tol,
-                               out_mask)
-        n_ok = 0
-        for kk in range(n):
-            if math.isfinite(hi[kk]):
-                n_ok += 1
-        if n_ok == 0:
-            lo, hi = _exact_slices(lines, active, blo, bhi, beta, tol, out_mask)
-            for kk in range(n):
-                if math.isfinite(hi[kk]):
-                    n_ok += 1
-            if n_ok == 0:
-                continue
-        nan = False
-        for kk in range(n):
-            if lo[kk] != lo[kk] or hi[kk] != hi[kk]:
-                nan = True
-        if nan:
-            status[i] = _FALLBACK
-            continue
-        need = 0.5 * d_beta
-        t = m_tol * (1 + abs(need))
-        top, bot = -math.inf, math.inf
-        for kk in range(n):
-            if math.isfinite(hi[kk]):
-                if hi[kk] > top:
-                    top = hi[kk]
-                if lo[kk] < bot:
-                    bot = lo[kk]
-        m0 = top - need + t
-        m1 = need - bot + t
-        margins[i, 0] = -1.0 if m0 != m0 else m0
-        margins[i, 1] = -1.0 if m1 != m1 else m1
-        up, down = need + t, need - t
-        best = -1
-        for kk in range(n):
-            if math.isfinite(hi[kk]) and lo[kk] <= up and hi[kk] >= down:
-                holds[i, kk] = True
-                if best < 0 or hi[kk] > hi[best]:
-                    best = kk
-        if best >= 0:
-            kind[i], la[i] = LABEL_ONE, best
+        (status[i], margins[i, 0], margins[i, 1], beta[i], d_beta[i], kind[i], la[i], lb[i],
+         min_speed[i]) = _ff_point(data, xs[i], stances, out_mask, x_lo, x_hi, side, m_tol,
+                                   fd, b_tol, tie, kink, holds[i])
+    return status, margins, beta, d_beta, kind, la, lb, holds, min_speed
+
+
+# Scans of :func:`scan_mvc_2d`: FF along the MVC, or SA searching it.
+SCAN_FF = 0
+SCAN_SA = 1
+
+
+@njit(cache=True)
+def _scan_margin(data, mode: int, x: float, stances, out_mask, x_lo, x_hi, rules, holds):
+    """The scan's two margins at ``x`` (FF: not forced to decelerate / accelerate; SA:
+    forced acceleration goes on / the MVC stays above the minimum speed), its sample
+    ``(beta, d_beta, label)`` and status."""
+    (s, m0, m1, beta, d_beta, kind, la, lb, ms) = _ff_point(
+        data, x, stances, out_mask, x_lo, x_hi, rules[0], rules[1], rules[2], rules[3],
+        rules[4], rules[5], holds)
+    if mode == SCAN_SA:
+        if not math.isfinite(beta) or beta <= ms * (1 - 1e-9) - 1e-12 or beta <= 0:
+            m0, m1 = 1.0, -1.0
         else:
-            i_hi, i_lo = 0, 0
-            for kk in range(1, n):
-                if hi[kk] > hi[i_hi]:
-                    i_hi = kk
-                if lo[kk] < lo[i_lo]:
-                    i_lo = kk
-            kind[i], la[i], lb[i] = LABEL_PAIR, i_hi, i_lo
-    return status, margins, beta_out, d_out, kind, la, lb, holds, min_speed
+            m0, m1 = -m1, 1.0
+        d_beta, kind, la, lb = 0.0, LABEL_NONE, -1, -1
+    return s, m0, m1, beta, d_beta, kind, la, lb
+
+
+@njit(cache=True)
+def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, out_mask,
+                x_lo: float, x_hi: float, rules):
+    """FF or SA along the MVC of one window over the grid ``xs``, compiled: the rules of
+    :meth:`automaton.scans.Scans.scan` (a root between grid points by brentq with
+    xtol 1e-13, rtol 1e-15, classified by the margin failing just past it).
+
+    ``probe``: the point just past the start where a ``skip_start`` scan decides.
+    ``rules``: (side, m_tol, fd_step, b_tol, tie, kink) of the planner.
+    Returns ``(status, x_stop, failed margin or -1, samples x, beta, d_beta, label
+    kind, label a, label b)``; status 1: the Python scan must answer.
+    """
+    n = out_mask.shape[0]
+    holds = np.zeros(n, np.bool_)
+    sx, sb, sd = [0.0], [0.0], [0.0]
+    sk, sa, sl = [0], [0], [0]
+    status = _ANSWERED
+    m_count = xs.shape[0]
+    x0 = xs[0]
+    span = abs(xs[m_count - 1] - x0)
+    sigma = 1.0 if xs[m_count - 1] >= x0 else -1.0
+    s, a0, a1, b_, d_, k_, p_, q_ = _scan_margin(data, mode, x0, stances, out_mask, x_lo,
+                                                 x_hi, rules, holds)
+    status = max(status, s)
+    sx.append(x0)
+    sb.append(b_)
+    sd.append(d_)
+    sk.append(k_)
+    sa.append(p_)
+    sl.append(q_)
+    x_left = x0
+    stop, failed = x0, -2
+    if skip_start and span > 0:
+        s, a0, a1 = _scan_margin(data, mode, probe, stances, out_mask, x_lo, x_hi, rules,
+                                 holds)[:3]
+        status = max(status, s)
+        if min(a0, a1) > 0:
+            x_left = probe
+        else:
+            failed = 0 if a0 <= a1 else 1
+    elif min(a0, a1) <= 0:
+        failed = 0 if a0 <= a1 else 1
+    if failed == -2:
+        failed = -1
+        stop = xs[m_count - 1]
+        for i in range(1, m_count):
+            x = xs[i]
+            s, c0, c1, b_, d_, k_, p_, q_ = _scan_margin(data, mode, x, stances, out_mask, x_lo,
+                                                         x_hi, rules, holds)
+            status = max(status, s)
+            if min(c0, c1) <= 0:
+                root = x_left
+                s, e0, e1 = _scan_margin(data, mode, x_left, stances, out_mask, x_lo, x_hi,
+                                         rules, holds)[:3]
+                status = max(status, s)
+                f_left = min(e0, e1)
+                if f_left > 0:
+                    f_x = min(c0, c1)
+                    if f_x == 0:
+                        root = x
+                    else:
+                        st = _brent_start(x_left, x, f_left, f_x, 1e-13, 1e-15)
+                        root = x
+                        for _ in range(BRENT_MAXITER):
+                            done, z = _brent_next(st)
+                            if done:
+                                root = z
+                                break
+                            s, g0, g1 = _scan_margin(data, mode, z, stances, out_mask, x_lo,
+                                                     x_hi, rules, holds)[:3]
+                            status = max(status, s)
+                            st[_BR_FCUR] = min(g0, g1)
+                            root = st[_BR_XCUR]
+                s, r0, r1, b_, d_, k_, p_, q_ = _scan_margin(data, mode, root, stances,
+                                                             out_mask, x_lo, x_hi, rules, holds)
+                status = max(status, s)
+                sx.append(root)
+                sb.append(b_)
+                sd.append(d_)
+                sk.append(k_)
+                sa.append(p_)
+                sl.append(q_)
+                if min(r0, r1) > 0:
+                    z = root + sigma * 1e-12 * max(1.0, abs(root))
+                    if (z - x) * sigma < 0:
+                        s, z0, z1 = _scan_margin(data, mode, z, stances, out_mask, x_lo,
+                                                 x_hi, rules, holds)[:3]
+                        status = max(status, s)
+                    else:
+                        z0, z1 = c0, c1
+                    if min(z0, z1) <= 0:
+                        r0, r1 = z0, z1
+                    else:
+                        r0, r1 = c0, c1
+                stop, failed = root, (0 if r0 <= r1 else 1)
+                break
+            sx.append(x)
+            sb.append(b_)
+            sd.append(d_)
+            sk.append(k_)
+            sa.append(p_)
+            sl.append(q_)
+            x_left = x
+    return (status, stop, failed, np.array(sx[1:]), np.array(sb[1:]), np.array(sd[1:]),
+            np.array(sk[1:]), np.array(sa[1:]), np.array(sl[1:]))
 
 
 @njit(cache=True)
@@ -857,52 +991,83 @@ def _event_at(data, arc, ref, i: int, seg_t, seg_h, seg_y, seg_q, ts, t: float, 
     return buf[i]
 
 
+# Brent's method as scipy's brentq iterates it (its C core, step for step), as a state
+# machine so that every compiled caller evaluates its own function: ``st`` holds
+# (xpre, xcur, xblk, fpre, fcur, fblk, spre, scur, xtol, rtol).
+_BR_XPRE, _BR_XCUR, _BR_XBLK, _BR_FPRE, _BR_FCUR, _BR_FBLK, _BR_SPRE, _BR_SCUR = range(8)
+BRENT_MAXITER = 100
+
+
+@njit(cache=True)
+def _brent_start(xa: float, xb: float, fa: float, fb: float, xtol: float, rtol: float):
+    """The state for a root in ``[xa, xb]`` (``f(xa) = fa``, ``f(xb) = fb``)."""
+    st = np.zeros(10)
+    st[_BR_XPRE], st[_BR_XCUR], st[_BR_FPRE], st[_BR_FCUR] = xa, xb, fa, fb
+    st[8], st[9] = xtol, rtol
+    return st
+
+
+@njit(cache=True)
+def _brent_next(st):
+    """One iteration: ``(True, root)`` when converged, else ``(False, x)`` with the
+    next abscissa, whose value the caller stores in ``st[_BR_FCUR]``."""
+    xpre, xcur, xblk = st[_BR_XPRE], st[_BR_XCUR], st[_BR_XBLK]
+    fpre, fcur, fblk = st[_BR_FPRE], st[_BR_FCUR], st[_BR_FBLK]
+    spre, scur = st[_BR_SPRE], st[_BR_SCUR]
+    xtol, rtol = st[8], st[9]
+    if fpre != 0 and fcur != 0 and (fpre < 0) != (fcur < 0):
+        xblk, fblk = xpre, fpre
+        spre = scur = xcur - xpre
+    if abs(fblk) < abs(fcur):
+        xpre, xcur, xblk = xcur, xblk, xcur
+        fpre, fcur, fblk = fcur, fblk, fcur
+    delta = (xtol + rtol * abs(xcur)) / 2
+    sbis = (xblk - xcur) / 2
+    if fcur == 0 or abs(sbis) < delta:
+        return True, xcur
+    if abs(spre) > delta and abs(fcur) < abs(fpre):
+        if xpre == xblk:
+            stry = -fcur * (xcur - xpre) / (fcur - fpre)
+        else:
+            dpre = (fpre - fcur) / (xpre - xcur)
+            dblk = (fblk - fcur) / (xblk - xcur)
+            stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+        if 2 * abs(stry) < min(abs(spre), 3 * abs(sbis) - delta):
+            spre, scur = scur, stry
+        else:
+            spre, scur = sbis, sbis
+    else:
+        spre, scur = sbis, sbis
+    xpre, fpre = xcur, fcur
+    if abs(scur) > delta:
+        xcur += scur
+    else:
+        xcur += delta if sbis > 0 else -delta
+    st[_BR_XPRE], st[_BR_XCUR], st[_BR_XBLK] = xpre, xcur, xblk
+    st[_BR_FPRE], st[_BR_FBLK] = fpre, fblk
+    st[_BR_SPRE], st[_BR_SCUR] = spre, scur
+    return False, xcur
+
+
 @njit(cache=True)
 def _brent_event(data, arc, ref, i: int, seg_t, seg_h, seg_y, seg_q, ts, xa: float,
                  xb: float, buf):
-    """Root of event ``i`` on the dense output in ``[xa, xb]``: Brent's method with
-    scipy's brentq iteration (xtol = rtol = 4 eps)."""
-    xtol = 4 * _EPS
-    rtol = 4 * _EPS
-    xpre, xcur = xa, xb
-    fpre = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xpre, buf)
-    fcur = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xcur, buf)
-    if fpre == 0:
-        return xpre
-    if fcur == 0:
-        return xcur
-    xblk, fblk, spre, scur = 0.0, 0.0, 0.0, 0.0
-    for _ in range(100):
-        if fpre != 0 and fcur != 0 and (fpre < 0) != (fcur < 0):
-            xblk, fblk = xpre, fpre
-            spre = scur = xcur - xpre
-        if abs(fblk) < abs(fcur):
-            xpre, xcur, xblk = xcur, xblk, xcur
-            fpre, fcur, fblk = fcur, fblk, fcur
-        delta = (xtol + rtol * abs(xcur)) / 2
-        sbis = (xblk - xcur) / 2
-        if fcur == 0 or abs(sbis) < delta:
-            return xcur
-        if abs(spre) > delta and abs(fcur) < abs(fpre):
-            if xpre == xblk:
-                stry = -fcur * (xcur - xpre) / (fcur - fpre)
-            else:
-                dpre = (fpre - fcur) / (xpre - xcur)
-                dblk = (fblk - fcur) / (xblk - xcur)
-                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
-            if 2 * abs(stry) < min(abs(spre), 3 * abs(sbis) - delta):
-                spre, scur = scur, stry
-            else:
-                spre, scur = sbis, sbis
-        else:
-            spre, scur = sbis, sbis
-        xpre, fpre = xcur, fcur
-        if abs(scur) > delta:
-            xcur += scur
-        else:
-            xcur += delta if sbis > 0 else -delta
-        fcur = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xcur, buf)
-    return xcur
+    """Root of event ``i`` on the dense output in ``[xa, xb]`` (solve_ivp's rule:
+    brentq with xtol = rtol = 4 eps)."""
+    fa = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xa, buf)
+    fb = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xb, buf)
+    if fa == 0:
+        return xa
+    if fb == 0:
+        return xb
+    st = _brent_start(xa, xb, fa, fb, 4 * _EPS, 4 * _EPS)
+    x = xb
+    for _ in range(BRENT_MAXITER):
+        done, x = _brent_next(st)
+        if done:
+            return x
+        st[_BR_FCUR] = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, x, buf)
+    return st[_BR_XCUR]
 
 
 @njit(cache=True)

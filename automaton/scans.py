@@ -60,7 +60,7 @@ class Scans:
         self.ctx = ctx
 
     def scan(self, x0, x_end, sigma, margin_fn, piece, sample_fn, skip_start=False,
-             prefetch=None, holders=None, curve=None):
+             prefetch=None, holders=None, curve=None, compiled=None):
         """Walk from ``x0`` towards ``x_end`` until a margin of ``margin_fn`` drops to <= 0.
 
         Samples ``piece`` with ``sample_fn(x) -> (margins, beta, d_beta, label, ...)``.
@@ -69,11 +69,19 @@ class Scans:
         batches (8, 16, ... 64 points: a scan that stops early wastes little);
         root finding between them stays one point at a time. ``holders(x)``, if
         given, names the stances that can hold the curve alone at ``x`` (see
-        :meth:`_fill`).
+        :meth:`_fill`). ``compiled = (kernels.SCAN_FF or SCAN_SA, window)``: the
+        scan FF's or SA's ``margin_fn`` and ``sample_fn`` stand for, run whole by
+        :func:`automaton.kernels.scan_mvc_2d` where the engine has kernels.
         """
         span = abs(x_end - x0)
         n = max(1, int(math.ceil(span / self.ctx.scan_step)))
         xs = x0 + sigma * np.linspace(0.0, span, n + 1)
+        if compiled is not None and self.ctx.kernel_data is not None:
+            done = self._compiled_scan(compiled, xs, sigma, skip_start, span)
+            if done is not None:
+                samples, x_stop, failed = done
+                self._fill(piece, samples, sigma, holders, curve)
+                return x_stop, failed
         ahead = [0, 8]  # grid points prefetched, next batch size
 
         def ensure(i):
@@ -136,6 +144,33 @@ class Scans:
             x_left = float(x)
         self._fill(piece, samples, sigma, holders, curve)
         return float(xs[-1]), None
+
+    def _compiled_scan(self, spec, xs, sigma, skip_start, span):
+        """``(samples, x_stop, failed margin or None)`` of an FF / SA scan by
+        :func:`automaton.kernels.scan_mvc_2d`, or ``None`` where it leaves the scan
+        to the Python path (an equality row or a NaN slice on the way)."""
+        mode, j = spec
+        ctx = self.ctx
+        probe = float(xs[0]) + sigma * min(1e-9 * max(1.0, ctx.L), 0.5 * span)
+        status, x_stop, failed, sx, sb, sd, sk, sa, sl = kernels.scan_mvc_2d(
+            ctx.kernel_data, mode, np.ascontiguousarray(xs, dtype=float), bool(skip_start),
+            probe, ctx.st_arrays[j], ctx.masks[j], float(ctx.bps[j]), float(ctx.bps[j + 1]),
+            ctx.scan_rules)
+        if status:
+            return None
+        names = ctx.names
+        samples = []
+        for x, beta, d_beta, kind, a, b in zip(sx.tolist(), sb.tolist(), sd.tolist(),
+                                                 sk.tolist(), sa.tolist(), sl.tolist(),
+                                                 strict=True):
+            if kind == kernels.LABEL_ONE:
+                label = names[a]
+            elif kind == kernels.LABEL_PAIR:
+                label = CHATTER_SEPARATOR.join(sorted({names[a], names[b]}))
+            else:
+                label = ""
+            samples.append((x, beta, d_beta, label))
+        return samples, float(x_stop), (None if failed < 0 else int(failed))
 
     def _fill(self, piece, samples, sigma, holders=None, curve=None):
         """Add the scan's samples to ``piece``, with the label of each interval.
