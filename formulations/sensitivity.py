@@ -80,6 +80,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -270,7 +271,9 @@ def _solve_cvxpy(scenario: Scenario, schedule: Schedule) -> SocpSolution:
         opts = {k: (v * factor if k.startswith("tol") else v)
                 for k, v in CLARABEL_DEFAULTS.items()}
         try:
-            problem.solve(solver=cp.CLARABEL, **opts)
+            with warnings.catch_warnings():  # an inaccurate solve is a status here
+                warnings.simplefilter("ignore", UserWarning)
+                problem.solve(solver=cp.CLARABEL, **opts)
         except cp.error.SolverError as exc:
             status = f"solver error: {exc}"
             break
