@@ -38,6 +38,28 @@ def _grid_count(text: str) -> int:
     return value
 
 
+def _positive_int(text: str) -> int:
+    """argparse type of ``--iterations``: a positive integer."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    """argparse type of ``--max-shift``: a positive finite distance (m)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive distance in metres, got {text!r}")
+    return value
+
+
 def _choices() -> dict[str, list[str]]:
     """The registries' names (importing them imports no solver)."""
     from comparisons.methods import METHODS
@@ -141,6 +163,22 @@ def build_parser() -> argparse.ArgumentParser:
     fuzz.add_argument("--out", default="results")
     fuzz.add_argument("--failures", default=None,
                       help="also write failing scenarios as TOML and INDEX.txt to this directory")
+
+    opt = sub.add_parser("optimize", help="move the path's control points to reduce the "
+                         "minimum time (writes the optimised scenario as TOML)")
+    opt.add_argument("scenario")
+    opt.add_argument("--iterations", type=_positive_int, default=20,
+                     help="gradient iterations (default 20)")
+    opt.add_argument("--max-shift", type=_positive_float, default=0.05,
+                     help="how far each control point may move, m (default 0.05)")
+    opt.add_argument("--fix-ends", action="store_true", help="keep the first and last point")
+    opt.add_argument("--grid", type=_grid_count, default=200,
+                     help="SOCP intervals of the gradient (default 200)")
+    opt.add_argument("--out", default=None,
+                     help="write the optimised scenario here (default: stdout)")
+    opt.add_argument("--json", action="store_true",
+                     help="the report as one JSON object on stdout (with the TOML under "
+                     "'toml' unless --out is given) instead of text on stderr")
 
     figures = sub.add_parser("figures", help="regenerate the figures")
     figures.add_argument("--scenario", default=None)
@@ -257,6 +295,34 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
     return fuzz_main(args)
 
 
+def _cmd_optimize(args: argparse.Namespace) -> int:
+    from comparisons.optimize import optimize_path
+    from formulations import load_scenario
+
+    sc = load_scenario(args.scenario)
+    with _solver_output_to_stderr():
+        result = optimize_path(sc, iterations=args.iterations, max_shift=args.max_shift,
+                               fix_ends=args.fix_ends, grid=args.grid)
+        report = result.report()
+    text = result.to_toml()
+    if args.out:
+        with open(args.out, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    if args.json:
+        print(json.dumps({**report, **({} if args.out else {"toml": text})}))
+        return EXIT_OK
+    if not args.out:
+        print(text, end="")
+    before, after = report["duration_before"], report["duration_after"]
+    fmt = (lambda v: "none" if v is None else f"{v:.6f} s")  # noqa: E731
+    print(f"{sc.name}: automaton T {fmt(before)} -> {fmt(after)} "
+          f"({report['status_after']}, check {'ok' if report['check_after'] else 'failed'}); "
+          f"{report['iterations']} iterations, {report['accepted_steps']} steps accepted, "
+          f"{report['schedule_changes']} schedule changes, largest point shift "
+          f"{report['max_point_shift']:.4g} m; stop: {report['stop_reason']}", file=sys.stderr)
+    return EXIT_OK
+
+
 def _cmd_figures(args: argparse.Namespace) -> int:
     from comparisons.figures import main as figures_main
 
@@ -266,7 +332,8 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 _COMMANDS = {
     "list": _cmd_list, "check": _cmd_check, "polygon": _cmd_polygon, "plan": _cmd_plan,
     "stances": _cmd_stances, "export": _cmd_export,
-    "compare": _cmd_compare, "fuzz": _cmd_fuzz, "figures": _cmd_figures,
+    "compare": _cmd_compare, "fuzz": _cmd_fuzz, "optimize": _cmd_optimize,
+    "figures": _cmd_figures,
 }
 
 

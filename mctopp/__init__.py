@@ -8,6 +8,7 @@
     plan = mctopp.plan(sc)                             # the automaton (the reference)
     socp = mctopp.plan(sc, method="socp", grid=400)    # auto schedule from the automaton
     report = socp.check()                              # forces re-derived by LP
+    better = mctopp.optimize(sc, iterations=10)        # move the path itself (lower T)
     mctopp.methods()                                   # what is available here
 
 :func:`plan` is :func:`comparisons.methods.run_method`, the same path as
@@ -17,7 +18,9 @@
 from the automaton's plan (computed once per scenario and process), and a
 solver failure is a plan status, not an exception. :func:`compare` runs the
 comparison harness (:mod:`comparisons.harness`) and returns its rows and
-bound checks instead of writing files.
+bound checks instead of writing files. :func:`optimize` moves the path's control
+points to lower the automaton's duration (:mod:`comparisons.optimize`, the same path
+as ``mctopp optimize``).
 
 Note: the name ``automaton`` of this project's engine package is also the
 name of an unrelated package on the Python package index; install mctopp
@@ -72,6 +75,27 @@ def plan(scenario: Scenario | str, method: str = "automaton", **options: Any) ->
         raise OptionError(unknown[0], f"not an option of method {method!r} (its options: "
                           f"{', '.join(METHOD_OPTIONS[method]) or 'none'})")
     return run_method(_scenario(scenario), method, **options)
+
+
+def optimize(scenario: Scenario | str, *, iterations: int = 20, max_shift: float = 0.05,
+             fix_ends: bool = False, grid: int = 200, reschedule_every: int = 3,
+             backend: str = "cvxpy") -> Any:
+    """Move the control points of ``scenario``'s path to reduce its minimum time.
+
+    Projected gradient descent on the Lipp-Boyd SOCP's value with the envelope
+    gradient ``dT/dtheta`` (:mod:`formulations.sensitivity`), each point at most
+    ``max_shift`` m from its start (``fix_ends``: the end points stay), the body
+    kept clear of the terrain; the schedule is re-derived and the path judged by
+    the automaton every ``reschedule_every`` accepted steps. Returns a
+    :class:`comparisons.optimize.OptimizeResult`: ``.scenario`` (the best path
+    found), ``.plan_before`` / ``.plan_after`` (the automaton), ``.history``,
+    ``.report()`` and ``.to_toml()``. An invalid option raises :class:`OptionError`.
+    """
+    from comparisons.optimize import optimize_path
+
+    return optimize_path(_scenario(scenario), iterations=iterations, max_shift=max_shift,
+                         fix_ends=fix_ends, grid=grid, reschedule_every=reschedule_every,
+                         backend=backend)
 
 
 @dataclass(frozen=True)
@@ -170,5 +194,6 @@ def compare(scenarios: Sequence[Scenario | str | dict] | None = None, *, mode: s
 __all__ = [
     "Availability", "Comparison", "FeasibilityReport", "MctoppError", "OptionError", "Plan",
     "PlanStatus", "Scenario", "ScenarioError", "ScheduleError", "SolverError", "SolverNotFound",
-    "backends", "builtin_names", "compare", "load_scenario", "methods", "parse_scenario", "plan",
+    "backends", "builtin_names", "compare", "load_scenario", "methods", "optimize",
+    "parse_scenario", "plan",
 ]
