@@ -16,7 +16,10 @@ Written to ``--out`` (default ``results/figures``):
   path, swept body disc, limb workspaces, candidate contacts, each limb's
   contact windows and the derived stances' validity;
 * ``timeline_<scenario>.png`` -- the per-limb Gantt chart of the automaton's
-  plan on a terrain scenario (Fig. 2 h).
+  plan on a terrain scenario (Fig. 2 h);
+* ``optimized_<scenario>.png`` -- ``mctopp optimize`` on a 2-D scenario
+  (gap_hop, or ``--scenario``): original vs optimised path over the
+  terrain and contacts, both automaton profiles and ``T`` per iteration.
 
 Figures are built on ``matplotlib.figure.Figure`` with an Agg canvas (no
 pyplot state, headless); nothing happens at import time.
@@ -523,6 +526,37 @@ def figure_timeline(plan: Plan, *, dpi: int = DPI) -> Any:
     return fig
 
 
+def figure_path_optimization(result: Any, *, dpi: int = DPI) -> Any:
+    """``mctopp optimize``'s result (:class:`comparisons.optimize.OptimizeResult`, 2-D):
+    the two paths over the terrain, both automaton profiles, ``T`` per iteration."""
+    fig = _new_figure(9.0, 7.0, dpi)
+    grid = fig.add_gridspec(2, 2, height_ratios=(1.2, 1.0))
+    plotting.plot_path_comparison(fig.add_subplot(grid[0, :]), result.original, result.scenario)
+    plotting.plot_profiles_before_after(fig.add_subplot(grid[1, 0]), result.plan_before,
+                                        result.plan_after)
+    plotting.plot_duration_history(fig.add_subplot(grid[1, 1]), result.history,
+                                   result.duration_before)
+    rep = result.report()
+    fig.suptitle(f"{result.original.name}: path optimised ({rep['iterations']} iterations, "
+                 f"max shift {rep['settings']['max_shift']:g} m, "
+                 f"{rep['schedule_changes']} schedule changes)", fontsize=9)
+    return fig
+
+
+# Iterations of the optimisation figure (gap_hop: ~10 s).
+OPTIMIZE_FIGURE_ITERATIONS = 10
+
+
+def optimization_figure(sc: Scenario, out: FilePath) -> list[FilePath]:
+    """Run ``mctopp optimize`` on ``sc`` (2-D) and write ``optimized_<name>.png``."""
+    from comparisons.optimize import optimize_path
+
+    if sc.dim != 2:
+        return []
+    result = optimize_path(sc, iterations=OPTIMIZE_FIGURE_ITERATIONS)
+    return [_save(figure_path_optimization(result), out / f"optimized_{sc.name}.png")]
+
+
 # -- the command ------------------------------------------------------------------
 def _frame_times(plan: Plan, count: int) -> np.ndarray:
     return np.linspace(0.0, float(plan.duration or 0.0), count)
@@ -533,11 +567,13 @@ def main(args: argparse.Namespace) -> int:
 
     Without ``--scenario``: the phase plane of every built-in 2-D scenario,
     the 3-D rendering of every 3-D one, the algorithm figures on ``complex``,
-    the frames and animation of ``gap_hop`` and the comparison figures (from
+    the frames and animation of ``gap_hop``, the path optimisation of
+    ``gap_hop`` and the comparison figures (from
     ``<out>/../comparison.csv`` when the harness has written it, otherwise
     from runs made here). With ``--scenario S`` (a name or a TOML path): all
     per-scenario figures of ``S`` -- phase plane, algorithm phases, frames
-    and animation (2-D) or the 3-D rendering -- and no comparison figures.
+    and animation and the path optimisation (2-D) or the 3-D rendering -- and no
+    comparison figures.
     Prints the path of every file written.
     """
     import matplotlib
@@ -553,6 +589,7 @@ def main(args: argparse.Namespace) -> int:
     for sc in scenarios:
         written += scenario_figures(sc, out, illustrate=bool(single) or sc.name == "complex",
                                     animate=bool(single) or sc.name == "gap_hop")
+    written += optimization_figure(scenarios[0] if single else load_scenario("gap_hop"), out)
     if not single:
         written += comparison_figures(out, scenarios)
     for p in written:

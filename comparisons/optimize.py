@@ -60,6 +60,8 @@ from formulations.sensitivity import (
 log = logging.getLogger(__name__)
 
 BACKTRACKS = 6
+# Halvings towards the best path when the automaton rejects a path (see optimize_path).
+JUDGE_BACKTRACKS = 4
 ARMIJO = 1e-4
 # An accepted step must lower the SOCP's T by more than this (s): below it the
 # difference is the solver's accuracy (1e-9 relative on O(1) s), not progress.
@@ -248,27 +250,34 @@ def optimize_path(scenario: Scenario, *, iterations: int = 20, max_shift: float 
                                   f"SOCP on the current schedule: {sens.status.value}")
             break
         # Re-derive the scenario and the schedule on the current path; the automaton judges.
+        # A path it rejects (or finds slower) is pulled halfway back to the best one, up to
+        # JUDGE_BACKTRACKS times: on a knife-edge scenario (lipm: traversable only while the
+        # path stays symmetric about the foot to ~1e-10 m) only short moves survive.
         since = 0
-        plan, candidate = _judge(scenario, theta)
-        if plan is not None and candidate is not None and plan.duration is not None \
-                and plan.duration < best_T:
-            record.automaton_duration = plan.duration
-            try:
-                new = _schedule(candidate, plan, grid)
-            except MctoppError:
-                new = None
-            if new is not None:
-                best_T, best_sc, best_plan, best_sched = plan.duration, candidate, plan, new
-                record.schedule_changed = new.stances != nsched.stances
-                result.schedule_changes += int(record.schedule_changed)
-                base, nsched, at_best = candidate, new, True
-                continue
-        if plan is not None:
-            record.automaton_duration = plan.duration
-        # The automaton rejects the path or finds it slower: back to the best, smaller steps.
-        theta = np.asarray(best_sc.path.points, float)
-        base, nsched, at_best = best_sc, best_sched, True
-        alpha *= 0.25
+        best_theta = np.asarray(best_sc.path.points, float)
+        improved = False
+        for _ in range(JUDGE_BACKTRACKS + 1):
+            plan, candidate = _judge(scenario, theta)
+            if plan is not None:
+                record.automaton_duration = plan.duration
+            if plan is not None and candidate is not None and plan.duration is not None \
+                    and plan.duration < best_T:
+                try:
+                    new = _schedule(candidate, plan, grid)
+                except MctoppError:
+                    new = None
+                if new is not None:
+                    best_T, best_sc, best_plan, best_sched = plan.duration, candidate, plan, new
+                    record.schedule_changed = new.stances != nsched.stances
+                    result.schedule_changes += int(record.schedule_changed)
+                    base, nsched, at_best = candidate, new, True
+                    improved = True
+                    break
+            theta = best_theta + 0.5 * (theta - best_theta)
+            alpha *= 0.5
+        if not improved:  # back to the best path, with smaller steps
+            theta = best_theta
+            base, nsched, at_best = best_sc, best_sched, True
     result.scenario, result.plan_after = best_sc, best_plan
     return result
 

@@ -606,3 +606,63 @@ def plot_terrain_pieces(ax: Any, scenario: Scenario, depth: float = 0.05) -> Any
         ax.annotate(piece.name, mid, fontsize=6, color="0.3", xytext=(3, 3),
                     textcoords="offset points")
     return ax
+
+
+# -- path optimisation (mctopp optimize) ------------------------------------------------
+def plot_path_comparison(ax: Any, original: Scenario, optimised: Scenario) -> Any:
+    """Original (dashed grey) and optimised (solid) CoM paths over the terrain and contacts,
+    with the control points (``gid="path_before"`` / ``"path_after"`` on the curves)."""
+    plot_terrain(ax, original)
+    for sc, style, gid, label in ((original, dict(color="0.45", ls="--"), "path_before",
+                                   "original path"),
+                                  (optimised, dict(color="#e6550d", ls="-"), "path_after",
+                                   "optimised path")):
+        xi = np.linspace(0.0, sc.length, 300)
+        pts = sc.path.position(xi)
+        ax.plot(pts[:, 0], pts[:, 1], lw=1.6, gid=gid, label=label, **style)
+        ax.plot(sc.path.points[:, 0], sc.path.points[:, 1], ls="none", marker="o", ms=3,
+                color=style["color"])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(fontsize=7, loc="best")
+    return ax
+
+
+def plot_profiles_before_after(ax: Any, before: Plan, after: Plan) -> Any:
+    """Both automaton profiles in the phase plane, over normalised arc length ``xi / L``
+    (the two paths have different lengths)."""
+    for plan, color, ls, gid, name in ((before, "0.45", "--", "profile_before", "original"),
+                                       (after, "#e6550d", "-", "profile_after", "optimised")):
+        if plan.duration is None or not len(plan.speed):
+            continue
+        ax.plot(plan.xi / plan.scenario.length, plan.speed, color=color, ls=ls, lw=1.6,
+                gid=gid, label=f"{name}: T = {plan.duration:.4f} s")
+    ax.set_xlabel(r"$\xi / L$")
+    ax.set_ylabel(r"$\dot\xi$ (m/s)")
+    ax.legend(fontsize=7, loc="best")
+    return ax
+
+
+def plot_duration_history(ax: Any, history: Sequence[Any], before: float | None) -> Any:
+    """``T`` per iteration: the SOCP's on the current schedule (line) and the automaton's
+    where it judged the path (markers; a filled marker = schedule changed there)."""
+    it = np.array([h.iteration for h in history], float)
+    socp = np.array([np.nan if h.socp_duration is None else h.socp_duration for h in history])
+    ax.plot(it, socp, marker=".", color="#3182bd", lw=1.2, gid="history_socp",
+            label="SOCP on the current schedule")
+    judged = [h for h in history if h.automaton_duration is not None]
+    if judged:
+        ax.plot([h.iteration for h in judged], [h.automaton_duration for h in judged],
+                ls="none", marker="s", ms=5, mfc="white", mec="black", gid="history_automaton",
+                label="automaton (judged here)")
+        changed = [h for h in judged if h.schedule_changed]
+        if changed:
+            ax.plot([h.iteration for h in changed], [h.automaton_duration for h in changed],
+                    ls="none", marker="s", ms=5, color="black", label="schedule changed")
+    if before is not None:
+        ax.axhline(before, color="0.45", ls="--", lw=0.8, label="automaton, original path")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("T (s)")
+    ax.legend(fontsize=7, loc="best")
+    return ax
