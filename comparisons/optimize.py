@@ -163,10 +163,12 @@ def _project(theta: np.ndarray, theta0: np.ndarray, radius: float) -> np.ndarray
     return theta0 + delta * scale
 
 
-def _automaton(scenario: Scenario) -> Plan:
+def _automaton(scenario: Scenario, verify: bool = False) -> Plan:
+    """The automaton's plan; ``verify`` (Plan.check(), ~0.3-1 s) only for the plans
+    reported (the original's and the returned one), not for every judged path."""
     from automaton import plan_automaton
 
-    return plan_automaton(scenario)
+    return plan_automaton(scenario, verify=verify)
 
 
 def _schedule(scenario: Scenario, plan: Plan, grid: int) -> NormalisedSchedule:
@@ -197,7 +199,7 @@ def optimize_path(scenario: Scenario, *, iterations: int = 20, max_shift: float 
     _check_options(iterations, max_shift, grid, reschedule_every)
     settings = {"iterations": iterations, "max_shift": float(max_shift), "fix_ends": fix_ends,
                 "grid": grid, "reschedule_every": reschedule_every, "backend": backend}
-    plan0 = _automaton(scenario)
+    plan0 = _automaton(scenario, verify=True)
     result = OptimizeResult(scenario, scenario, plan0, plan0, settings=settings)
     if plan0.status is not PlanStatus.SUCCESS:
         result.stop_reason = f"the original path has no plan ({plan0.status.value})"
@@ -278,6 +280,14 @@ def optimize_path(scenario: Scenario, *, iterations: int = 20, max_shift: float 
         if not improved:  # back to the best path, with smaller steps
             theta = best_theta
             base, nsched, at_best = best_sc, best_sched, True
+    if best_sc is not scenario:
+        # The returned plan is verified: a path whose plan fails Plan.check() is not
+        # returned (the original is, with the reason).
+        best_plan = _automaton(best_sc, verify=True)
+        if best_plan.status is not PlanStatus.SUCCESS:
+            result.stop_reason += (f"; the best path's plan is {best_plan.status.value} under "
+                                   "Plan.check(), kept the original")
+            best_sc, best_plan = scenario, plan0
     result.scenario, result.plan_after = best_sc, best_plan
     return result
 
