@@ -205,7 +205,7 @@ def optimize_path(scenario: Scenario, *, iterations: int = 20, max_shift: float 
         result.stop_reason = f"the original path has no plan ({plan0.status.value})"
         return result
     theta0 = np.asarray(scenario.path.points, float)
-    mask = free_mask(*theta0.shape, fix_ends)
+    mask = free_mask(theta0.shape[0], theta0.shape[1], fix_ends)
     if not mask.any():
         result.stop_reason = "no free control point (two points, ends fixed)"
         return result

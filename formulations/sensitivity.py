@@ -322,8 +322,10 @@ def _solve_casadi(scenario: Scenario, schedule: Schedule) -> SocpSolution:
     gexpr = ca.vertcat(ca.mtimes(A, x), c[1:-1] * c[1:-1] - b[1:-1])
     lbg = np.concatenate([lay.lbg, np.full(n - 2, -np.inf)])
     ubg = np.concatenate([lay.ubg, np.zeros(n - 2)])
-    solver = ca.nlpsol("socp_sensitivity", "ipopt", {"x": x, "f": T, "g": gexpr},
-                       {"ipopt": dict(IPOPT_DEFAULTS), "print_time": False, "expand": True})
+    nlp: dict[str, Any] = {"x": x, "f": T, "g": gexpr}
+    options: dict[str, Any] = {"ipopt": dict(IPOPT_DEFAULTS), "print_time": False,
+                               "expand": True}
+    solver = ca.nlpsol("socp_sensitivity", "ipopt", nlp, options)
     t0 = time.perf_counter()
     sol = solver(x0=_initial_guess(scenario, schedule, lay), lbx=lay.lbx, ubx=lay.ubx,
                  lbg=lbg, ubg=ubg)
@@ -418,7 +420,7 @@ def socp_sensitivity(scenario: Scenario, nsched: NormalisedSchedule, backend: st
         return Sensitivity(sol.status, None, None, backend, sol.solver_status, sol.solve_time)
     theta = np.asarray(scenario.path.points, float)
     grad = np.zeros_like(theta)
-    mask = free_mask(*theta.shape, fix_ends)
+    mask = free_mask(theta.shape[0], theta.shape[1], fix_ends)
     for i, j in zip(*np.nonzero(mask), strict=True):
         plus, minus = theta.copy(), theta.copy()
         plus[i, j] += step

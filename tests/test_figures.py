@@ -187,9 +187,10 @@ def test_command_writes_every_figure_of_one_scenario(tmp_path, capsys, monkeypat
     from comparisons.cli import main
 
     monkeypatch.setattr(figures, "ANIMATION_FRAMES", 3)  # keep the GIF cheap
+    monkeypatch.setattr(figures, "OPTIMIZE_FIGURE_ITERATIONS", 1)  # and the optimisation
     assert main(["figures", "--scenario", "lipm", "--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().out.split()
-    expected = ["phase_lipm.png", "frames_lipm.png", "lipm.gif"] + [
+    expected = ["phase_lipm.png", "frames_lipm.png", "lipm.gif", "optimized_lipm.png"] + [
         f"{name}_lipm.png" for _, name, _ in figures.ILLUSTRATION_STEPS]
     for name in expected:
         assert str(tmp_path / name) in printed, name
