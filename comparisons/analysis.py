@@ -78,7 +78,14 @@ def _observed_order(t: Sequence[float], g: Sequence[int]) -> float:
     return min(P_FORMAL, max(P_MIN, p))
 
 
-def _speed_diff(a: RunResult, b: RunResult) -> float | None:
+def max_speed_difference(a: RunResult, b: RunResult) -> float | None:
+    """Largest ``|s_a(xi) - s_b(xi)|`` (m/s) of two runs' speed profiles along the path.
+
+    Both profiles are evaluated at the union of their sample abscissae, each with
+    ``b = s^2`` linear between its own samples (constant ``u`` per interval, as the
+    gridded formulations assume), so a difference at any sample of either run is
+    seen. ``None`` if either run has no profile (a failed run).
+    """
     if a.xi is None or b.xi is None:
         return None
     nodes = np.union1d(a.xi, b.xi)
@@ -128,7 +135,7 @@ def _discretisation_tolerances(results: list[RunResult], b_cap: float) -> None:
             # T(4N) moves, seen on tripod_3d at N = 100, 200, 400)
             envelope = envelope_c / r.spec.grid if len(runs) >= 3 else 0.0
             r.tolerance = max(d * factor, envelope) + _solver_tol(r)
-            sd = _speed_diff(runs[lo], runs[hi])
+            sd = max_speed_difference(runs[lo], runs[hi])
             if sd is not None:
                 r.speed_tolerance = sd * factor + speed_floor
 
@@ -319,4 +326,4 @@ def _row_verdicts(results: list[RunResult], checks: list[Check]) -> None:
 
 
 __all__ = ["EXACT_MI", "MI_REL_TOL", "P_FORMAL", "P_MIN", "SOLVER_REL_TOL", "SPEED_B_TOL",
-           "analyse"]
+           "analyse", "max_speed_difference"]

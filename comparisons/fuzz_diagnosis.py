@@ -34,7 +34,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .analysis import _speed_diff
+from .analysis import max_speed_difference
 from .harness import Check, RunResult, RunSpec, run_all
 
 STEP_REL_TOL = 1e-6
@@ -131,7 +131,7 @@ def _verdict(scen: str, name: str, count: int, runs: list[RunResult],
                                          for r in finest[-len(REFINE_FACTORS):])
     else:
         # speed_pointwise: the largest speed difference along the path; otherwise T
-        gaps = [(_speed_diff(r, auto) if name == "speed_pointwise"
+        gaps = [(max_speed_difference(r, auto) if name == "speed_pointwise"
                  else abs(auto.duration - r.duration)) for r in finest if r.ok]
         converging = (auto.ok and len(gaps) == len(finest) >= 2 and None not in gaps
                       and all(a > b for a, b in zip(gaps, gaps[1:], strict=False)))

@@ -46,30 +46,48 @@ def _builtin_dict(name: str) -> dict:
     return tomllib.loads(text)
 
 
-def _flat(h: float = 0.5, reach=(0.0, 0.7), spacing: float = 0.25, extra: str = "") -> str:
-    """One limb at the CoM over a flat floor y = 0; straight path at height h, x in [0, 1]."""
+def _one_leg(name: str, path: str, reach: str, terrain: str, *, dim: int = 2,
+             robot: str = "", limbs: str = "", body_radius: float = 0.1) -> str:
+    """Scenario text: a 30 kg robot whose 600 N limb ``leg`` has its hip at the CoM.
+
+    ``path`` and ``reach`` are TOML arrays; ``robot``: more ``[robot]`` lines (after
+    ``body_radius``); ``limbs``: more text after the leg's table (other limbs);
+    ``terrain``: the ``[[terrain]]`` tables.
+    """
+    gravity = "[0.0, -9.81]" if dim == 2 else "[0.0, 0.0, -9.81]"
+    hip = "[0.0, 0.0]" if dim == 2 else "[0.0, 0.0, 0.0]"
     return f"""
-name = "flat"
+name = "{name}"
 mass = 30.0
-gravity = [0.0, -9.81]
+gravity = {gravity}
 max_speed = 2.0
 [path]
-points = [[0.0, {h}], [1.0, {h}]]
+points = {path}
 [robot]
-body_radius = 0.1
-max_stances = 50
-[[robot.limbs]]
+body_radius = {body_radius}
+{robot}[[robot.limbs]]
 name = "leg"
-hip = [0.0, 0.0]
-reach = [{reach[0]}, {reach[1]}]
+hip = {hip}
+reach = {reach}
 max_force = 600.0
-{extra}
+{limbs}{terrain}"""
+
+
+def _flat(h: float = 0.5, reach=(0.0, 0.7), spacing: float = 0.25, extra: str = "") -> str:
+    """One limb at the CoM over a flat floor y = 0; straight path at height h, x in [0, 1]."""
+    return _one_leg("flat", f"[[0.0, {h}], [1.0, {h}]]", f"[{reach[0]}, {reach[1]}]", f"""
 [[terrain]]
 name = "floor"
 points = [[-1.0, 0.0], [2.0, 0.0]]
 friction = 0.6
 spacing = {spacing}
-"""
+""", robot="max_stances = 50\n", limbs=extra)
+
+
+def _write(file, text: str):
+    """``text`` written to ``file`` (a scenario for the command line); returns ``file``."""
+    file.write_text(text)
+    return file
 
 
 def _expected_windows(p: float, h: float, r_min: float, r_max: float, length: float = 1.0):
@@ -114,27 +132,12 @@ def test_flat_floor_windows_closed_form_3d():
     """The same in 3-D: a square floor polygon, the path along x at height h, a
     contact at lateral offset y_p: usable iff (x - x_p)^2 + y_p^2 + h^2 <= r^2."""
     h, r = 0.5, 0.7
-    text = f"""
-name = "flat3d"
-mass = 30.0
-gravity = [0.0, 0.0, -9.81]
-max_speed = 2.0
-[path]
-points = [[0.0, 0.0, {h}], [1.0, 0.0, {h}]]
-[robot]
-body_radius = 0.1
-max_stances = 50
-[[robot.limbs]]
-name = "leg"
-hip = [0.0, 0.0, 0.0]
-reach = [0.0, {r}]
-max_force = 600.0
-[[terrain]]
+    text = _one_leg("flat3d", f"[[0.0, 0.0, {h}], [1.0, 0.0, {h}]]", f"[0.0, {r}]", """[[terrain]]
 name = "floor"
 points = [[-1.0, -1.0, 0.0], [2.0, -1.0, 0.0], [2.0, 1.0, 0.0], [-1.0, 1.0, 0.0]]
 friction = 0.6
 contacts = [[0.2, 0.3, 0.0], [0.7, -0.1, 0.0], [0.5, 0.6, 0.0]]
-"""
+""", dim=3, robot="max_stances = 50\n")
     sc = parse_scenario(text)
     for cand in sc.terrain.candidates:
         x, y, _ = cand.position
@@ -149,26 +152,12 @@ def test_step_corner_obstructs_the_straight_segment():
     (x, h) sees it while the segment passes above the corner (0.5, s), i.e. for
     x < 0.3 + 0.2 h / s (similar triangles). Reach is large, so only that limits."""
     h, s = 0.6, 0.2
-    text = f"""
-name = "step"
-mass = 30.0
-gravity = [0.0, -9.81]
-max_speed = 2.0
-[path]
-points = [[0.0, {h}], [1.2, {h}]]
-[robot]
-body_radius = 0.1
-[[robot.limbs]]
-name = "leg"
-hip = [0.0, 0.0]
-reach = [0.0, 5.0]
-max_force = 600.0
-[[terrain]]
+    text = _one_leg("step", f"[[0.0, {h}], [1.2, {h}]]", "[0.0, 5.0]", f"""[[terrain]]
 name = "ground"
 points = [[-1.0, 0.0], [0.5, 0.0], [0.5, {s}], [3.0, {s}]]
 friction = 0.6
 contacts = [[0.3, 0.0], [1.0, {s}]]
-"""
+""")
     sc = parse_scenario(text)
     w = sc.terrain.windows["leg"]
     _assert_windows(w["ground_0"], [(0.0, 0.3 + 0.2 * h / s)], "behind the step")
@@ -181,21 +170,7 @@ def test_wall_polygon_obstructs_the_straight_segment_3d():
     between a floor contact (0.3, 0, 0) and the hip (x, 0, h): usable while the
     segment passes over the wall's top edge, x < 0.3 + 0.2 h / s."""
     h, s = 0.6, 0.2
-    text = f"""
-name = "wall3d"
-mass = 30.0
-gravity = [0.0, 0.0, -9.81]
-max_speed = 2.0
-[path]
-points = [[0.0, 0.0, {h}], [1.2, 0.0, {h}]]
-[robot]
-body_radius = 0.1
-[[robot.limbs]]
-name = "leg"
-hip = [0.0, 0.0, 0.0]
-reach = [0.0, 5.0]
-max_force = 600.0
-[[terrain]]
+    text = _one_leg("wall3d", f"[[0.0, 0.0, {h}], [1.2, 0.0, {h}]]", "[0.0, 5.0]", f"""[[terrain]]
 name = "floor"
 points = [[-1.0, -1.0, 0.0], [2.0, -1.0, 0.0], [2.0, 1.0, 0.0], [-1.0, 1.0, 0.0]]
 friction = 0.6
@@ -205,7 +180,7 @@ name = "wall"
 points = [[0.5, -1.0, 0.0], [0.5, -1.0, {s}], [0.5, 1.0, {s}], [0.5, 1.0, 0.0]]
 friction = 0.6
 contacts = [[0.5, 0.5, 0.1]]
-"""
+""", dim=3)
     sc = parse_scenario(text)
     np.testing.assert_allclose(sc.terrain.pieces[1].normal, [-1.0, 0.0, 0.0], atol=1e-15)
     w = sc.terrain.windows["leg"]
@@ -255,27 +230,8 @@ def test_segment_spacing_places_midpoints_never_corners():
 
 # -- body collision -----------------------------------------------------------------------
 def _clipping(h: float = 0.5, s: float = 0.45, r: float = 0.12, a: float = 0.6) -> str:
-    return f"""
-name = "clip"
-mass = 30.0
-gravity = [0.0, -9.81]
-max_speed = 2.0
-[path]
-points = [[0.0, {h}], [1.2, {h}]]
-[robot]
-body_radius = {r}
-max_stances = 100
-[[robot.limbs]]
-name = "leg"
-hip = [0.0, 0.0]
-reach = [0.0, 0.7]
-max_force = 600.0
-[[robot.limbs]]
-name = "leg2"
-hip = [0.0, 0.0]
-reach = [0.0, 0.7]
-max_force = 600.0
-[[terrain]]
+    """Two identical legs; a floor up to x = a, then a riser of height s (a step)."""
+    return _one_leg("clip", f"[[0.0, {h}], [1.2, {h}]]", "[0.0, 0.7]", f"""[[terrain]]
 name = "floor"
 points = [[-1.0, 0.0], [{a}, 0.0]]
 friction = 0.6
@@ -285,7 +241,12 @@ name = "step"
 points = [[{a}, 0.0], [{a}, {s}], [2.0, {s}]]
 friction = 0.6
 spacing = 0.2
-"""
+""", robot="max_stances = 100\n", limbs="""[[robot.limbs]]
+name = "leg2"
+hip = [0.0, 0.0]
+reach = [0.0, 0.7]
+max_force = 600.0
+""", body_radius=r)
 
 
 def test_body_clipping_a_step_is_infeasible_at_the_first_contact_xi():
@@ -309,8 +270,7 @@ def test_body_clear_of_the_step_has_no_collision():
 
 
 def test_clipping_reported_by_the_cli(capsys, tmp_path):
-    file = tmp_path / "clip.toml"
-    file.write_text(_clipping())
+    file = _write(tmp_path / "clip.toml", _clipping())
     code, out, _ = run_cli(capsys, "plan", str(file), "--json")
     plan = json.loads(out)
     assert code == 0 and plan["status"] == "infeasible"
@@ -344,10 +304,15 @@ def _union(intervals):
     return out
 
 
-def _unpruned(name: str):
+def _builtin_with_robot(name: str, **robot):
+    """The built-in ``name`` with its ``[robot]`` table's fields overridden by ``robot``."""
     data = _builtin_dict(name)
-    data["robot"] = dict(data["robot"], prune=False, max_stances=500)
+    data["robot"] = dict(data["robot"], **robot)
     return scenario_from_dict(data, name)
+
+
+def _unpruned(name: str):
+    return _builtin_with_robot(name, prune=False, max_stances=500)
 
 
 @pytest.mark.parametrize("name", ["triskelion", "biped_rough"])
@@ -388,18 +353,14 @@ def test_pruning_never_changes_the_automaton_duration(name):
 
 
 def test_stance_cap_is_an_error_naming_the_field():
-    data = _builtin_dict("triskelion")
-    data["robot"] = dict(data["robot"], max_stances=3)
     with pytest.raises(ScenarioError, match=r"^robot\.max_stances: 13 stances remain"):
-        scenario_from_dict(data)
+        _builtin_with_robot("triskelion", max_stances=3)
 
 
 def test_min_contacts_drops_smaller_stances():
     """Unpruned, biped_rough lists one-foot stances; min_contacts = 2 removes them."""
     assert any(len(st.contacts) == 1 for st in _unpruned("biped_rough").stances)
-    data = _builtin_dict("biped_rough")
-    data["robot"] = dict(data["robot"], min_contacts=2, prune=False, max_stances=500)
-    sc = scenario_from_dict(data)
+    sc = _builtin_with_robot("biped_rough", min_contacts=2, prune=False, max_stances=500)
     assert sc.stances and all(len(st.contacts) == 2 for st in sc.stances)
 
 
@@ -629,8 +590,7 @@ BAD = [
 @pytest.mark.parametrize("text, field", BAD, ids=[f for _, f in BAD])
 def test_bad_terrain_input_one_line_exit_2(capsys, tmp_path, text, field):
     assert text != GOOD
-    file = tmp_path / "bad.toml"
-    file.write_text(text)
+    file = _write(tmp_path / "bad.toml", text)
     code, out, err = run_cli(capsys, "check", str(file))
     assert code == 2 and out == ""
     lines = err.strip().splitlines()
@@ -638,8 +598,7 @@ def test_bad_terrain_input_one_line_exit_2(capsys, tmp_path, text, field):
 
 
 def test_good_terrain_file_checks(capsys, tmp_path):
-    file = tmp_path / "good.toml"
-    file.write_text(GOOD)
+    file = _write(tmp_path / "good.toml", GOOD)
     assert run_cli(capsys, "check", str(file)) == (0, "ok\n", "")
 
 
@@ -649,31 +608,23 @@ def test_good_terrain_file_checks(capsys, tmp_path):
     ([[0, 0, 0], [1, 0, 0], [2, 0, 0]], "collinear"),
 ])
 def test_bad_3d_polygon_names_the_field(bad, why):
-    text = f"""
-name = "p"
-mass = 30.0
-gravity = [0.0, 0.0, -9.81]
-max_speed = 2.0
-[path]
-points = [[0.0, 0.0, 0.5], [1.0, 0.0, 0.5]]
-[robot]
-body_radius = 0.1
-[[robot.limbs]]
-name = "leg"
-hip = [0.0, 0.0, 0.0]
-reach = [0.0, 0.7]
-max_force = 600.0
-[[terrain]]
+    text = _one_leg("p", "[[0.0, 0.0, 0.5], [1.0, 0.0, 0.5]]", "[0.0, 0.7]", f"""[[terrain]]
 name = "floor"
 points = {json.dumps(bad)}
 friction = 0.6
 spacing = 0.2
-"""
+""", dim=3)
     with pytest.raises(ScenarioError, match=rf"^terrain\[0\]\.points: .*{why}"):
         parse_scenario(text)
 
 
 # -- figures ------------------------------------------------------------------------------
+@pytest.fixture
+def agg():
+    """Matplotlib's non-interactive backend (the figure tests draw, never show)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
 def _bars(ax):
     """(x_start, width) of every broken_barh rectangle on ``ax``, per collection."""
     from matplotlib.collections import PolyCollection
@@ -689,10 +640,7 @@ def _bars(ax):
     return out
 
 
-def test_terrain_figure_draws_every_window_and_stance():
-    import matplotlib
-
-    matplotlib.use("Agg")
+def test_terrain_figure_draws_every_window_and_stance(agg):
     from comparisons.figures import figure_terrain
 
     sc = load_scenario("triskelion")
@@ -712,10 +660,7 @@ def test_terrain_figure_draws_every_window_and_stance():
     assert labels == [st.name for st in sc.stances]
 
 
-def test_timeline_figure_draws_every_phase_and_flags_short_swings():
-    import matplotlib
-
-    matplotlib.use("Agg")
+def test_timeline_figure_draws_every_phase_and_flags_short_swings(agg):
     from conftest import automaton_plan
 
     from comparisons.figures import figure_timeline
@@ -732,10 +677,7 @@ def test_timeline_figure_draws_every_phase_and_flags_short_swings():
     assert len(red_ticks) == sum(s.t_end == s.t_start for s in tl.shortfalls) > 0
 
 
-def test_scenario_figures_write_the_terrain_files(tmp_path):
-    import matplotlib
-
-    matplotlib.use("Agg")
+def test_scenario_figures_write_the_terrain_files(agg, tmp_path):
     from comparisons.figures import scenario_figures
 
     written = scenario_figures(load_scenario("biped_rough"), tmp_path)
