@@ -48,7 +48,7 @@ SINGLE_STANCE = ("double_integrator", "double_integrator_capped", "arc_single", 
 
 
 def versions() -> str:
-    return format_versions(package_versions(("numpy", "scipy", "highspy", "toppra",
+    return format_versions(package_versions(("numpy", "scipy", "highspy", "numba", "toppra",
                                              "copp-py")))
 
 
@@ -106,6 +106,18 @@ class _Breakdown:
     FSAL spends 6 evaluations per attempt and 2 on the initial step).
     """
 
+    FUNCTIONS = ("Oracle", "make_engine", "solve_ivp", "_duration", "brentq")
+    METHODS = ("_integrate", "_scan")
+
+    @classmethod
+    def available(cls) -> bool:
+        """Whether :mod:`automaton.planner` still has every stage this wraps."""
+        from automaton import planner
+
+        return all(hasattr(planner, name) for name in cls.FUNCTIONS) \
+            and hasattr(planner, "_Automaton") \
+            and all(hasattr(planner._Automaton, name) for name in cls.METHODS)
+
     def __init__(self):
         self.t = dict.fromkeys(("build", "rhs", "events", "solve_ivp", "integrate", "scans",
                                 "brent", "duration", "total"), 0.0)
@@ -127,10 +139,8 @@ class _Breakdown:
     def __enter__(self):
         from automaton import planner
 
-        self.saved = {name: getattr(planner, name) for name in
-                      ("Oracle", "make_engine", "solve_ivp", "_duration", "brentq")}
-        self.saved_methods = {name: getattr(planner._Automaton, name)
-                              for name in ("_integrate", "_scan")}
+        self.saved = {name: getattr(planner, name) for name in self.FUNCTIONS}
+        self.saved_methods = {name: getattr(planner._Automaton, name) for name in self.METHODS}
         planner.Oracle = self.timed("build", self.saved["Oracle"])
         planner.make_engine = self.timed("build", self.saved["make_engine"])
         planner._duration = self.timed("duration", self.saved["_duration"])
@@ -184,10 +194,15 @@ def breakdown(scenario, backend: str = "faces", repeat: int = 3):
     """Where one plan's CPU time goes.
 
     Returns ``(seconds per category, instrumented total, counts)``; the run with
-    the smallest instrumented total of ``repeat`` is kept.
+    the smallest instrumented total of ``repeat`` is kept. ``None`` when the planner
+    no longer has the stages the instrumentation wraps (``solve_ivp``, ``brentq``,
+    ``_Automaton._integrate`` ... in :mod:`automaton.planner`: a compiled engine
+    replaces them), so that the rest of the benchmark still runs.
     """
     from automaton import plan_automaton
 
+    if not _Breakdown.available():
+        return None
     best = None
     for _ in range(repeat):
         with _Breakdown() as bd:
@@ -223,6 +238,9 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
     names = list(scenarios or builtin_names())
     rows: list[dict] = []
     cpu, vers = cpu_model(), versions()
+    # Untimed: a process' first plan loads (or compiles) the automaton's compiled
+    # kernels; that cost is measured on its own (comparisons.bench_compile).
+    plan_automaton(load_scenario(names[0]), verify=False)
 
     def add(scenario, method, backend, grid, metric, value):
         rows.append({"scenario": scenario, "method": method, "backend": backend, "grid": grid,
@@ -244,13 +262,16 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
             if backend == "faces":
                 ref = plan
         # Separate pass (instrumented, so not the timed runs above).
-        shares, total, counts = breakdown(sc, "faces", repeat)
-        for key, value in shares.items():
-            add(name, "automaton", "faces", "", f"share_{key.replace(' ', '_')}_s", value)
-        add(name, "automaton", "faces", "", "instrumented_time_s", total)
-        for key, value in counts.items():
-            add(name, "automaton", "faces", "", key, value)
-        log(f"{name:26s} breakdown " + "  ".join(f"{k} {v * 1e3:.2f}" for k, v in shares.items()))
+        found = breakdown(sc, "faces", repeat)
+        if found is not None:
+            shares, total, counts = found
+            for key, value in shares.items():
+                add(name, "automaton", "faces", "", f"share_{key.replace(' ', '_')}_s", value)
+            add(name, "automaton", "faces", "", "instrumented_time_s", total)
+            for key, value in counts.items():
+                add(name, "automaton", "faces", "", key, value)
+            log(f"{name:26s} breakdown "
+                + "  ".join(f"{k} {v * 1e3:.2f}" for k, v in shares.items()))
         if name not in SINGLE_STANCE or ref is None or not ref.ok:
             continue
         for method, (label, _, _) in PEERS.items():
@@ -297,10 +318,11 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
     for name in names:
         sc = load_scenario(name)
         # The breakdown again too: the pass with the smaller instrumented total is kept.
-        shares, total, counts = breakdown(sc, "faces", repeat)
+        found = breakdown(sc, "faces", repeat)
+        shares, total, counts = found if found is not None else ({}, np.inf, {})
         mine = {r["metric"]: r for r in rows if r["scenario"] == name
                 and r["method"] == "automaton" and r["backend"] == "faces"}
-        if total < mine["instrumented_time_s"]["value"]:
+        if "instrumented_time_s" in mine and total < mine["instrumented_time_s"]["value"]:
             mine["instrumented_time_s"]["value"] = total
             for key, value in shares.items():
                 mine[f"share_{key.replace(' ', '_')}_s"]["value"] = value
@@ -344,16 +366,27 @@ def _at_accuracy(rows: list[dict], scenario: str, method: str) -> dict[str, floa
             "stations": _value(rows, scenario, method, label, "stations")}
 
 
-def markdown(rows: list[dict], command: str, accuracy: float) -> str:
+def markdown(rows: list[dict], command: str, accuracy: float, cpu: str | None = None,
+             versions: str | None = None) -> str:
+    """The report's header and backend tables (``rows`` of :func:`run`; may be empty)."""
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     backends = list(dict.fromkeys(r["backend"] for r in rows if r["method"] == "automaton"))
-    lines = [
+    header = [
         "# Automaton benchmark",
         "",
         f"- date: {_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}",
-        f"- CPU: {rows[0]['cpu']}",
-        f"- versions: {rows[0]['versions']}",
-        f"- command: `{command}`",
+        f"- CPU: {cpu or rows[0]['cpu']}",
+        f"- versions: {versions or rows[0]['versions']}",
+        f"- command: `{command}` (everything: `python -m comparisons.bench_automaton`; a "
+        "smoke run: `--quick`)",
+        "- sections: the backends and the TOPP-RA peers at accuracy (below), where the time "
+        "goes, compile cost, the compiled-code cache in worker processes, scaling, 3-D, "
+        "per-query times (`comparisons.bench_compile`, `comparisons.bench_scaling`).",
+    ]
+    if not rows:
+        return "\n".join(header) + "\n"
+    lines = [
+        *header,
         "- times: process CPU time of one end-to-end plan (oracle build included; toppra and",
         "  COPP: constraint building included), best of repeats (faces, toppra and COPP at",
         "  accuracy: best of two series of repeats, in two passes over the scenarios); lp-cold",
@@ -451,7 +484,10 @@ def _breakdown_markdown(rows: list[dict], scenarios: list[str]) -> list[str]:
     have = [sc for sc in scenarios
             if _value(rows, sc, "automaton", "faces", "instrumented_time_s") is not None]
     if not have:
-        return []
+        return ["", "## Where the time goes (faces backend)", "",
+                "Not measured: `automaton.planner` no longer has the interpreted stages "
+                "this instrumentation wraps (" + ", ".join(_Breakdown.FUNCTIONS)
+                + ", `_Automaton." + "`, `_Automaton.".join(_Breakdown.METHODS) + "`)."]
     out = [
         "", "## Where the time goes (faces backend)", "",
         "Separate instrumented runs (`time.process_time` counters around each stage,",
@@ -513,25 +549,73 @@ def _breakdown_markdown(rows: list[dict], scenarios: list[str]) -> list[str]:
     return out
 
 
+SECTIONS = ("backends", "compile", "workers", "scaling", "3d", "queries")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenarios", nargs="*", help="built-in names (default: all)")
+    parser.add_argument("scenarios", nargs="*",
+                        help="built-in names for the backend tables (default: all; "
+                             "--quick: double_integrator)")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--accuracy", type=float, default=1e-4)
+    parser.add_argument("--runs", type=int, default=3,
+                        help="fresh processes per compile-cost measurement (median)")
+    parser.add_argument("--jobs", type=int, default=2, help="harness workers (cache reuse)")
+    parser.add_argument("--sections", nargs="+", choices=SECTIONS, default=list(SECTIONS),
+                        help="what to measure (default: everything)")
+    parser.add_argument("--quick", action="store_true",
+                        help="smoke run: one repeat, one run per compile measurement, "
+                             "small scaling series, one 3-D scenario, short query sweeps")
     parser.add_argument("--out", default="results", help="output directory")
     args = parser.parse_args(argv)
-    rows = run(args.scenarios or None, repeat=args.repeat, accuracy=args.accuracy)
+    from comparisons import bench_compile, bench_scaling
+
+    quick = args.quick
+    repeat = 1 if quick else args.repeat
+    runs = 1 if quick else args.runs
+    names = args.scenarios or (["double_integrator"] if quick else None)
+    want = set(args.sections)
+    rows = run(names, repeat=repeat, accuracy=args.accuracy) if "backends" in want else []
+    # --quick: the cheapest scenarios (compiling dominates; the issue's CLI check is
+    # on gap_hop, which the full run uses)
+    compile_rows = bench_compile.run(
+        ("double_integrator",) if quick else ("double_integrator", "gap_hop"), runs=runs,
+        cli_scenario="double_integrator" if quick else "gap_hop",
+        warm_repeats=1 if quick else 3, prime=not quick) if "compile" in want else []
+    worker_rows = bench_compile.worker_runs(
+        ("double_integrator", "double_integrator_capped") if quick
+        else ("double_integrator", "gap_hop", "hill_single", "arc_single"),
+        jobs=1 if quick else args.jobs) if "workers" in want else []
+    scale_rows = bench_scaling.scaling((1, 2) if quick else (1, 4, 16),
+                                       (1, 2) if quick else (1, 2, 4, 8, 16),
+                                       repeat=repeat) if "scaling" in want else []
+    three_rows = bench_scaling.three_d(("tripod_terrain_3d",) if quick else bench_scaling.THREE_D,
+                                       repeat=repeat) if "3d" in want else []
+    query_rows = bench_scaling.queries(("gap_hop", "tripod_terrain_3d") if quick
+                                       else bench_scaling.QUERY_SCENARIOS,
+                                       n=30 if quick else 300) if "queries" in want else []
     out = FilePath(args.out)
     out.mkdir(parents=True, exist_ok=True)
     import csv
 
+    cpu, vers = cpu_model(), versions()
+    everything = [dict(r, section="backends") for r in rows]
+    for section, extra in (("compile", compile_rows), ("workers", worker_rows),
+                           ("scaling", scale_rows), ("3d", three_rows),
+                           ("queries", query_rows)):
+        everything += [dict(r, section=section, cpu=cpu, versions=vers) for r in extra]
+    fields = list(dict.fromkeys(k for r in everything for k in r))
     with open(out / "bench_automaton.csv", "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(fh, fieldnames=fields)
         writer.writeheader()
-        writer.writerows(rows)
+        writer.writerows(everything)
     command = "python -m comparisons.bench_automaton " + " ".join(sys.argv[1:] if argv is None
                                                                   else argv)
-    (out / "bench_automaton.md").write_text(markdown(rows, command.strip(), args.accuracy),
+    text = markdown(rows, command.strip(), args.accuracy, cpu=cpu, versions=vers)
+    extra = bench_compile.markdown(compile_rows, worker_rows, runs) \
+        + bench_scaling.markdown(scale_rows, three_rows, query_rows)
+    (out / "bench_automaton.md").write_text(text + "\n".join(extra) + "\n" if extra else text,
                                             encoding="utf-8")
     print(f"wrote {out / 'bench_automaton.csv'} and {out / 'bench_automaton.md'}")
     return 0

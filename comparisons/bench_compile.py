@@ -104,25 +104,19 @@ print(json.dumps({"s": time.perf_counter() - t0, "cpu_s": time.process_time() - 
 """
 
 
-# Packages whose import time the CLI's plan path pays (reported by -X importtime).
-IMPORT_PACKAGES = ("numpy", "scipy", "highspy", "numba", "llvmlite", "formulations",
-                   "automaton", "comparisons", "cvxpy", "toppra", "pandas", "matplotlib")
-
-
 def import_times(statement: str, env: dict[str, str]) -> dict[str, float]:
-    """Cumulative import seconds per top-level package of ``statement`` in a fresh
-    process (``python -X importtime``: each package's first import, which includes its
-    own dependencies that were not imported yet)."""
+    """Import seconds per top-level package of ``statement`` in a fresh process: the
+    ``self`` times of ``python -X importtime`` summed over each package's modules (so
+    the packages' shares add up to the statement's import time)."""
     done = subprocess.run([sys.executable, "-X", "importtime", "-c", statement], env=env,
                           capture_output=True, text=True, check=True)
     out: dict[str, float] = {}
     for line in done.stderr.splitlines():
         parts = line.split("|")
-        if len(parts) != 3 or not parts[1].strip().isdigit():
+        if len(parts) != 3 or not parts[0].split(":")[-1].strip().isdigit():
             continue
-        name = parts[2].strip()
-        if name in IMPORT_PACKAGES and name not in out:
-            out[name] = int(parts[1]) * 1e-6
+        top = parts[2].strip().split(".")[0]
+        out[top] = out.get(top, 0.0) + int(parts[0].split(":")[-1]) * 1e-6
     return out
 
 
@@ -196,10 +190,11 @@ def _median(values: Sequence[float]) -> float:
 
 
 def run(scenarios: Sequence[str] = ("double_integrator", "gap_hop"), runs: int = 3,
-        cli_scenario: str = "gap_hop", warm_repeats: int = 3,
+        cli_scenario: str = "gap_hop", warm_repeats: int = 3, prime: bool = True,
         log: Callable[[str], None] = print) -> list[dict]:
     """Import, cold-cache, warm-cache and CLI times (module docstring) as long rows
-    ``{"scenario", "metric", "value"}``; each value the median of ``runs``."""
+    ``{"scenario", "metric", "value"}``; each value the median of ``runs``. ``prime``:
+    run the command once untimed first (the CLI's own modules' first import)."""
     rows: list[dict] = []
 
     def add(scenario: str, metric: str, values: Sequence[float]) -> None:
@@ -219,8 +214,9 @@ def run(scenarios: Sequence[str] = ("double_integrator", "gap_hop"), runs: int =
         for _ in range(runs):
             for name, value in import_times(CLI_IMPORTS, env).items():
                 per_package.setdefault(name, []).append(value)
-        for name, values in per_package.items():
-            add(name, "import_package_s", values)
+        for name, values in sorted(per_package.items(), key=lambda kv: -_median(kv[1])):
+            if len(values) == runs and _median(values) >= 0.005:  # the ones that matter
+                add(name, "import_package_s", values)
     warm_dir = None
     for name in scenarios:
         series: dict[str, list[float]] = {}
@@ -257,7 +253,8 @@ def run(scenarios: Sequence[str] = ("double_integrator", "gap_hop"), runs: int =
     try:
         env = child_env(warm_dir)
         command = [*cli_command(), "plan", cli_scenario]
-        _timed_process(command, env)  # untimed: the CLI's own imports' bytecode
+        if prime:
+            _timed_process(command, env)  # untimed: the CLI's own imports' bytecode
         timed = [_timed_process(command, env) for _ in range(runs)]
         work = [_json_child(_CLI_WORK_CHILD, [cli_scenario, str(warm_repeats)], env)
                 for _ in range(runs)]
@@ -362,8 +359,8 @@ def markdown(rows: Sequence[dict], workers: Sequence[dict], runs: int) -> list[s
         f"{ms(_get(rows, '', 'import_mctopp_s'))} ({ms(_get(rows, '', 'import_mctopp_cpu_s'))}) "
         "ms (each in its own fresh process, timed inside it)",
         "- import time by package on the command line's path (`python -X importtime -c "
-        f"\"{CLI_IMPORTS}\"`, cumulative ms of each package's first import, which includes "
-        "its dependencies not imported before): "
+        f"\"{CLI_IMPORTS}\"`, the modules' own times summed per top-level package, "
+        "packages of 5 ms or more, ms): "
         + ", ".join(f"{r['scenario']} {r['value'] * 1e3:.0f}" for r in rows
                     if r["metric"] == "import_package_s"),
         "",

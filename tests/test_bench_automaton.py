@@ -1,20 +1,34 @@
-"""Smoke test of the automaton benchmark script (its output, not its timings)."""
+"""Smoke test of the automaton benchmark (``--quick``): its output, never its timings."""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import pandas as pd
+import pytest
 
 from comparisons.bench_automaton import main
 
 
-def test_bench_automaton_writes_its_tables(tmp_path, capsys):
-    assert main(["double_integrator", "--repeat", "1", "--out", str(tmp_path)]) == 0
-    capsys.readouterr()
-    df = pd.read_csv(tmp_path / "bench_automaton.csv")
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    assert main(["--quick", "--out", str(out)]) == 0
+    df = pd.read_csv(out / "bench_automaton.csv")
+    return df, (out / "bench_automaton.md").read_text(encoding="utf-8")
+
+
+def _section(df, name):
+    return df[df.section == name]
+
+
+def test_backend_tables(report, capsys):
+    df, md = report
+    df = _section(df, "backends")
     auto = df[df.method == "automaton"]
     durations = auto[auto.metric == "duration_s"]
+    assert set(durations.scenario) == {"double_integrator"}  # --quick's scenario
     assert set(durations.backend) == {"faces", "lp-warm", "lp-cold"}
     # every backend plans the known answer 2 sqrt(L / a) = sqrt(2) s (solver tolerance 1e-6)
     assert (abs(durations.value - math.sqrt(2.0)) <= 1e-6 * math.sqrt(2.0)).all()
@@ -27,7 +41,77 @@ def test_bench_automaton_writes_its_tables(tmp_path, capsys):
     # and so was the automaton's own rtol for the matched-accuracy row
     matched = auto.set_index("metric").value
     assert matched["matched_rel_error"] <= 1e-4 and matched["matched_rtol"] >= 1e-7
-    md = (tmp_path / "bench_automaton.md").read_text()
     for section in ("At matched accuracy", "Where the time goes", "TOPP-RA peers", "toppra=",
-                    "copp-py=", "CPU:"):
+                    "copp-py=", "numba=", "CPU:", "--quick"):
         assert section in md
+
+
+def _value(df, scenario, metric):
+    sel = df[(df.scenario.fillna("") == scenario) & (df.metric == metric)]
+    assert len(sel) == 1, (scenario, metric, sel)
+    return float(sel.value.iloc[0])
+
+
+def test_compile_cost(report):
+    df, md = report
+    df = _section(df, "compile")
+    for metric in ("python_start_s", "import_automaton_s", "import_mctopp_s"):
+        assert _value(df, "", metric) > 0
+    assert set(df[df.metric == "import_package_s"].scenario) >= {"numpy", "numba"}
+    name = "double_integrator"  # --quick's scenario (the full run adds gap_hop)
+    for metric in ("cold_first_s", "warm_cache_first_s", "warm_inprocess_s"):
+        assert _value(df, name, metric) > 0
+    # the cold process compiled into the benchmark's own (empty) cache directory
+    assert _value(df, name, "cache_index_files") >= 1
+    assert _value(df, name, "cache_data_files") >= 1
+    cli = df[df.metric == "cli_command"]
+    assert list(cli.text) == [f"mctopp plan {name}"]
+    assert _value(df, name, "cli_wall_s") > 0
+    # overhead = CLI wall - the same work in-process (medians of one run each here)
+    assert _value(df, name, "cli_overhead_s") == pytest.approx(
+        _value(df, name, "cli_wall_s") - _value(df, name, "cli_work_inprocess_s"), rel=1e-12)
+    for heading in ("## Compile cost", "`import automaton`", f"| {name} |",
+                    f"`mctopp plan {name}`", "well under 1000 ms"):
+        assert heading in md
+
+
+def test_workers_reuse_the_cache(report):
+    df, md = report
+    df = _section(df, "workers")
+    runs = df[df.metric.isin(["worker_cold_solve_s", "worker_warm_solve_s"])]
+    assert len(runs) == 4 and set(runs.text) == {"success"}
+    cold = _value(df, "", "cache_index_files_after_cold")
+    assert cold >= 1
+    # the second batch's new workers compiled nothing: they loaded the first batch's cache
+    assert _value(df, "", "cache_index_files_after_warm") == cold
+    assert _value(df, "", "cache_data_files_after_warm") == _value(
+        df, "", "cache_data_files_after_cold")
+    assert "## Compiled-code cache in worker processes" in md and "(unchanged" in md
+
+
+def test_scaling_3d_and_queries(report):
+    from automaton import plan_automaton
+    from formulations import load_scenario
+
+    df, md = report
+    scale = _section(df, "scaling")
+    ok = scale[scale.metric.isin(["length_ok", "stances_ok"])]
+    assert len(ok) == 4 and (ok.value == 1).all()
+    # 1x / 1 stance are the built-ins themselves: the same plan
+    for base, metric in (("biped_rough", "length_duration_s"),
+                         ("hill_single", "stances_duration_s")):
+        got = scale[(scale.metric == metric) & (scale["size"].astype(str) == "1")].value
+        assert float(got.iloc[0]) == plan_automaton(load_scenario(base), verify=False).duration
+    length = scale[scale.metric == "length_length_m"].sort_values("size").value.to_numpy()
+    # two copies: twice the path, up to the spline's change near the join (measured 0.05 %)
+    assert abs(length[1] / (2 * length[0]) - 1.0) <= 0.01
+    stances = scale[scale.metric == "stances_stances"].sort_values("size").value.to_numpy()
+    assert list(stances) == [1, 2]
+    three = _section(df, "3d")
+    # a prebuilt oracle changes nothing but the time: the same duration, exactly
+    assert _value(three, "tripod_terrain_3d", "same_duration") == 1
+    query = _section(df, "queries")
+    assert len(query) == 2 * 2 * 3 and np.isfinite(query.value).all() and (query.value > 0).all()
+    for heading in ("## Scaling", "ms per m", "ms per stance", "## 3-D", "prebuilt oracle",
+                    "## Per-query time", "engine lp-warm"):
+        assert heading in md
