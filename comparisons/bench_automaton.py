@@ -20,8 +20,16 @@ that other load on the machine does not inflate them; each faces / lp-warm /
 toppra / COPP time is the best of ``--repeat`` runs (faces, toppra and COPP at
 accuracy: of two such series, one per pass over the scenarios), lp-cold runs
 once. Solver-only times are the adapters' ``solve_time`` (``perf_counter``
-around the solver call: wall clock, best of the same runs). Writes
-``results/bench_automaton.csv`` (long format) and ``results/bench_automaton.md``.
+around the solver call: wall clock, best of the same runs).
+
+The same command also measures (``--sections`` picks, ``--quick`` makes every
+part small for a smoke run): the compile cost in fresh processes and the
+compiled-code cache's reuse by the harness' workers
+(:mod:`comparisons.bench_compile`), plan time against path length and stance
+count, the 3-D oracle build and what a prebuilt oracle saves, and the faces vs
+lp-warm per-query times (:mod:`comparisons.bench_scaling`). Writes
+``results/bench_automaton.csv`` (long format, a ``section`` column per part) and
+``results/bench_automaton.md``.
 """
 
 from __future__ import annotations

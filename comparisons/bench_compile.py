@@ -396,6 +396,17 @@ def markdown(rows: Sequence[dict], workers: Sequence[dict], runs: int) -> list[s
             f"| {ms(_get(rows, sc, 'cli_overhead_s'))} "
             f"| {ms(_get(rows, sc, 'cli_overhead_cpu_s'))} | well under 1000 ms |",
         ]
+        load = _get(rows, sc, "warm_cache_first_cpu_s")
+        if load is not None:
+            load -= _get(rows, sc, "warm_inprocess_cpu_s")
+            start, imp = _get(rows, "", "python_start_s"), _get(rows, "", "import_automaton_cpu_s")
+            rest = _get(rows, sc, "cli_overhead_cpu_s") - start - imp - load
+            out += ["", f"Of the CPU overhead: interpreter start {ms(start)} ms (wall), "
+                    f"`import automaton` {ms(imp)} ms, loading the cached kernels and other "
+                    f"first-call costs of the plan {ms(load)} ms (warm cache - warm in-process "
+                    f"above), the rest {ms(rest)} ms (the command's other imports, e.g. "
+                    "`comparisons.methods` and the LP solver of `Plan.check`, and its first "
+                    "check)."]
     if workers:
         names = list(dict.fromkeys(r["scenario"] for r in workers
                                    if r["metric"] == "worker_cold_solve_s"))

@@ -49,6 +49,7 @@ LENGTH_BASE = "biped_rough"
 STANCE_BASE = "hill_single"
 QUERY_SCENARIOS = ("gap_hop", "hill_single", "tripod_3d", "tripod_terrain_3d")
 THREE_D = ("tripod_3d", "tripod_terrain_3d")
+QUERY_POINTS = 300  # engine queries per sweep in the scaling table
 
 
 def _builtin_dict(name: str) -> dict[str, Any]:
@@ -143,7 +144,11 @@ def scaling(lengths: Sequence[int] = (1, 4, 16), stances: Sequence[int] = (1, 2,
         sc = repeated_terrain(k)
         t, plan = _best_cpu(lambda sc=sc: plan_automaton(sc, verify=False, **steps), repeat)
         t_def, plan_def = _best_cpu(lambda sc=sc: plan_automaton(sc, verify=False), repeat)
-        for metric, value in (("time_s", t), ("length_m", sc.length),
+        # the engine's per-xi query on the first copy's stretch (the same geometry at every
+        # k): shows whether the work per xi grows with the stances elsewhere on the path
+        xs = np.linspace(0.0, base.length, QUERY_POINTS + 2)[1:-1]
+        per_xi = _engine_sweep(sc, "faces", xs) / len(xs)
+        for metric, value in (("time_s", t), ("length_m", sc.length), ("query_s", per_xi),
                               ("stances", len(sc.stances)),
                               ("duration_s", plan.duration if plan.ok else np.nan),
                               ("ok", float(plan.ok)), ("default_steps_time_s", t_def),
@@ -253,10 +258,15 @@ def markdown(scale: Sequence[dict], three: Sequence[dict], query: Sequence[dict]
             "path's period, stances derived by the terrain pipeline, so their number grows "
             "too); scan and sample steps held at the 1x path's defaults (L/128, L/512) so the "
             "resolution per metre is the same (the planner's own defaults scale with L: "
-            "last column). Process CPU, best of the repeats, `verify=False`.", "",
+            "the column after ratio / k). Process CPU, best of the repeats, `verify=False`. "
+            "Last column: the faces engine's `b_ranges` + `u_ranges` at "
+            f"{QUERY_POINTS} points of the first copy's stretch (the same geometry and valid "
+            "stances at every k): if it grows with k, the work per xi grows with the stances "
+            "elsewhere on the path, and the plan time with the square of the length.", "",
             "| copies | length (m) | stances | status | T (s) | plan (ms) | ms per m "
-            "| ratio to 1x | ratio / k | default steps (ms) |",
-            "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+            "| ratio to 1x | ratio / k | default steps (ms) | engine query on the 1x stretch "
+            "(us) |",
+            "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|",
         ]
         for k in sizes:
             t = _get(scale, None, "length_time_s", k)
@@ -268,7 +278,8 @@ def markdown(scale: Sequence[dict], three: Sequence[dict], query: Sequence[dict]
                 f"| {'success' if ok else 'not success'} "
                 f"| {_get(scale, None, 'length_duration_s', k):.4f} | {t * 1e3:.1f} "
                 f"| {t * 1e3 / length:.1f} | {ratio:.2f} | {ratio / k:.2f} "
-                f"| {_get(scale, None, 'length_default_steps_time_s', k) * 1e3:.1f} |")
+                f"| {_get(scale, None, 'length_default_steps_time_s', k) * 1e3:.1f} "
+                f"| {_get(scale, None, 'length_query_s', k) * 1e6:.1f} |")
         counts = sorted({r["size"] for r in scale if r["metric"] == "stances_time_s"})
         base_n = _get(scale, None, "stances_time_s", counts[0]) if counts else None
         out += [
