@@ -20,8 +20,16 @@ that other load on the machine does not inflate them; each faces / lp-warm /
 toppra / COPP time is the best of ``--repeat`` runs (faces, toppra and COPP at
 accuracy: of two such series, one per pass over the scenarios), lp-cold runs
 once. Solver-only times are the adapters' ``solve_time`` (``perf_counter``
-around the solver call: wall clock, best of the same runs). Writes
-``results/bench_automaton.csv`` (long format) and ``results/bench_automaton.md``.
+around the solver call: wall clock, best of the same runs).
+
+The same command also measures (``--sections`` picks, ``--quick`` makes every
+part small for a smoke run): the compile cost in fresh processes and the
+compiled-code cache's reuse by the harness' workers
+(:mod:`comparisons.bench_compile`), plan time against path length and stance
+count, the 3-D oracle build and what a prebuilt oracle saves, and the faces vs
+lp-warm per-query times (:mod:`comparisons.bench_scaling`). Writes
+``results/bench_automaton.csv`` (long format, a ``section`` column per part) and
+``results/bench_automaton.md``.
 """
 
 from __future__ import annotations
@@ -48,7 +56,7 @@ SINGLE_STANCE = ("double_integrator", "double_integrator_capped", "arc_single", 
 
 
 def versions() -> str:
-    return format_versions(package_versions(("numpy", "scipy", "highspy", "toppra",
+    return format_versions(package_versions(("numpy", "scipy", "highspy", "numba", "toppra",
                                              "copp-py")))
 
 
@@ -80,39 +88,57 @@ PEERS = {"toppra": ("seidel", "formulations.toppra_adapter", "solve_toppra"),
 # Categories of the time breakdown, in report order, with what each counts.
 BREAKDOWN = {
     "build": "Oracle and slice-engine construction (faces: qhull of each stance's wrench set)",
-    "ivp": "solve_ivp itself minus rhs and events (RK45 stages, error control, dense output, "
-           "event bracketing)",
-    "rhs": "ODE right-hand side (our u_max / u_min, called by solve_ivp)",
-    "events": "event functions (our code, called by solve_ivp at each step and in its root finder)",
-    "sampling": "after each solve_ivp: dense-output sampling, grading near rest, slopes, pieces",
-    "scan grid": "scans along sliding curves (FF on the MVC, SA, chatter): the grid points",
-    "scan brent": "the same scans: Brent root finding of the sign change (one point at a time)",
+    "arcs": "AF/DB arcs by the compiled RK45 (automaton.compiled.solve: the runs, their "
+            "events and the defect control)",
+    "arcs scipy": "arcs handed to scipy's solve_ivp (equality rows, stiff stretches, a "
+                  "reference the kernels cannot read)",
+    "sampling": "after each arc: dense-output sampling, grading near rest, chord refinement",
+    "scans": "FF and SA scans along the MVC, compiled (kernels.scan_mvc_2d: grid and Brent)",
+    "fill": "the scans' samples into plan pieces: labels, holders, points on the curve "
+            "(kernels.curve_fill_2d)",
     "duration": "time integral T = int dxi / sqrt(b) over the samples (dense output at "
                 "Gauss nodes)",
-    "other": "the rest: automaton logic, splicing, reference interpolants, plan assembly",
+    "other": "the rest: automaton logic and handlers (Python), sliding modes, splicing, "
+             "reference packing, plan assembly",
 }
 
 
 class _Breakdown:
     """``time.process_time`` counters around the automaton's stages (one plan at a time).
 
-    Wraps attributes of the :mod:`automaton` modules while active; the
-    counters nest (``rhs`` and ``events`` run inside ``solve_ivp``, which runs
-    inside ``Extremal._integrate``; ``brentq`` inside ``Scans.scan``) and are reported
-    exclusive. Each counter costs two clock reads (~0.5 us), so the
+    Wraps module attributes of :mod:`automaton` (the names its modules look up at
+    call time) while active; each category is reported exclusive of the others
+    (they do not nest: the compiled scans do not call the fill, an arc's sampling
+    follows its solve). Each counter costs two clock reads (~0.5 us), so the
     instrumented total is a little larger than a plain run; the shares are what
-    the report uses. Also counts right-hand-side calls and RK45 steps
-    (accepted: ``len(sol.t) - 1``; attempted: ``(nfev - 2) / 6``, RK45 with
-    FSAL spends 6 evaluations per attempt and 2 on the initial step).
+    the report uses. Also counts the compiled arcs and the scipy ones.
     """
 
-    def __init__(self):
-        self.t = dict.fromkeys(("build", "rhs", "events", "solve_ivp", "integrate", "scans",
-                                "brent", "duration", "total"), 0.0)
-        self.n = dict.fromkeys(("nfev", "steps", "attempts", "ivp_runs"), 0)
+    # (module, attribute, category); a class attribute where the module is a class.
+    TARGETS = (("planner", "Oracle", "build"), ("planner", "make_engine", "build"),
+               ("compiled", "solve", "arcs"), ("extremal", "solve", "arcs scipy"),
+               ("extremal", "arc_samples", "sampling"), ("kernels", "scan_mvc_2d", "scans"),
+               ("scans.Scans", "_fill", "fill"), ("planner", "duration", "duration"))
 
-    def timed(self, key, fn):
-        t = self.t
+    @classmethod
+    def _owner(cls, path: str):
+        import importlib
+
+        mod, _, attr = path.partition(".")
+        owner = importlib.import_module(f"automaton.{mod}")
+        return getattr(owner, attr) if attr else owner
+
+    @classmethod
+    def available(cls) -> bool:
+        """Whether the automaton still has every stage this wraps."""
+        return all(hasattr(cls._owner(path), name) for path, name, _ in cls.TARGETS)
+
+    def __init__(self):
+        self.t = dict.fromkeys(list(BREAKDOWN) + ["total"], 0.0)
+        self.n = dict.fromkeys(("compiled_arcs", "scipy_arcs"), 0)
+
+    def timed(self, key, fn, count: str | None = None):
+        t, n = self.t, self.n
         clock = time.process_time
 
         def wrapped(*args, **kwargs):
@@ -121,60 +147,29 @@ class _Breakdown:
                 return fn(*args, **kwargs)
             finally:
                 t[key] += clock() - t0
+                if count:
+                    n[count] += 1
 
         return wrapped
 
     def __enter__(self):
-        from automaton import extremal, integration, planner, scans
-
-        # (module, attribute) pairs: where each wrapped name is looked up at run time.
-        self.saved = {(mod, name): getattr(mod, name) for mod, name in
-                      ((planner, "Oracle"), (planner, "make_engine"), (planner, "duration"),
-                       (integration, "solve_ivp"), (scans, "brentq"),
-                       (extremal.Extremal, "_integrate"), (scans.Scans, "scan"))}
-        key = {name: (mod, name) for mod, name in self.saved}
-        planner.Oracle = self.timed("build", self.saved[key["Oracle"]])
-        planner.make_engine = self.timed("build", self.saved[key["make_engine"]])
-        planner.duration = self.timed("duration", self.saved[key["duration"]])
-        scans.brentq = self.timed("brent", self.saved[key["brentq"]])
-        ivp = self.saved[key["solve_ivp"]]
-
-        def solve_ivp(fun, t_span, y0, *, events=(), **kwargs):
-            wrapped = []
-            for ev in events:
-                w = self.timed("events", ev)
-                w.terminal, w.direction = ev.terminal, ev.direction
-                wrapped.append(w)
-            sol = ivp(self.timed("rhs", fun), t_span, y0, events=wrapped, **kwargs)
-            self.n["ivp_runs"] += 1
-            self.n["nfev"] += sol.nfev
-            self.n["steps"] += len(sol.t) - 1
-            self.n["attempts"] += (sol.nfev - 2) // 6
-            return sol
-
-        integration.solve_ivp = self.timed("solve_ivp", solve_ivp)
-        extremal.Extremal._integrate = self.timed("integrate", self.saved[key["_integrate"]])
-        scans.Scans.scan = self.timed("scans", self.saved[key["scan"]])
+        self.saved = []
+        counts = {"arcs": "compiled_arcs", "arcs scipy": "scipy_arcs"}
+        for path, name, key in self.TARGETS:
+            owner = self._owner(path)
+            fn = getattr(owner, name)
+            self.saved.append((owner, name, fn))
+            setattr(owner, name, self.timed(key, fn, counts.get(key)))
         return self
 
     def __exit__(self, *exc):
-        for (mod, name), value in self.saved.items():
-            setattr(mod, name, value)
+        for owner, name, fn in self.saved:
+            setattr(owner, name, fn)
 
     def shares(self) -> dict[str, float]:
         """Exclusive seconds per :data:`BREAKDOWN` category (sums to ``total``)."""
-        t = self.t
-        out = {
-            "build": t["build"],
-            "ivp": t["solve_ivp"] - t["rhs"] - t["events"],
-            "rhs": t["rhs"],
-            "events": t["events"],
-            "sampling": t["integrate"] - t["solve_ivp"],
-            "scan grid": t["scans"] - t["brent"],
-            "scan brent": t["brent"],
-            "duration": t["duration"],
-        }
-        out["other"] = t["total"] - sum(out.values())
+        out = {key: self.t[key] for key in BREAKDOWN if key != "other"}
+        out["other"] = self.t["total"] - sum(out.values())
         return out
 
 
@@ -182,10 +177,14 @@ def breakdown(scenario, backend: str = "faces", repeat: int = 3):
     """Where one plan's CPU time goes.
 
     Returns ``(seconds per category, instrumented total, counts)``; the run with
-    the smallest instrumented total of ``repeat`` is kept.
+    the smallest instrumented total of ``repeat`` is kept. ``None`` when the automaton
+    no longer has the stages the instrumentation wraps (:attr:`_Breakdown.TARGETS`),
+    so that the rest of the benchmark still runs.
     """
     from automaton import plan_automaton
 
+    if not _Breakdown.available():
+        return None
     best = None
     for _ in range(repeat):
         with _Breakdown() as bd:
@@ -221,6 +220,9 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
     names = list(scenarios or builtin_names())
     rows: list[dict] = []
     cpu, vers = cpu_model(), versions()
+    # Untimed: a process' first plan loads (or compiles) the automaton's compiled
+    # kernels; that cost is measured on its own (comparisons.bench_compile).
+    plan_automaton(load_scenario(names[0]), verify=False)
 
     def add(scenario, method, backend, grid, metric, value):
         rows.append({"scenario": scenario, "method": method, "backend": backend, "grid": grid,
@@ -242,13 +244,16 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
             if backend == "faces":
                 ref = plan
         # Separate pass (instrumented, so not the timed runs above).
-        shares, total, counts = breakdown(sc, "faces", repeat)
-        for key, value in shares.items():
-            add(name, "automaton", "faces", "", f"share_{key.replace(' ', '_')}_s", value)
-        add(name, "automaton", "faces", "", "instrumented_time_s", total)
-        for key, value in counts.items():
-            add(name, "automaton", "faces", "", key, value)
-        log(f"{name:26s} breakdown " + "  ".join(f"{k} {v * 1e3:.2f}" for k, v in shares.items()))
+        found = breakdown(sc, "faces", repeat)
+        if found is not None:
+            shares, total, counts = found
+            for key, value in shares.items():
+                add(name, "automaton", "faces", "", f"share_{key.replace(' ', '_')}_s", value)
+            add(name, "automaton", "faces", "", "instrumented_time_s", total)
+            for key, value in counts.items():
+                add(name, "automaton", "faces", "", key, value)
+            log(f"{name:26s} breakdown "
+                + "  ".join(f"{k} {v * 1e3:.2f}" for k, v in shares.items()))
         if name not in SINGLE_STANCE or ref is None or not ref.ok:
             continue
         for method, (label, _, _) in PEERS.items():
@@ -295,10 +300,11 @@ def run(scenarios: Sequence[str] | None = None, repeat: int = 3, accuracy: float
     for name in names:
         sc = load_scenario(name)
         # The breakdown again too: the pass with the smaller instrumented total is kept.
-        shares, total, counts = breakdown(sc, "faces", repeat)
+        found = breakdown(sc, "faces", repeat)
+        shares, total, counts = found if found is not None else ({}, np.inf, {})
         mine = {r["metric"]: r for r in rows if r["scenario"] == name
                 and r["method"] == "automaton" and r["backend"] == "faces"}
-        if total < mine["instrumented_time_s"]["value"]:
+        if "instrumented_time_s" in mine and total < mine["instrumented_time_s"]["value"]:
             mine["instrumented_time_s"]["value"] = total
             for key, value in shares.items():
                 mine[f"share_{key.replace(' ', '_')}_s"]["value"] = value
@@ -342,16 +348,27 @@ def _at_accuracy(rows: list[dict], scenario: str, method: str) -> dict[str, floa
             "stations": _value(rows, scenario, method, label, "stations")}
 
 
-def markdown(rows: list[dict], command: str, accuracy: float) -> str:
+def markdown(rows: list[dict], command: str, accuracy: float, cpu: str | None = None,
+             versions: str | None = None) -> str:
+    """The report's header and backend tables (``rows`` of :func:`run`; may be empty)."""
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     backends = list(dict.fromkeys(r["backend"] for r in rows if r["method"] == "automaton"))
-    lines = [
+    header = [
         "# Automaton benchmark",
         "",
         f"- date: {_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}",
-        f"- CPU: {rows[0]['cpu']}",
-        f"- versions: {rows[0]['versions']}",
-        f"- command: `{command}`",
+        f"- CPU: {cpu or rows[0]['cpu']}",
+        f"- versions: {versions or rows[0]['versions']}",
+        f"- command: `{command}` (everything: `python -m comparisons.bench_automaton`; a "
+        "smoke run: `--quick`)",
+        "- sections: the backends and the TOPP-RA peers at accuracy (below), where the time "
+        "goes, compile cost, the compiled-code cache in worker processes, scaling, 3-D, "
+        "per-query times (`comparisons.bench_compile`, `comparisons.bench_scaling`).",
+    ]
+    if not rows:
+        return "\n".join(header) + "\n"
+    lines = [
+        *header,
         "- times: process CPU time of one end-to-end plan (oracle build included; toppra and",
         "  COPP: constraint building included), best of repeats (faces, toppra and COPP at",
         "  accuracy: best of two series of repeats, in two passes over the scenarios); lp-cold",
@@ -449,14 +466,16 @@ def _breakdown_markdown(rows: list[dict], scenarios: list[str]) -> list[str]:
     have = [sc for sc in scenarios
             if _value(rows, sc, "automaton", "faces", "instrumented_time_s") is not None]
     if not have:
-        return []
+        return ["", "## Where the time goes (faces backend)", "",
+                "Not measured: the automaton no longer has the stages this instrumentation "
+                "wraps (" + ", ".join(f"`{p}.{n}`" for p, n, _ in _Breakdown.TARGETS) + ")."]
     out = [
         "", "## Where the time goes (faces backend)", "",
         "Separate instrumented runs (`time.process_time` counters around each stage,",
         "exclusive; the run with the smallest instrumented total of two series of repeats):",
-        "ms and share of the instrumented total.", "",
-        "| scenario | total (ms) | " + " | ".join(keys) + " |",
-        "|---|" + "---:|" * (len(keys) + 1),
+        "ms and share of the instrumented total; arcs counted compiled / by scipy.", "",
+        "| scenario | total (ms) | " + " | ".join(keys) + " | arcs compiled / scipy |",
+        "|---|" + "---:|" * (len(keys) + 2),
     ]
     for sc in have:
         total = _value(rows, sc, "automaton", "faces", "instrumented_time_s")
@@ -464,72 +483,82 @@ def _breakdown_markdown(rows: list[dict], scenarios: list[str]) -> list[str]:
         for key in keys:
             v = _value(rows, sc, "automaton", "faces", f"share_{key.replace(' ', '_')}_s") or 0.0
             cells.append(f"{v * 1e3:.2f} ({100 * v / total:.0f}%)")
-        out.append(f"| {sc} | {total * 1e3:.2f} | " + " | ".join(cells) + " |")
-    out += [
-        "", "RK45 work (all AF/DB integrations of one plan):", "",
-        "| scenario | solve_ivp runs | steps accepted | step attempts | rhs calls "
-        "| us per rhs call | us of solve_ivp internals per attempt |",
-        "|---|---:|---:|---:|---:|---:|---:|",
-    ]
-    for sc in have:
-        n = {k: _value(rows, sc, "automaton", "faces", k) or 0 for k in
-             ("ivp_runs", "steps", "attempts", "nfev")}
-        rhs = _value(rows, sc, "automaton", "faces", "share_rhs_s") or 0.0
-        ivp = _value(rows, sc, "automaton", "faces", "share_ivp_s") or 0.0
-        per_rhs = f"{rhs / n['nfev'] * 1e6:.1f}" if n["nfev"] else ""
-        per_att = f"{ivp / n['attempts'] * 1e6:.1f}" if n["attempts"] else ""
-        out.append(f"| {sc} | {n['ivp_runs']:.0f} | {n['steps']:.0f} | {n['attempts']:.0f} "
-                   f"| {n['nfev']:.0f} | {per_rhs} | {per_att} |")
-    out += [
-        "", "What the issue's targets would need: solve_ivp's own time (`ivp`, scipy's RK45",
-        "stepping with our right-hand side and events taken out) stays as long as solve_ivp",
-        "is the integrator, so it bounds the faces time from below; with the right-hand side",
-        "at its measured cost per call (plain Python floats: the wrench map, one small matrix",
-        "product, the envelope lines) it is `ivp + rhs`. Targets: toppra / faces >= 5 and",
-        "COPP / faces > 1 at equal accuracy (single-stance scenarios), lp-cold / faces >= 300:",
-        "",
-        "| scenario | faces (ms) | ivp alone (ms) | ivp + rhs (ms) "
-        "| faces budget for 5x toppra (ms) | faces budget for 1x COPP (ms) "
-        "| faces budget for 300x lp-cold (ms) |",
-        "|---|---:|---:|---:|---:|---:|---:|",
-    ]
-    for sc in have:
-        faces = _value(rows, sc, "automaton", "faces", "time_s")
-        cold = _value(rows, sc, "automaton", "lp-cold", "time_s")
-        ivp = _value(rows, sc, "automaton", "faces", "share_ivp_s") or 0.0
-        t_acc = _at_accuracy(rows, sc, "toppra")
-        budget_tp = f"{t_acc['time'] / 5 * 1e3:.2f}" if t_acc else "-"
-        c_acc = _at_accuracy(rows, sc, "copp")
-        budget_copp = f"{c_acc['time'] * 1e3:.2f}" if c_acc else "-"
-        budget_cold = f"{cold / 300 * 1e3:.2f}" if cold else "-"
-        rhs = _value(rows, sc, "automaton", "faces", "share_rhs_s") or 0.0
-        out.append(f"| {sc} | {faces * 1e3:.2f} | {ivp * 1e3:.2f} | {(ivp + rhs) * 1e3:.2f} "
-                   f"| {budget_tp} | {budget_copp} | {budget_cold} |" if faces
-                   else f"| {sc} | | {ivp * 1e3:.2f} | {(ivp + rhs) * 1e3:.2f} | | | |")
+        n_c = _value(rows, sc, "automaton", "faces", "compiled_arcs") or 0
+        n_s = _value(rows, sc, "automaton", "faces", "scipy_arcs") or 0
+        out.append(f"| {sc} | {total * 1e3:.2f} | " + " | ".join(cells)
+                   + f" | {n_c:.0f} / {n_s:.0f} |")
     out += ["", "Categories:", ""]
     out += [f"- {key}: {text}" for key, text in BREAKDOWN.items()]
     return out
 
 
+SECTIONS = ("backends", "compile", "workers", "scaling", "3d", "queries")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenarios", nargs="*", help="built-in names (default: all)")
+    parser.add_argument("scenarios", nargs="*",
+                        help="built-in names for the backend tables (default: all; "
+                             "--quick: double_integrator)")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--accuracy", type=float, default=1e-4)
+    parser.add_argument("--runs", type=int, default=3,
+                        help="fresh processes per compile-cost measurement (median)")
+    parser.add_argument("--jobs", type=int, default=2, help="harness workers (cache reuse)")
+    parser.add_argument("--sections", nargs="+", choices=SECTIONS, default=list(SECTIONS),
+                        help="what to measure (default: everything)")
+    parser.add_argument("--quick", action="store_true",
+                        help="smoke run: one repeat, one run per compile measurement, "
+                             "small scaling series, one 3-D scenario, short query sweeps")
     parser.add_argument("--out", default="results", help="output directory")
     args = parser.parse_args(argv)
-    rows = run(args.scenarios or None, repeat=args.repeat, accuracy=args.accuracy)
+    from comparisons import bench_compile, bench_scaling
+
+    quick = args.quick
+    repeat = 1 if quick else args.repeat
+    runs = 1 if quick else args.runs
+    names = args.scenarios or (["double_integrator"] if quick else None)
+    want = set(args.sections)
+    rows = run(names, repeat=repeat, accuracy=args.accuracy) if "backends" in want else []
+    # --quick: the cheapest scenarios (compiling dominates; the issue's CLI check is
+    # on gap_hop, which the full run uses)
+    compile_rows = bench_compile.run(
+        ("double_integrator",) if quick else ("double_integrator", "gap_hop"), runs=runs,
+        cli_scenario="double_integrator" if quick else "gap_hop",
+        warm_repeats=1 if quick else 3, prime=not quick) if "compile" in want else []
+    worker_rows = bench_compile.worker_runs(
+        ("double_integrator", "double_integrator_capped") if quick
+        else ("double_integrator", "gap_hop", "hill_single", "arc_single"),
+        jobs=1 if quick else args.jobs) if "workers" in want else []
+    scale_rows = bench_scaling.scaling((1, 2) if quick else (1, 4, 16),
+                                       (1, 2) if quick else (1, 2, 4, 8, 16),
+                                       repeat=repeat) if "scaling" in want else []
+    three_rows = bench_scaling.three_d(("tripod_terrain_3d",) if quick else bench_scaling.THREE_D,
+                                       repeat=repeat) if "3d" in want else []
+    query_rows = bench_scaling.queries(("gap_hop", "tripod_terrain_3d") if quick
+                                       else bench_scaling.QUERY_SCENARIOS,
+                                       n=30 if quick else 300) if "queries" in want else []
     out = FilePath(args.out)
     out.mkdir(parents=True, exist_ok=True)
     import csv
 
+    cpu, vers = cpu_model(), versions()
+    everything = [dict(r, section="backends") for r in rows]
+    for section, extra in (("compile", compile_rows), ("workers", worker_rows),
+                           ("scaling", scale_rows), ("3d", three_rows),
+                           ("queries", query_rows)):
+        everything += [dict(r, section=section, cpu=cpu, versions=vers) for r in extra]
+    fields = list(dict.fromkeys(k for r in everything for k in r))
     with open(out / "bench_automaton.csv", "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(fh, fieldnames=fields)
         writer.writeheader()
-        writer.writerows(rows)
+        writer.writerows(everything)
     command = "python -m comparisons.bench_automaton " + " ".join(sys.argv[1:] if argv is None
                                                                   else argv)
-    (out / "bench_automaton.md").write_text(markdown(rows, command.strip(), args.accuracy),
+    text = markdown(rows, command.strip(), args.accuracy, cpu=cpu, versions=vers)
+    extra = bench_compile.markdown(compile_rows, worker_rows, runs) \
+        + bench_scaling.markdown(scale_rows, three_rows, query_rows)
+    (out / "bench_automaton.md").write_text(text + "\n".join(extra) + "\n" if extra else text,
                                             encoding="utf-8")
     print(f"wrote {out / 'bench_automaton.csv'} and {out / 'bench_automaton.md'}")
     return 0
