@@ -65,10 +65,12 @@ class Context:
                     if 0.0 < v < self.L:
                         ends.add(float(v))
         self.bps = np.array(sorted(ends))
-        self.sets = []
-        for a, c in zip(self.bps[:-1], self.bps[1:], strict=False):
-            mid = 0.5 * (a + c)
-            self.sets.append(np.flatnonzero([bool(s.is_valid(mid)) for s in scenario.stances]))
+        # validity at each window's midpoint, all midpoints of a stance at once (one
+        # pass per stance: windows grow with the stances, so per-pair calls grew as n^2)
+        mids = 0.5 * (self.bps[:-1] + self.bps[1:])
+        valid = np.array([s.is_valid(mids) for s in scenario.stances], dtype=bool)
+        valid = valid.reshape(len(scenario.stances), len(mids))
+        self.sets = [np.flatnonzero(valid[:, w]) for w in range(len(mids))]
         self.set_lists = [[int(k) for k in st] for st in self.sets]
         self.masks = []  # stances outside each window
         for st in self.sets:
