@@ -247,3 +247,24 @@ def solve(data, arc, ref, span: float, b0: float, first_step: float | None, max_
     else:
         parts.append((run, len(run.ts)))
     return ArcSolution(parts, status, fired)
+
+
+def warm_up() -> float:
+    """Load (or, on a cold cache, compile) every kernel now: one untimed plan of a
+    built-in that reaches all of them (AF, FF, SA, DB with its forward reference).
+
+    numba compiles a kernel on its first call and keeps it in its on-disk cache
+    (``cache=True``: ``automaton/__pycache__``, or ``NUMBA_CACHE_DIR``); a process
+    that calls this before timing anything, and a parent that calls it before
+    starting its workers (so that one process compiles and the others load), keeps
+    the compile out of every measured plan. Returns the seconds it took.
+    """
+    import time
+
+    from formulations.scenario_io import load_scenario
+
+    from .planner import plan_automaton
+
+    t0 = time.perf_counter()
+    plan_automaton(load_scenario("gap_hop"), verify=False)
+    return time.perf_counter() - t0

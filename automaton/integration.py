@@ -4,13 +4,20 @@
 events located by scipy's Brent root finder on the dense output) and redoes the
 steps whose dense output misses the ODE; :func:`arc_samples` turns the accepted
 runs into output samples whose chords stay on the profile (:func:`refine_chords`).
-solve_ivp was chosen over an exact piecewise solution because ``xi`` enters
-through the spline path nonlinearly; an adaptive Runge-Kutta method with event
-location is both accurate (rtol 1e-8 on b) and needs few right-hand sides (RK45
-beats DOP853 here: ``u_max`` has kinks in ``b`` where the active half-plane
-changes, which make high-order steps fail). scipy's integrator is used as is
-(its per-step overhead on a 1-vector is ~30 % of a plan; re-writing the solver
-to save it is not ours to do).
+An adaptive Runge-Kutta method with event location was chosen over an exact
+piecewise solution because ``xi`` enters through the spline path nonlinearly: it
+is accurate (rtol 1e-8 on b) and needs few right-hand sides (RK45 beats DOP853
+here: ``u_max`` has kinks in ``b`` where the active half-plane changes, which
+make high-order steps fail).
+
+On the planar ``faces`` engine the same method runs compiled
+(:mod:`automaton.compiled`, :func:`automaton.kernels._rk45_run`: scipy's step
+control, dense output and event rule, the right-hand side and the events in the
+same compiled call, no Python call per step), under the same defect control;
+:func:`solve` here is the path of every other engine, of ``compiled=False``, and
+of the arcs the kernels hand back (equality rows, stiff stretches for LSODA).
+Measured before the compiled path: scipy's ``solve_ivp`` spent 50-125 us per step
+attempt on this 1-vector, a plain-Python right-hand side ~9 us per call.
 """
 
 from __future__ import annotations

@@ -125,7 +125,11 @@ def child_main(fd: int, owner: int) -> None:
     # Ctrl-C reaches the whole process group: the owner handles it and ends its workers
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_owner(owner)
+    from automaton.compiled import warm_up
     from comparisons.runner import execute
+
+    # the compiled kernels loaded before the first run, not inside its timing
+    warm_up()
 
     conn = Connection(fd)
     while True:
@@ -344,6 +348,11 @@ def _run_local(tasks: Sequence[Task], done: Done, jobs: int, timeout: float | No
     """``jobs`` threads, each driving one worker process through a shared queue of runs."""
     import queue
 
+    from automaton.compiled import warm_up
+
+    # One process compiles the kernels on a cold cache (numba's on-disk cache), the
+    # workers started after it load them (started together, each compiled its own).
+    warm_up()
     todo: queue.SimpleQueue[int] = queue.SimpleQueue()
     for i in range(len(tasks)):
         todo.put(i)
