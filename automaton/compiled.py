@@ -69,18 +69,35 @@ class ArcSolution:
         self.status = status
         self.t_events = [np.array([last.ts[-1]]) if i == fired else np.zeros(0)
                          for i in range(len(EVENT_NAMES))]
+        self._packed: tuple | None = None
+
+    @property
+    def packed(self) -> tuple:
+        """The runs concatenated (the kernels' layout of consecutive runs: start,
+        segment range and first step end of each, then the segments' arrays)."""
+        if self._packed is None:
+            seg_lo, seg_hi, ts_lo, n_seg, n_ts = [], [], [], 0, 0
+            for run in self.runs:
+                seg_lo.append(n_seg)
+                n_seg += len(run.seg_t)
+                seg_hi.append(n_seg)
+                ts_lo.append(n_ts)
+                n_ts += len(run.ts)
+            self._packed = (self.starts, np.array(seg_lo, np.int64),
+                            np.array(seg_hi, np.int64), np.array(ts_lo, np.int64),
+                            np.concatenate([r.seg_t for r in self.runs]),
+                            np.concatenate([r.seg_h for r in self.runs]),
+                            np.concatenate([r.seg_y for r in self.runs]),
+                            np.concatenate([r.seg_q for r in self.runs]).reshape(-1, 4),
+                            np.concatenate([r.ts for r in self.runs]))
+        return self._packed
 
     def sol(self, eta):
         flat = np.atleast_1d(np.asarray(eta, dtype=float))
         if len(self.runs) == 1:
             out = self.runs[0](flat)
         else:
-            idx = np.clip(np.searchsorted(self.starts, flat, side="right") - 1, 0,
-                          len(self.runs) - 1)
-            out = np.empty(flat.shape)
-            for i in np.unique(idx).tolist():
-                sel = idx == i
-                out[sel] = self.runs[i](flat[sel])
+            out = kernels.composite_many(*self.packed, np.ascontiguousarray(flat))
         return out.reshape((1,) + np.shape(eta))
 
 
@@ -143,18 +160,18 @@ def pack_reference(parts: list[tuple[float, float, object]], cap: float):
             x0s.append(fn.x0)
             spans.append(fn.span)
             run_lo.append(len(run_start))
-            for run, start in zip(fn.solution.runs, fn.solution.starts.tolist(), strict=True):
-                run_start.append(start)
-                seg_lo.append(n_seg)
-                n_seg += len(run.seg_t)
-                seg_hi.append(n_seg)
-                ts_lo.append(n_ts)
-                n_ts += len(run.ts)
-                seg_t.append(run.seg_t)
-                seg_h.append(run.seg_h)
-                seg_y.append(run.seg_y)
-                seg_q.append(run.seg_q)
-                ts_all.append(run.ts)
+            p_start, p_lo, p_hi, p_ts, p_t, p_h, p_y, p_q, p_all = fn.solution.packed
+            run_start.extend(p_start.tolist())
+            seg_lo.extend((p_lo + n_seg).tolist())
+            seg_hi.extend((p_hi + n_seg).tolist())
+            ts_lo.extend((p_ts + n_ts).tolist())
+            n_seg += len(p_t)
+            n_ts += len(p_all)
+            seg_t.append(p_t)
+            seg_h.append(p_h)
+            seg_y.append(p_y)
+            seg_q.append(p_q)
+            ts_all.append(p_all)
             run_hi.append(len(run_start))
             herm_lo.append(0)
             herm_hi.append(0)

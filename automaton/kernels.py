@@ -864,6 +864,33 @@ def _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t: float, p) -> float:
 
 
 @njit(cache=True)
+def _composite_at(r0: int, r1: int, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
+                  seg_q, ts_all, eta: float, p) -> float:
+    """Runs ``r0 .. r1 - 1`` of consecutive RK45 runs (each: its start in ``eta``, its
+    segments ``seg_lo[r]:seg_hi[r]`` and step ends from ``ts_lo[r]``) at ``eta``: the
+    run by its start (the last one starting at or before ``eta``), then that run's
+    dense output (:func:`_dense_eval`)."""
+    r = r0 + np.searchsorted(run_start[r0:r1], eta, side="right") - 1
+    r = min(max(r, r0), r1 - 1)
+    a, c = seg_lo[r], seg_hi[r]
+    return _dense_eval(seg_t[a:c], seg_h[a:c], seg_y[a:c], seg_q[a:c],
+                       ts_all[ts_lo[r]:ts_lo[r] + c - a + 1], eta, p)
+
+
+@njit(cache=True)
+def composite_many(run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all,
+                   etas):
+    """:func:`_composite_at` of all runs at every ``eta`` of ``etas``."""
+    out = np.empty(etas.shape[0])
+    p = np.empty(4)
+    n = run_start.shape[0]
+    for i in range(etas.shape[0]):
+        out[i] = _composite_at(0, n, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
+                               seg_q, ts_all, etas[i], p)
+    return out
+
+
+@njit(cache=True)
 def _reference(ref, x: float) -> float:
     """The forward trajectory ``b(xi)`` of DB's intersection event, capped at ``cap``.
 
@@ -878,12 +905,8 @@ def _reference(ref, x: float) -> float:
     i = max(np.searchsorted(starts, x, side="right") - 1, 0)
     if kinds[i] == 0:
         eta = min(max(sigmas[i] * (x - x0s[i]), 0.0), spans[i])
-        r0, r1 = run_lo[i], run_hi[i]
-        r = r0 + np.searchsorted(run_start[r0:r1], eta, side="right") - 1
-        r = min(max(r, r0), r1 - 1)
-        a, c = seg_lo[r], seg_hi[r]
-        v = _dense_eval(seg_t[a:c], seg_h[a:c], seg_y[a:c], seg_q[a:c],
-                        ts_all[ts_lo[r]:ts_lo[r] + c - a + 1], eta, np.empty(4))
+        v = _composite_at(run_lo[i], run_hi[i], run_start, seg_lo, seg_hi, ts_lo, seg_t,
+                          seg_h, seg_y, seg_q, ts_all, eta, np.empty(4))
     else:
         a, c = herm_lo[i], herm_hi[i]
         v = _hermite_eval(herm_x[a:c + 1], herm_c[:, a:c], x)
