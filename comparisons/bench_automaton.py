@@ -47,7 +47,12 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from comparisons.environment import cpu_model, format_versions, package_versions  # noqa: E402
+from comparisons.environment import (  # noqa: E402
+    best_cpu_time,
+    cpu_model,
+    format_versions,
+    package_versions,
+)
 
 # RK45 tolerances tried, loosest first, for the automaton at toppra's accuracy.
 MATCHED_RTOLS = (1e-4, 1e-5, 1e-6, 1e-7)
@@ -60,13 +65,7 @@ def versions() -> str:
                                              "copp-py")))
 
 
-def _cpu_time(fn, repeat: int):
-    best, result = np.inf, None
-    for _ in range(repeat):
-        t0 = time.process_time()
-        result = fn()
-        best = min(best, time.process_time() - t0)
-    return best, result
+_cpu_time = best_cpu_time
 
 
 def _plan_times(fn, repeat: int):

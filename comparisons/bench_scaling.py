@@ -45,6 +45,8 @@ from typing import Any
 
 import numpy as np
 
+from comparisons.environment import best_cpu_time
+
 LENGTH_BASE = "biped_rough"
 STANCE_BASE = "hill_single"
 QUERY_SCENARIOS = ("gap_hop", "hill_single", "tripod_3d", "tripod_terrain_3d")
@@ -121,13 +123,7 @@ def many_stances(count: int, name: str = STANCE_BASE, spread: float = 0.02):
     return scenario_from_dict(data, data["name"])
 
 
-def _best_cpu(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.process_time()
-        out = fn()
-        best = min(best, time.process_time() - t0)
-    return best, out
+_best_cpu = best_cpu_time
 
 
 def scaling(lengths: Sequence[int] = (1, 4, 16), stances: Sequence[int] = (1, 2, 4, 8, 16),

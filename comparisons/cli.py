@@ -27,26 +27,20 @@ from formulations.errors import MctoppError, SolverError
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT = 0, 1, 2
 
 
+def _positive_int(text: str, what: str = "integer") -> int:
+    """argparse type of ``--iterations`` (and, as :func:`_grid_count`, ``--grid``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive {what}, got {text!r}")
+    return value
+
+
 def _grid_count(text: str) -> int:
     """argparse type of ``--grid``: a positive number of intervals."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive number of intervals, got {text!r}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    """argparse type of ``--iterations``: a positive integer."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return value
+    return _positive_int(text, "number of intervals")
 
 
 def _positive_float(text: str) -> float:

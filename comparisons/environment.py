@@ -33,3 +33,17 @@ def package_versions(names: Iterable[str]) -> dict[str, str]:
 def format_versions(versions: Mapping[str, str]) -> str:
     """``"python=3.11.7 numpy=2.4.6 ..."``."""
     return " ".join(f"{name}={value}" for name, value in versions.items())
+
+
+def best_cpu_time(fn, repeat: int):
+    """``(seconds, result)``: the least process CPU time of ``repeat`` calls of ``fn``
+    (``time.process_time``: other load on the machine does not inflate it) and the
+    last call's result."""
+    import time
+
+    best, result = float("inf"), None
+    for _ in range(repeat):
+        t0 = time.process_time()
+        result = fn()
+        best = min(best, time.process_time() - t0)
+    return best, result
