@@ -27,7 +27,6 @@ from . import kernels
 
 # The planner's event names, in the kernels' slot order.
 EVENT_NAMES = ("e_top", "e_bot", "e_cap", "e_better", "e_zero", "e_back", "e_int")
-_NO_REF = None
 
 
 @dataclass

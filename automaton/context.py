@@ -86,8 +86,6 @@ class Context:
         self.kappa = float(np.max(np.linalg.norm(scenario.path.evaluate(xs)[2], axis=-1)))
         # Plain-float views of the engine's queries where it has them (same values).
         self.b_lists = getattr(engine, "b_lists", engine.b_ranges)
-        self.u_lists = getattr(engine, "u_lists", None)
-        self.out_lists = [np.flatnonzero(m).tolist() for m in self.masks]
         # The compiled kernels' packed scenario data (automaton.kernels), where the
         # engine has them and they are wanted; None: every query through the engine.
         self.kernel_data = getattr(engine, "kernel_data", None) if compiled else None

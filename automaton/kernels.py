@@ -462,24 +462,6 @@ def _slope(data, x: float, bhi, kind: int, k: int, stances, x_lo: float, x_hi: f
     return _own_slope(data, x, kind, k, stances, x_lo, x_hi, sigma, fd, kink)
 
 
-@njit(cache=True)
-def curves_2d(data, xs, kind: int, k: int, stances, x_lo: float, x_hi: float, sigma: int,
-              fd: float, b_tol: float, tie: float, kink: float):
-    """A curve and its slope at every ``x`` of ``xs`` (``(status, beta, d beta / d xi)``
-    arrays): the planner's ``curve`` and ``slope`` of one window, compiled."""
-    N = xs.shape[0]
-    status = np.zeros(N, np.int64)
-    beta = np.empty(N)
-    slope = np.empty(N)
-    for i in range(N):
-        s, _, _, _, blo, bhi = point_2d(data, xs[i])
-        beta[i] = _curve_value(blo, bhi, kind, k, stances, data[22])
-        s2, slope[i] = _slope(data, xs[i], bhi, kind, k, stances, x_lo, x_hi, sigma, fd,
-                              b_tol, tie, kink)
-        status[i] = max(s, s2)
-    return status, beta, slope
-
-
 # Label kinds of :func:`ff_2d`: none (no admissible slice), one stance holding the
 # MVC alone, or the chatter pair (largest u_max, smallest u_min).
 LABEL_NONE = 0
