@@ -274,3 +274,18 @@ def test_figure_path_optimization_draws_both_paths_and_profiles():
     after = next(ln for ax in fig.axes for ln in ax.get_lines()
                  if ln.get_gid() == "profile_after")
     np.testing.assert_allclose(after.get_ydata(), res.plan_after.speed)
+
+
+def test_bench_optimize_report_table():
+    """The results table of ``python -m comparisons.bench_optimize`` (structure only:
+    one row per scenario and end condition, the change in percent, the check)."""
+    from comparisons.bench_optimize import markdown
+
+    rows = [{"scenario": "gap_hop", "fix_ends": False, "duration_before": 1.0,
+             "duration_after": 0.9, "check_after": True, "iterations": 3,
+             "accepted_steps": 2, "schedule_changes": 1, "max_point_shift": 0.05,
+             "stop_reason": "iterations", "wall_s": 1.5}]
+    text = markdown(rows, "python -m comparisons.bench_optimize")
+    line = [ln for ln in text.splitlines() if ln.startswith("| gap_hop")][0]
+    assert "| free |" in line and "-10.00%" in line and "| True |" in line
+    assert "- command: `python -m comparisons.bench_optimize`" in text
