@@ -1297,3 +1297,25 @@ def resolvable_keep(etas, h_min):
         m -= 1
     keep[m] = last
     return keep[:m + 1]
+
+
+@njit(cache=True)
+def query_sweep_2d(data, xs, frac: float) -> float:
+    """One automaton query per ``x`` of ``xs`` inside compiled code (what the compiled
+    scans and arcs pay per point, for the benchmarks): every valid stance's b-range
+    (:func:`point_2d`) and its exact slice at ``frac`` of the largest ``b_max``.
+    Returns a checksum of the slices (so the work is not optimised away)."""
+    n = data[11].shape[0]
+    none = np.zeros(n, np.bool_)
+    acc = 0.0
+    for i in range(xs.shape[0]):
+        _, M, lines, active, blo, bhi = point_2d(data, xs[i])
+        top = 0.0
+        for k in range(n):
+            if math.isfinite(bhi[k]) and bhi[k] > top:
+                top = bhi[k]
+        lo, hi = _exact_slices(lines, active, blo, bhi, frac * top, data[23], none)
+        for k in range(n):
+            if math.isfinite(hi[k]):
+                acc += hi[k] - lo[k]
+    return acc

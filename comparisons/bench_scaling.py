@@ -207,6 +207,23 @@ def _engine_sweep(sc, backend: str, xs: np.ndarray) -> float:
     return time.process_time() - t0
 
 
+def _compiled_sweep(sc, xs: np.ndarray) -> float | None:
+    """CPU seconds of the same queries inside compiled code
+    (:func:`automaton.kernels.query_sweep_2d`, what the compiled scans and arcs pay per
+    point), best of 5 sweeps after an untimed one; ``None`` where the scenario has no
+    compiled engine (3-D)."""
+    from automaton import kernels
+    from automaton.engine import make_engine
+    from formulations.oracle import Oracle
+
+    data = getattr(make_engine(Oracle(sc, "faces")), "kernel_data", None)
+    if data is None:
+        return None
+    xs = np.ascontiguousarray(xs, dtype=float)
+    kernels.query_sweep_2d(data, xs, 0.5)
+    return _best_cpu(lambda: kernels.query_sweep_2d(data, xs, 0.5), 5)[0]
+
+
 def queries(names: Sequence[str] = QUERY_SCENARIOS, n: int = 300,
             log: Callable[[str], None] = print) -> list[dict]:
     """Per-query microseconds of faces vs lp-warm: the oracle's stance queries
@@ -230,6 +247,10 @@ def queries(names: Sequence[str] = QUERY_SCENARIOS, n: int = 300,
             us = 1e6 * _engine_sweep(sc, backend, xs) / m
             rows.append({"scenario": name, "metric": "engine_query_us", "value": us,
                          "size": backend})
+            compiled = _compiled_sweep(sc, xs) if backend == "faces" else None
+            if compiled is not None:
+                rows.append({"scenario": name, "metric": "compiled_query_us",
+                             "value": 1e6 * compiled / m, "size": backend})
             log(f"queries {name:20s} {backend:8s} " + "  ".join(
                 f"{r['metric']} {r['value']:.1f}" for r in rows[-3:]))
     return rows
@@ -319,16 +340,22 @@ def markdown(scale: Sequence[dict], three: Sequence[dict], query: Sequence[dict]
             "the automaton's slice engine (`automaton.engine.make_engine`), `b_ranges(xi)` "
             "and `u_ranges(xi, b)` of every valid stance at distinct xi along the path (one "
             "automaton step's questions), fresh engine per sweep (its per-xi cache never "
-            "hits). Process CPU, us per query.", "",
+            "hits), called from Python. Compiled: the same questions asked inside compiled "
+            "code (`automaton.kernels.query_sweep_2d`: what the planar engine's compiled "
+            "scans and arcs pay per point; 3-D has no compiled engine). Process CPU, us per "
+            "query.", "",
             "| scenario | oracle u_range faces | lp-warm | lp-warm / faces | oracle b_range "
             "faces | lp-warm | lp-warm / faces | engine faces | engine lp-warm "
-            "| lp-warm / faces |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+            "| lp-warm / faces | compiled faces | lp-warm engine / compiled |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
         for name in dict.fromkeys(r["scenario"] for r in query):
             cells = []
             for metric in ("oracle_u_range_us", "oracle_b_range_us", "engine_query_us"):
                 f, w = _get(query, name, metric, "faces"), _get(query, name, metric, "lp-warm")
                 cells += [f"{f:.1f}", f"{w:.1f}", f"{w / f:.1f}x"]
+            c = _get(query, name, "compiled_query_us", "faces")
+            w = _get(query, name, "engine_query_us", "lp-warm")
+            cells += [f"{c:.2f}", f"{w / c:.0f}x"] if c else ["-", "-"]
             out.append(f"| {name} | " + " | ".join(cells) + " |")
     return out
