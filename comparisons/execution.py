@@ -128,10 +128,15 @@ def child_main(fd: int, owner: int) -> None:
     from automaton.compiled import warm_up
     from comparisons.runner import execute
 
-    # the compiled kernels loaded before the first run, not inside its timing
-    warm_up()
-
     conn = Connection(fd)
+    # the compiled kernels loaded before the first run, then ready: the owner's clock
+    # for the first run starts here, not at the process start
+    try:
+        warm_up()
+    except Exception:  # noqa: BLE001 - a broken automaton fails its own runs, as rows
+        pass
+    conn.send(_READY)
+
     while True:
         try:
             message = conn.recv()
@@ -160,6 +165,12 @@ def _die_with_owner(owner: int) -> None:
         os._exit(1)
 
     threading.Thread(target=watch, name="mctopp-owner-watch", daemon=True).start()
+
+
+# A worker's first message: its start-up is done; how long that may take at most (s:
+# a cold compile of the automaton's kernels is the long part).
+_READY = "ready"
+STARTUP_LIMIT = 900.0
 
 
 class _WorkerLost(Exception):
@@ -197,6 +208,7 @@ class _Worker:
         finally:
             theirs.close()
         self.conn = Connection(ours.detach())
+        self._ready = False  # the child says when its start-up is done (child_main)
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -209,6 +221,15 @@ class _Worker:
         """
         from comparisons.runs import RunResult
 
+        if not self._ready:
+            # start-up (imports, the compiled kernels loaded or, on a cold cache,
+            # compiled) is not part of the first run's wall-clock limit
+            try:
+                if not self.conn.poll(STARTUP_LIMIT) or self.conn.recv() != _READY:
+                    raise _WorkerLost
+            except (EOFError, OSError) as exc:
+                raise _WorkerLost from exc
+            self._ready = True
         start = time.perf_counter()
         self._log.seek(0)
         self._log.truncate()
