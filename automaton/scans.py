@@ -184,6 +184,10 @@ class Scans:
         16 times smaller.
         """
         dense = self._densify(samples, sigma, curve) if curve is not None else None
+        out_x: list[float] = []
+        out_b: list[float] = []
+        out_d: list[float] = []
+        out_l: list[str] = []
         for i, (x, beta, d_beta, label) in enumerate(samples):
             # The interval ending at sample i carries the stances of both its ends
             # (the holding stance or chatter pair can change inside a scan step).
@@ -200,8 +204,11 @@ class Scans:
                     names = {label}
             joined = CHATTER_SEPARATOR.join(sorted(names))
             if dense is not None and i > 0:
-                for z, c, dc in dense[i - 1]:
-                    piece.add(z, max(c, 0.0), dc, joined)
+                zs, cs, dcs = dense[i - 1]
+                out_x.extend(zs)
+                out_b.extend([max(c, 0.0) for c in cs])
+                out_d.extend(dcs)
+                out_l.extend([joined] * len(zs))
             elif curve is not None and i > 0:
                 xa, beta_a, d_a = samples[i - 1][:3]
                 n = int(math.ceil(abs(x - xa) / self.ctx.sample_step))
@@ -211,15 +218,22 @@ class Scans:
                     pts.append((z, *curve(z)))
                 pts.append((x, beta, sigma * d_beta))
                 for z, c, dc in self._refine_curve(pts, curve)[1:-1]:
-                    piece.add(z, max(c, 0.0), dc, joined)
+                    out_x.append(z)
+                    out_b.append(max(c, 0.0))
+                    out_d.append(dc)
+                    out_l.append(joined)
             # d_beta is in the travel direction; store d/dxi.
-            piece.add(x, max(beta, 0.0), sigma * d_beta, joined)
+            out_x.append(x)
+            out_b.append(max(beta, 0.0))
+            out_d.append(sigma * d_beta)
+            out_l.append(joined)
+        piece.add_all(out_x, out_b, out_d, out_l)
 
     def _densify(self, samples, sigma, curve: Curve):
-        """:meth:`_fill`'s points on the curve inside every sample interval at once
-        by :func:`automaton.kernels.curve_fill_2d` (the per-interval loop and
-        :meth:`_refine_curve`, compiled: the same points), or ``None`` without kernels
-        or where the kernel leaves a point to the Python path."""
+        """:meth:`_fill`'s points ``(xs, betas, slopes)`` on the curve inside every sample
+        interval at once by :func:`automaton.kernels.curve_fill_2d` (the per-interval
+        loop and :meth:`_refine_curve`, compiled: the same points), or ``None`` without
+        kernels or where the kernel leaves a point to the Python path."""
         data = self.ctx.kernel_data
         if data is None or len(samples) < 2:
             return None
@@ -237,7 +251,7 @@ class Scans:
         zl, cl, dl = z.tolist(), c.tolist(), dc.tolist()
         out, at = [], 0
         for m in counts.tolist():
-            out.append(list(zip(zl[at:at + m], cl[at:at + m], dl[at:at + m], strict=True)))
+            out.append((zl[at:at + m], cl[at:at + m], dl[at:at + m]))
             at += m
         return out
 

@@ -155,6 +155,24 @@ class Piece:
         self.b.append(b)
         self.db.append(db)
 
+    def add_all(self, xs: list[float], bs: list[float], ds: list[float],
+                labels: list[str]) -> None:
+        """:meth:`add` of every point in order (in bulk where no point is within the
+        merge distance of the one before it)."""
+        if not xs:
+            return
+        arr = np.asarray(xs)
+        prev = np.concatenate([[self.xi[-1]], arr[:-1]]) if self.xi else arr[:-1]
+        cur = arr if self.xi else arr[1:]
+        if np.all(np.abs(cur - prev) > 1e-15 * np.maximum(1.0, np.abs(cur))):
+            self.labels.extend(labels if self.xi else labels[1:])
+            self.xi.extend(xs)
+            self.b.extend(bs)
+            self.db.extend(ds)
+            return
+        for x, b, d, label in zip(xs, bs, ds, labels, strict=True):
+            self.add(x, b, d, label)
+
     def extend(self, xs: np.ndarray, bs: np.ndarray, ds: np.ndarray, label: str) -> None:
         """:meth:`add` of every sample in order, all with ``label`` (bulk when no merges)."""
         xl = xs.tolist()
