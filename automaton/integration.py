@@ -29,7 +29,7 @@ from scipy.integrate import solve_ivp
 
 from formulations.plan import PlanStatus
 
-from . import kernels
+from . import compiled, kernels
 from .context import Context
 from .states import Abort
 from .tolerances import DEFECT_AT, DEFECT_RUNS, STIFF_STEPS
@@ -187,8 +187,13 @@ def arc_samples(ctx: Context, sol: Composite, span: float):
     The solver steps, filled so the spacing stays below ``sample_step``, graded
     where ``b`` changes fast, chord-refined (:func:`refine_chords`) and thinned to
     what the integration resolves (:func:`resolvable`); ``b`` and its central
-    difference from the dense output.
+    difference from the dense output. A compiled arc's samples come from
+    :func:`automaton.kernels.arc_samples_2d`, the same rules compiled.
     """
+    if isinstance(sol, compiled.ArcSolution):
+        return kernels.arc_samples_2d(sol.packed, np.ascontiguousarray(sol.t, dtype=float),
+                                      float(span), ctx.sample_step, ctx.rtol, ctx.u_tol,
+                                      ctx.L, ctx.kappa)
     # Samples: solver steps plus a fill so the spacing stays below sample_step
     # (the points of np.linspace(a, c, n + 1)[1:-1] per step, a + i (c - a) / n,
     # formed for all steps at once).

@@ -1319,3 +1319,101 @@ def query_sweep_2d(data, xs, frac: float) -> float:
             if math.isfinite(hi[k]):
                 acc += hi[k] - lo[k]
     return acc
+
+
+@njit(cache=True)
+def _arc_sample(packed, etas, span: float, h: float):
+    """``b`` and its central difference (step ``h``, clipped to ``[0, span]``) of an arc's
+    runs at every ``eta`` (the rule of the planner's ``arc_samples``)."""
+    run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all = packed
+    n = run_start.shape[0]
+    p = np.empty(4)
+    m = etas.shape[0]
+    bs = np.empty(m)
+    ds = np.empty(m)
+    for i in range(m):
+        e = etas[i]
+        e_hi = min(max(e + h, 0.0), span)
+        e_lo = min(max(e - h, 0.0), span)
+        bs[i] = _composite_at(0, n, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
+                              seg_q, ts_all, e, p)
+        v_hi = _composite_at(0, n, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
+                             seg_q, ts_all, e_hi, p)
+        v_lo = _composite_at(0, n, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
+                             seg_q, ts_all, e_lo, p)
+        ds[i] = (v_hi - v_lo) / (e_hi - e_lo)
+    return bs, ds
+
+
+@njit(cache=True)
+def _h_acc(b: float, rtol: float, u_tol: float, floor: float) -> float:
+    return max(4.0 * rtol * abs(b) / u_tol, floor)
+
+
+@njit(cache=True)
+def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
+                   u_tol: float, length: float, kappa: float):
+    """Output samples ``(eta, b, db/deta)`` of one compiled arc: the rules of the
+    planner's :func:`automaton.integration.arc_samples` (the steps filled to
+    ``sample_step``; graded by 5 % in ``b`` where ``b`` changes by a larger factor, down
+    to 2^-20 of an interval next to rest; chords bisected up to 8 times where they miss
+    the profile by more than ``u_tol``; thinned to what the integration resolves)."""
+    h = 1e-7 * max(1.0, span)
+    floor = 1e-9 * max(1.0, length)
+    # the steps, plus a + i (c - a) / n inside every step longer than sample_step
+    pts = [steps[0]]
+    for i in range(steps.shape[0] - 1):
+        width = steps[i + 1] - steps[i]
+        count = int(math.ceil(width / sample_step))
+        for r in range(1, count):
+            pts.append(steps[i] + r * (width / count))
+        pts.append(steps[i + 1])
+    etas = np.sort(np.array(pts))
+    bs, ds = _arc_sample(packed, etas, span, h)
+    ratio = 1.05
+    extra = [0.0]
+    coarse = False
+    for i in range(etas.shape[0] - 1):
+        b_a, b_c = bs[i], bs[i + 1]
+        lo_b, hi_b = min(b_a, b_c), max(b_a, b_c)
+        if hi_b > ratio * lo_b:
+            coarse = True
+            lo_v = max(lo_b, hi_b * 2.0 ** -20)
+            count = int(np.log(hi_b / lo_v) / np.log(ratio))
+            for r in range(1, count + 1):
+                level = lo_v * ratio ** r
+                if level < hi_b:
+                    extra.append(etas[i] + (level - b_a) / (b_c - b_a) * (etas[i + 1] - etas[i]))
+    if coarse:
+        both = np.concatenate((etas, np.array(extra[1:])))
+        for i in range(both.shape[0]):
+            both[i] = min(max(both[i], 0.0), span)
+        etas = np.unique(both)
+        bs, ds = _arc_sample(packed, etas, span, h)
+    for _ in range(8):
+        n = etas.shape[0]
+        mids = np.empty(n - 1)
+        for i in range(n - 1):
+            mids[i] = etas[i] + 0.5 * (etas[i + 1] - etas[i])
+        b_mid, d_mid = _arc_sample(packed, mids, span, h)
+        add = [0.0]
+        for i in range(n - 1):
+            hh = etas[i + 1] - etas[i]
+            b_mean = 0.5 * (bs[i] + bs[i + 1])
+            miss = 0.5 * abs((bs[i + 1] - bs[i]) / hh - d_mid[i]) \
+                + kappa * abs(b_mean - b_mid[i])
+            if miss > u_tol and hh > 2.0 * _h_acc(b_mean, rtol, u_tol, floor):
+                add.append(mids[i])
+        if len(add) == 1:
+            break
+        etas = np.sort(np.concatenate((etas, np.array(add[1:]))))
+        bs, ds = _arc_sample(packed, etas, span, h)
+    n = etas.shape[0]
+    h_min = np.empty(n)
+    for i in range(n):
+        h_min[i] = _h_acc(bs[i], rtol, u_tol, floor)
+    for i in range(1, n):
+        if not etas[i] - etas[i - 1] >= h_min[i]:
+            keep = resolvable_keep(etas, h_min)
+            return etas[keep], bs[keep], ds[keep]
+    return etas, bs, ds
