@@ -111,7 +111,12 @@ def test_scaling_3d_and_queries(report):
     # a prebuilt oracle changes nothing but the time: the same duration, exactly
     assert _value(three, "tripod_terrain_3d", "same_duration") == 1
     query = _section(df, "queries")
-    assert len(query) == 2 * 2 * 3 and np.isfinite(query.value).all() and (query.value > 0).all()
+    # per scenario and backend: the oracle's two queries and the engine's; and the compiled
+    # query where there is a compiled engine (the planar scenario, faces only)
+    compiled = query[query.metric == "compiled_query_us"]
+    assert list(compiled.scenario) == ["gap_hop"] and list(compiled["size"]) == ["faces"]
+    assert len(query) == 2 * 2 * 3 + 1 and np.isfinite(query.value).all() \
+        and (query.value > 0).all()
     for heading in ("## Scaling", "ms per m", "ms per stance", "## 3-D", "prebuilt oracle",
-                    "## Per-query time", "engine lp-warm"):
+                    "## Per-query time", "engine lp-warm", "compiled faces"):
         assert heading in md
