@@ -1322,12 +1322,38 @@ def query_sweep_2d(data, xs, frac: float) -> float:
 
 
 @njit(cache=True)
+def _sample_at(packed, eta: float) -> float:
+    """The runs' dense output at ``eta`` for the output samples: the segment rule of
+    :func:`_composite_at` (binary searches, no array views) and the quartic by Horner
+    (within an ulp of the ddot form; no step control or root depends on samples)."""
+    run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all = packed
+    n = run_start.shape[0]
+    lo, hi = 0, n  # the last run starting at or before eta (side="right" - 1)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if run_start[mid] <= eta:
+            lo = mid + 1
+        else:
+            hi = mid
+    r = min(max(lo - 1, 0), n - 1)
+    a, nseg, t0 = seg_lo[r], seg_hi[r] - seg_lo[r], ts_lo[r]
+    lo, hi = 0, nseg + 1  # the step: searchsorted(ts, eta, side="left") - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if ts_all[t0 + mid] < eta:
+            lo = mid + 1
+        else:
+            hi = mid
+    s = a + min(max(lo - 1, 0), nseg - 1)
+    x = (eta - seg_t[s]) / seg_h[s]
+    q = seg_q[s]
+    return seg_h[s] * ((((q[3] * x + q[2]) * x + q[1]) * x + q[0]) * x) + seg_y[s]
+
+
+@njit(cache=True)
 def _arc_sample(packed, etas, span: float, h: float):
     """``b`` and its central difference (step ``h``, clipped to ``[0, span]``) of an arc's
     runs at every ``eta`` (the rule of the planner's ``arc_samples``)."""
-    run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all = packed
-    n = run_start.shape[0]
-    p = np.empty(4)
     m = etas.shape[0]
     bs = np.empty(m)
     ds = np.empty(m)
@@ -1335,13 +1361,8 @@ def _arc_sample(packed, etas, span: float, h: float):
         e = etas[i]
         e_hi = min(max(e + h, 0.0), span)
         e_lo = min(max(e - h, 0.0), span)
-        bs[i] = _composite_at(0, n, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
-                              seg_q, ts_all, e, p)
-        v_hi = _composite_at(0, n, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
-                             seg_q, ts_all, e_hi, p)
-        v_lo = _composite_at(0, n, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
-                             seg_q, ts_all, e_lo, p)
-        ds[i] = (v_hi - v_lo) / (e_hi - e_lo)
+        bs[i] = _sample_at(packed, e)
+        ds[i] = (_sample_at(packed, e_hi) - _sample_at(packed, e_lo)) / (e_hi - e_lo)
     return bs, ds
 
 
