@@ -851,12 +851,31 @@ def _composite_at(r0: int, r1: int, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg
     """Runs ``r0 .. r1 - 1`` of consecutive RK45 runs (each: its start in ``eta``, its
     segments ``seg_lo[r]:seg_hi[r]`` and step ends from ``ts_lo[r]``) at ``eta``: the
     run by its start (the last one starting at or before ``eta``), then that run's
-    dense output (:func:`_dense_eval`)."""
-    r = r0 + np.searchsorted(run_start[r0:r1], eta, side="right") - 1
-    r = min(max(r, r0), r1 - 1)
-    a, c = seg_lo[r], seg_hi[r]
-    return _dense_eval(seg_t[a:c], seg_h[a:c], seg_y[a:c], seg_q[a:c],
-                       ts_all[ts_lo[r]:ts_lo[r] + c - a + 1], eta, p)
+    dense output, the step and arithmetic of :func:`_dense_eval` (binary searches in
+    place of array views: these are evaluated inside event root finding)."""
+    lo, hi = r0, r1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if run_start[mid] <= eta:
+            lo = mid + 1
+        else:
+            hi = mid
+    r = min(max(lo - 1, r0), r1 - 1)
+    a, nseg, t0 = seg_lo[r], seg_hi[r] - seg_lo[r], ts_lo[r]
+    lo, hi = 0, nseg + 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if ts_all[t0 + mid] < eta:
+            lo = mid + 1
+        else:
+            hi = mid
+    s = a + min(max(lo - 1, 0), nseg - 1)
+    x = (eta - seg_t[s]) / seg_h[s]
+    p[0] = x
+    p[1] = p[0] * x
+    p[2] = p[1] * x
+    p[3] = p[2] * x
+    return seg_h[s] * _ddot(seg_q[s], p, 4) + seg_y[s]
 
 
 @njit(cache=True)
