@@ -43,8 +43,8 @@ class Run:
     seg_q: np.ndarray
 
     def __call__(self, eta: np.ndarray) -> np.ndarray:
-        """The dense output at ``eta`` (scipy's OdeSolution segment rule; a point's
-        ``Q . p`` is a ddot here, scipy's a row of a matrix product: equal to an ulp)."""
+        """The dense output at ``eta`` (scipy's OdeSolution segment rule; the quartic by
+        Horner here, scipy's a row of a matrix product: equal to an ulp)."""
         eta = np.ascontiguousarray(np.atleast_1d(np.asarray(eta, dtype=float)))
         return kernels.dense_many(self.seg_t, self.seg_h, self.seg_y, self.seg_q, self.ts, eta)
 

@@ -25,10 +25,29 @@ time on a few dozen floats. These kernels do the same arithmetic compiled:
     ``u_min,S(b)``, ``u_max,S(b)`` from the lines (continued beyond the b-range:
     the ODE's right-hand side), for all stances or one stance's rows only.
 
-The arithmetic is that of :class:`automaton.engine.FacesEngine2D`'s Python path
-row for row, ``H [A | c]`` by the same BLAS product as numpy's. Scenario data
-travel as arguments (numba freezes globals at compile time) and all kernels live
-in this one module (numba's cache does not see a changed callee in another file).
+On these the planner's inner loops run compiled, one call each, no Python per
+point or step:
+
+``point_2d``
+    all of the above at one ``xi`` from the packed scenario tuple (the engine's
+    ``kernel_data``); ``ff_2d`` / ``scan_mvc_2d`` FF's margins and the whole FF or
+    SA scan along the MVC (the grid, Brent between grid points);
+    ``curve_fill_2d`` the points of a sliding curve or the MVC between scan samples;
+``_rk45_run`` / ``defect_2d``
+    one AF/DB arc run: scipy's RK45 (Dormand-Prince 5(4), its step control and
+    dense output) with the arc's terminal events located as ``solve_ivp`` does
+    (a sign change between step ends, then brentq on the dense output), and the
+    planner's defect test; ``arc_samples_2d`` the arc's output samples.
+
+Every small product is rounded as BLAS (through numpy and scipy) rounds it: a
+sequential fused multiply-add chain (:func:`_dot3`, :func:`_ddot`; measured on
+OpenBLAS for ``(rows x 3) @ (3 x 3)`` and ddot of up to 8 terms), so the
+compiled path repeats the Python path's floats and scipy's step sequences (a
+plain sum differs by an ulp, which step control turns into 1e-8 in T). A point
+the kernels cannot answer (a non-trivial equality row, a NaN slice) returns
+status 1 and the Python path answers it. Scenario data travel as arguments
+(numba freezes globals at compile time) and all kernels live in this one module
+(numba's cache does not see a changed callee in another file).
 """
 
 from __future__ import annotations
