@@ -849,29 +849,33 @@ def _hermite_eval(xk, ck, x: float) -> float:
 
 
 @njit(cache=True)
-def _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t: float, p) -> float:
-    """One RK45 run's dense output at ``t`` (scipy's OdeSolution segment rule); ``p``:
-    scratch of 4 floats (no allocation per point)."""
-    nseg = seg_t.shape[0]
-    s = np.searchsorted(ts, t, side="left") - 1
-    s = min(max(s, 0), nseg - 1)
+def _quartic(seg_t, seg_h, seg_y, seg_q, s: int, t: float, p) -> float:
+    """Step ``s``'s dense output at ``t``, rounded as scipy's ``h Q . p + y_old`` (the
+    ``Q . p`` a ddot); ``p``: scratch of 4 floats (no allocation per point)."""
     x = (t - seg_t[s]) / seg_h[s]
     p[0] = x
     p[1] = p[0] * x
     p[2] = p[1] * x
     p[3] = p[2] * x
-    # rounded as numpy's Q . p in scipy's dense output (a ddot)
     return seg_h[s] * _ddot(seg_q[s], p, 4) + seg_y[s]
 
 
 @njit(cache=True)
-def _composite_at(r0: int, r1: int, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
-                  seg_q, ts_all, eta: float, p) -> float:
-    """Runs ``r0 .. r1 - 1`` of consecutive RK45 runs (each: its start in ``eta``, its
-    segments ``seg_lo[r]:seg_hi[r]`` and step ends from ``ts_lo[r]``) at ``eta``: the
-    run by its start (the last one starting at or before ``eta``), then that run's
-    dense output, the step and arithmetic of :func:`_dense_eval` (binary searches in
-    place of array views: these are evaluated inside event root finding)."""
+def _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t: float, p) -> float:
+    """One RK45 run's dense output at ``t`` (scipy's OdeSolution segment rule)."""
+    nseg = seg_t.shape[0]
+    s = np.searchsorted(ts, t, side="left") - 1
+    return _quartic(seg_t, seg_h, seg_y, seg_q, min(max(s, 0), nseg - 1), t, p)
+
+
+@njit(cache=True)
+def _composite_step(r0: int, r1: int, run_start, seg_lo, seg_hi, ts_lo, ts_all,
+                    eta: float) -> int:
+    """The step (global segment index) of runs ``r0 .. r1 - 1`` of consecutive RK45 runs
+    (each: its start in ``eta``, its segments ``seg_lo[r]:seg_hi[r]`` and step ends from
+    ``ts_lo[r]``) that answers ``eta``: the run by its start (the last one starting at
+    or before ``eta``), then scipy's OdeSolution rule in that run; binary searches in
+    place of array views (evaluated inside event root finding and per sample)."""
     lo, hi = r0, r1
     while lo < hi:
         mid = (lo + hi) // 2
@@ -881,20 +885,23 @@ def _composite_at(r0: int, r1: int, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg
             hi = mid
     r = min(max(lo - 1, r0), r1 - 1)
     a, nseg, t0 = seg_lo[r], seg_hi[r] - seg_lo[r], ts_lo[r]
-    lo, hi = 0, nseg + 1
+    lo, hi = 0, nseg + 1  # searchsorted(ts, eta, side="left") in the run's step ends
     while lo < hi:
         mid = (lo + hi) // 2
         if ts_all[t0 + mid] < eta:
             lo = mid + 1
         else:
             hi = mid
-    s = a + min(max(lo - 1, 0), nseg - 1)
-    x = (eta - seg_t[s]) / seg_h[s]
-    p[0] = x
-    p[1] = p[0] * x
-    p[2] = p[1] * x
-    p[3] = p[2] * x
-    return seg_h[s] * _ddot(seg_q[s], p, 4) + seg_y[s]
+    return a + min(max(lo - 1, 0), nseg - 1)
+
+
+@njit(cache=True)
+def _composite_at(r0: int, r1: int, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
+                  seg_q, ts_all, eta: float, p) -> float:
+    """Runs ``r0 .. r1 - 1`` of consecutive RK45 runs at ``eta`` (:func:`_composite_step`,
+    then the arithmetic of :func:`_dense_eval`)."""
+    s = _composite_step(r0, r1, run_start, seg_lo, seg_hi, ts_lo, ts_all, eta)
+    return _quartic(seg_t, seg_h, seg_y, seg_q, s, eta, p)
 
 
 @njit(cache=True)
@@ -1361,28 +1368,11 @@ def query_sweep_2d(data, xs, frac: float) -> float:
 
 @njit(cache=True)
 def _sample_at(packed, eta: float) -> float:
-    """The runs' dense output at ``eta`` for the output samples: the segment rule of
-    :func:`_composite_at` (binary searches, no array views) and the quartic by Horner
-    (within an ulp of the ddot form; no step control or root depends on samples)."""
+    """The runs' dense output at ``eta`` for the output samples: the step of
+    :func:`_composite_step` and the quartic by Horner (within an ulp of the ddot form;
+    no step control or root depends on samples)."""
     run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all = packed
-    n = run_start.shape[0]
-    lo, hi = 0, n  # the last run starting at or before eta (side="right" - 1)
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if run_start[mid] <= eta:
-            lo = mid + 1
-        else:
-            hi = mid
-    r = min(max(lo - 1, 0), n - 1)
-    a, nseg, t0 = seg_lo[r], seg_hi[r] - seg_lo[r], ts_lo[r]
-    lo, hi = 0, nseg + 1  # the step: searchsorted(ts, eta, side="left") - 1
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if ts_all[t0 + mid] < eta:
-            lo = mid + 1
-        else:
-            hi = mid
-    s = a + min(max(lo - 1, 0), nseg - 1)
+    s = _composite_step(0, run_start.shape[0], run_start, seg_lo, seg_hi, ts_lo, ts_all, eta)
     x = (eta - seg_t[s]) / seg_h[s]
     q = seg_q[s]
     return seg_h[s] * ((((q[3] * x + q[2]) * x + q[1]) * x + q[0]) * x) + seg_y[s]
