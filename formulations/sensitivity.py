@@ -247,27 +247,21 @@ def solve_with_multipliers(scenario: Scenario, schedule: Schedule,
 def _solve_cvxpy(scenario: Scenario, schedule: Schedule) -> SocpSolution:
     import cvxpy as cp
 
-    from .lipp_boyd import lipp_boyd_core, stance_dynamics_constraints
-    from .socp import _CLARABEL_RETRY, CLARABEL_DEFAULTS
+    from .socp import CLARABEL_DEFAULTS, CLARABEL_RETRY, build_cvxpy_model
 
-    g = schedule.grid
-    core = lipp_boyd_core(scenario, g)
+    core, model_blocks = build_cvxpy_model(scenario, schedule)
     constraints = list(core.constraints)
     parts: list[tuple[str, np.ndarray, Any, list[Any], list[Any]]] = []
     d = scenario.dim
-    for name in schedule.names:
-        idx = schedule.intervals_of(name)
-        dyn = interval_dynamics(scenario, scenario.stance(name), g.mid[idx])
-        phi = (cp.Variable((len(idx), dyn.n_generators), name=f"phi_{name}")
-               if dyn.n_generators else None)
-        cons = stance_dynamics_constraints(dyn, phi, core.a[idx], core.b_mid[idx])
+    for blk in model_blocks:
+        dyn, cons = blk.dynamics, blk.constraints
         nm = dyn.arm.shape[1] if dyn.n_generators else 0
-        parts.append((name, idx, phi, cons[:d], cons[d:d + nm]))
+        parts.append((blk.name, blk.intervals, blk.phi, cons[:d], cons[d:d + nm]))
         constraints += cons
     problem = cp.Problem(cp.Minimize(core.time), constraints)
     t0 = time.perf_counter()
     status = "not solved"
-    for factor in _CLARABEL_RETRY:
+    for factor in CLARABEL_RETRY:
         opts = {k: (v * factor if k.startswith("tol") else v)
                 for k, v in CLARABEL_DEFAULTS.items()}
         try:
@@ -308,7 +302,7 @@ def _solve_cvxpy(scenario: Scenario, schedule: Schedule) -> SocpSolution:
 def _solve_casadi(scenario: Scenario, schedule: Schedule) -> SocpSolution:
     import casadi as ca
 
-    from .socp import _IPOPT_STATUS, IPOPT_DEFAULTS, _initial_guess, build_linear_layout
+    from .socp import IPOPT_DEFAULTS, IPOPT_STATUS, build_linear_layout, initial_guess
 
     lay = build_linear_layout(scenario, schedule)
     g = schedule.grid
@@ -327,11 +321,11 @@ def _solve_casadi(scenario: Scenario, schedule: Schedule) -> SocpSolution:
                                "expand": True}
     solver = ca.nlpsol("socp_sensitivity", "ipopt", nlp, options)
     t0 = time.perf_counter()
-    sol = solver(x0=_initial_guess(scenario, schedule, lay), lbx=lay.lbx, ubx=lay.ubx,
+    sol = solver(x0=initial_guess(scenario, schedule, lay), lbx=lay.lbx, ubx=lay.ubx,
                  lbg=lbg, ubg=ubg)
     elapsed = time.perf_counter() - t0
     raw = str(solver.stats().get("return_status", "unknown"))
-    status = _IPOPT_STATUS.get(raw, PlanStatus.SOLVER_ERROR)
+    status = IPOPT_STATUS.get(raw, PlanStatus.SOLVER_ERROR)
     if status is not PlanStatus.SUCCESS:
         return SocpSolution(status, raw, None, solve_time=elapsed)
     xs = np.asarray(sol["x"]).ravel()

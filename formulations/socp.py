@@ -73,7 +73,7 @@ CLARABEL_DEFAULTS = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9,
                      "max_iter": 500}
 # Tolerance multipliers tried in turn while Clarabel answers AlmostSolved
 # (only without user solver_opts, which are taken as given).
-_CLARABEL_RETRY = (1.0, 10.0, 100.0)
+CLARABEL_RETRY = (1.0, 10.0, 100.0)
 # bound_relax_factor: IPOPT relaxes phi >= 0 and sum(phi) <= 1 by 1e-8 by
 # default, which with 600 N generators shows up as 2e-6 N in Plan.check().
 IPOPT_DEFAULTS = {"tol": 1e-10, "constr_viol_tol": 1e-9, "acceptable_iter": 0,
@@ -89,7 +89,7 @@ _CLARABEL_STATUS = {
 }
 # IPOPT return_status -> plan status; anything else (acceptable level, max
 # iterations, restoration failure, ...) is a solver error.
-_IPOPT_STATUS = {
+IPOPT_STATUS = {
     "Solve_Succeeded": PlanStatus.SUCCESS,
     "Infeasible_Problem_Detected": PlanStatus.INFEASIBLE,
     "Maximum_CpuTime_Exceeded": PlanStatus.TIME_LIMIT,
@@ -186,22 +186,48 @@ def _infeasible(scenario: Scenario, sched: Schedule, method: str, backend: str, 
 
 
 # -- CVXPY + Clarabel ---------------------------------------------------------
-def build_cvxpy_problem(scenario: Scenario, schedule: Schedule) -> tuple[Any, Any]:
-    """The CVXPY problem and its ``b`` variable (one vectorised block per stance)."""
+@dataclass
+class CvxpyStanceBlock:
+    """One stance's part of the CVXPY model: its intervals, the rows (1)-(5) there, its
+    generator weights ``phi`` (``None`` without contacts) and its constraints, (5)
+    first (``dim`` rows), then (4) (one per moment row), then the cone rows."""
+
+    name: str
+    intervals: np.ndarray
+    dynamics: Any
+    phi: Any
+    constraints: list[Any]
+
+
+def build_cvxpy_model(scenario: Scenario,
+                      schedule: Schedule) -> tuple[Any, list[CvxpyStanceBlock]]:
+    """The Lipp-Boyd core (:func:`formulations.lipp_boyd.lipp_boyd_core`) and one
+    vectorised block per scheduled stance (:class:`CvxpyStanceBlock`)."""
     import cvxpy as cp
 
     from .lipp_boyd import lipp_boyd_core, stance_dynamics_constraints
 
     g = schedule.grid
     core = lipp_boyd_core(scenario, g)
-    constraints = list(core.constraints)
-    b_mid = core.b_mid
+    blocks = []
     for name in schedule.names:
         idx = schedule.intervals_of(name)
         dyn = interval_dynamics(scenario, scenario.stance(name), g.mid[idx])
         phi = (cp.Variable((len(idx), dyn.n_generators), name=f"phi_{name}")
                if dyn.n_generators else None)
-        constraints += stance_dynamics_constraints(dyn, phi, core.a[idx], b_mid[idx])
+        blocks.append(CvxpyStanceBlock(name, idx, dyn, phi, stance_dynamics_constraints(
+            dyn, phi, core.a[idx], core.b_mid[idx])))
+    return core, blocks
+
+
+def build_cvxpy_problem(scenario: Scenario, schedule: Schedule) -> tuple[Any, Any]:
+    """The CVXPY problem and its ``b`` variable (one vectorised block per stance)."""
+    import cvxpy as cp
+
+    core, blocks = build_cvxpy_model(scenario, schedule)
+    constraints = list(core.constraints)
+    for block in blocks:
+        constraints += block.constraints
     return cp.Problem(cp.Minimize(core.time), constraints), core.b
 
 
@@ -222,7 +248,7 @@ def _solve_cvxpy(scenario: Scenario, schedule: Schedule, time_limit: float | Non
     # 100x looser tolerances (stated in extras["tolerance"]) before giving up:
     # large grids (e.g. arc_single at N = 2000) hit Clarabel's precision floor
     # near 1e-9 with a last-step jump of the primal residual.
-    ladder = (1.0,) if opts else _CLARABEL_RETRY
+    ladder = (1.0,) if opts else CLARABEL_RETRY
     for factor in ladder:
         trial = dict(settings)
         for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
@@ -300,7 +326,7 @@ def build_linear_layout(scenario: Scenario, schedule: Schedule) -> LinearLayout:
     return LinearLayout(A, lbg, ubg, lbx, ubx, nb)
 
 
-def _initial_guess(scenario: Scenario, schedule: Schedule, lay: LinearLayout) -> np.ndarray:
+def initial_guess(scenario: Scenario, schedule: Schedule, lay: LinearLayout) -> np.ndarray:
     """Half of the scheduled speed limit ``min(s_max^2, b_max,S)`` at each node.
 
     IPOPT converges from infeasible points; a guess inside the speed limits
@@ -350,14 +376,14 @@ def _solve_casadi(scenario: Scenario, schedule: Schedule, time_limit: float | No
         ipopt["max_wall_time"] = float(time_limit)
     solver = ca.nlpsol("socp", "ipopt", {"x": x, "f": T, "g": gexpr},
                        {"ipopt": ipopt, "print_time": False, "expand": True})
-    x0 = _initial_guess(scenario, schedule, lay)
+    x0 = initial_guess(scenario, schedule, lay)
     build = time.perf_counter() - t0
     t1 = time.perf_counter()
     sol = solver(x0=x0, lbx=lay.lbx, ubx=lay.ubx, lbg=lbg, ubg=ubg)
     solve = time.perf_counter() - t1
     stats = solver.stats()
     raw = str(stats.get("return_status", "unknown"))
-    status = _IPOPT_STATUS.get(raw, PlanStatus.SOLVER_ERROR)
+    status = IPOPT_STATUS.get(raw, PlanStatus.SOLVER_ERROR)
     xs = np.asarray(sol["x"]).ravel()
     values = xs[:n] if status is PlanStatus.SUCCESS else None
     objective = float(sol["f"]) if status is PlanStatus.SUCCESS else None
