@@ -603,8 +603,8 @@ class FacesEngine2D(FacesEngine):
         self._py = _Cache()
         self._pyb = _Cache()
         wm = self.wmap
-        self.k_path = (float(wm.L), np.array(wm.tx_list), np.array(wm.tx_coef),
-                       np.array(wm.c_list), np.array(wm.c_coef, float),
+        self.k_path = (float(wm.L), wm.tx_breaks, wm.tx_coef_array, wm.c_breaks,
+                       wm.c_coef_array,
                        float(sc.mass), float(sc.gravity[0]), float(sc.gravity[1]))
         iv = [(lo, hi, k) for k, ivs in enumerate(self.valid_iv) for lo, hi in ivs]
         self.kernel_data = self.k_path + (

@@ -67,6 +67,7 @@ import math
 from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -242,29 +243,36 @@ class ScalarWrenchMap:
     def __init__(self, scenario: Scenario):
         path = scenario.path
         self.L = path.length
-        tx = path._t_of_xi
-        cu = path._curve
         self.m = scenario.mass
         self.g2 = tuple(float(v) for v in scenario.gravity)
         self.dim = scenario.dim
-        # Plain-Python copies (.tolist() converts in C: the t(xi) spline has
-        # many sub-pieces per path piece).
-        self.tx_list = tx.x.tolist()
-        self.tx_coef = tx.c.T.tolist()
-        self.c_list = cu.x.tolist()
-        self.c_coef = [tuple(tuple(w) for w in piece)
-                       for piece in np.transpose(cu.c, (1, 0, 2)).tolist()]
-        self.n_tx, self.n_c = len(self.tx_list), len(self.c_list)
+        tx, cu = path._t_of_xi, path._curve
+        # The spline pieces as arrays: breaks, and coefficients highest first with
+        # the piece index leading (what the compiled kernels read).
+        self.tx_breaks = tx.x
+        self.tx_coef_array = np.ascontiguousarray(tx.c.T)
+        self.c_breaks = cu.x
+        self.c_coef_array = np.ascontiguousarray(np.transpose(cu.c, (1, 0, 2)))
+
+    @cached_property
+    def _lists(self) -> tuple[list, list, list, list]:
+        # Plain-Python copies for the scalar path (.tolist() converts in C: the
+        # t(xi) spline has many sub-pieces per path piece); made on first use,
+        # since the compiled engine never needs them.
+        c_coef = [tuple(tuple(w) for w in piece) for piece in self.c_coef_array.tolist()]
+        return (self.tx_breaks.tolist(), self.tx_coef_array.tolist(), self.c_breaks.tolist(),
+                c_coef)
 
     def _piece(self, xi: float) -> tuple[Any, float]:
         """Coefficients of the spline piece at ``xi`` and the local parameter."""
+        tx_list, tx_coef, c_list, c_coef = self._lists
         xi = min(max(float(xi), 0.0), self.L)
-        i = min(max(bisect_right(self.tx_list, xi) - 1, 0), self.n_tx - 2)
-        d = xi - self.tx_list[i]
-        c0, c1, c2, c3 = self.tx_coef[i]
+        i = min(max(bisect_right(tx_list, xi) - 1, 0), len(tx_list) - 2)
+        d = xi - tx_list[i]
+        c0, c1, c2, c3 = tx_coef[i]
         t = ((c0 * d + c1) * d + c2) * d + c3
-        p = min(max(bisect_right(self.c_list, t) - 1, 0), self.n_c - 2)
-        return self.c_coef[p], t - self.c_list[p]
+        p = min(max(bisect_right(c_list, t) - 1, 0), len(c_list) - 2)
+        return c_coef[p], t - c_list[p]
 
     def floats2d(self, xi: float) -> tuple[float, ...]:
         """2-D only: ``A`` (row-major, 6 floats) then ``c`` (3 floats), plain floats."""
