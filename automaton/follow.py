@@ -241,9 +241,9 @@ class FollowSearch:
                                           holders=lambda z, j=j: self.ff_holders(z, j),
                                           curve=Curve(self.ctx, "mvc", -1, j),
                                           compiled=(kernels.SCAN_FF, j))
-            for i in range(len(sub.xi)):
-                piece.add(sub.xi[i], sub.b[i], sub.db[i], sub.labels[i - 1] if i else
-                          (sub.labels[0] if sub.labels else ""))
+            if sub.xi:
+                piece.add_all(sub.xi, sub.b, sub.db,
+                              [sub.labels[0] if sub.labels else "", *sub.labels])
             b_stop = self.ctx.mvc(x_stop, j)
             if idx == 0:
                 return piece, Outcome.DECEL, x_stop, b_stop

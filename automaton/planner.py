@@ -124,7 +124,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     segments = []
     k = 0
     for (st, lab), run in groupby(zip(states, labels, strict=True)):
-        n = sum(1 for _ in run)
+        n = len(list(run))
         segments.append((str(st), xi_a[k], xi_a[k + n], lab))
         k += n
     plan = Plan(scenario=scenario, method="automaton", status=PlanStatus.SUCCESS, xi=xi_a,

@@ -157,21 +157,36 @@ class Piece:
 
     def add_all(self, xs: list[float], bs: list[float], ds: list[float],
                 labels: list[str]) -> None:
-        """:meth:`add` of every point in order (in bulk where no point is within the
-        merge distance of the one before it)."""
-        if not xs:
+        """:meth:`add` of every point in order, in bulk between the points that merge.
+
+        A point merges where it is within ``1e-15 max(1, |xi|)`` of the last kept
+        sample: the first point against this piece's last sample, a later point
+        against its predecessor when that was kept. Runs without a merge are
+        appended at once; only the merging points go through :meth:`add`.
+        """
+        n = len(xs)
+        if n == 0:
             return
         arr = np.asarray(xs)
-        prev = np.concatenate([[self.xi[-1]], arr[:-1]]) if self.xi else arr[:-1]
-        cur = arr if self.xi else arr[1:]
-        if np.all(np.abs(cur - prev) > 1e-15 * np.maximum(1.0, np.abs(cur))):
-            self.labels.extend(labels if self.xi else labels[1:])
-            self.xi.extend(xs)
-            self.b.extend(bs)
-            self.db.extend(ds)
-            return
-        for x, b, d, label in zip(xs, bs, ds, labels, strict=True):
-            self.add(x, b, d, label)
+        # close[i]: point i + 1 lies within the merge distance of point i
+        close = np.flatnonzero(np.abs(arr[1:] - arr[:-1])
+                               <= 1e-15 * np.maximum(1.0, np.abs(arr[1:]))).tolist()
+        start, c = 0, 0
+        while start < n:
+            x = xs[start]
+            if self.xi and abs(x - self.xi[-1]) <= 1e-15 * max(1.0, abs(x)):
+                self.add(x, bs[start], ds[start], labels[start])
+                start += 1
+                continue
+            while c < len(close) and close[c] + 1 <= start:
+                c += 1
+            stop = close[c] + 1 if c < len(close) else n
+            # points start .. stop - 1 are all kept
+            self.labels.extend(labels[start:stop] if self.xi else labels[start + 1:stop])
+            self.xi.extend(xs[start:stop])
+            self.b.extend(bs[start:stop])
+            self.db.extend(ds[start:stop])
+            start = stop
 
     def extend(self, xs: np.ndarray, bs: np.ndarray, ds: np.ndarray, label: str) -> None:
         """:meth:`add` of every sample in order, all with ``label`` (bulk when no merges)."""

@@ -1,0 +1,38 @@
+"""The profile pieces' bulk appends against the one-point rule they stand for."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from automaton.states import Piece, State
+
+
+def _one_by_one(start: Piece, xs, bs, ds, labels) -> Piece:
+    p = Piece(start.state, list(start.xi), list(start.b), list(start.db), list(start.labels))
+    for x, b, d, label in zip(xs, bs, ds, labels, strict=True):
+        p.add(x, b, d, label)
+    return p
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_add_all_equals_add_point_by_point(seed: int) -> None:
+    """Random runs with merging points anywhere (the first against the piece's last
+    sample, chains of near-duplicates, a merge at the end): the same samples, values
+    and labels as :meth:`Piece.add` called per point."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 30))
+    xs = np.sort(rng.uniform(0.0, 3.0, n))
+    dup = rng.random(n) < 0.3  # a near-duplicate of its predecessor (within 1e-16 rel.)
+    for i in range(1, n):
+        if dup[i]:
+            xs[i] = xs[i - 1] * (1 + float(rng.uniform(0, 4e-16)))
+    xs, bs, ds = xs.tolist(), rng.random(n).tolist(), rng.normal(size=n).tolist()
+    labels = [f"S{int(k)}" for k in rng.integers(0, 3, n)]
+    start = Piece(State.FF)
+    if seed % 2:  # a piece that already has samples, its last one at the first new point
+        start = Piece(State.FF, [0.0, xs[0] * (1 - 1e-17)], [1.0, 1.0], [0.0, 0.0], ["A"])
+    bulk = Piece(start.state, list(start.xi), list(start.b), list(start.db), list(start.labels))
+    bulk.add_all(xs, bs, ds, labels)
+    ref = _one_by_one(start, xs, bs, ds, labels)
+    assert (bulk.xi, bulk.b, bulk.db, bulk.labels) == (ref.xi, ref.b, ref.db, ref.labels)
