@@ -188,25 +188,30 @@ class Scans:
         out_b: list[float] = []
         out_d: list[float] = []
         out_l: list[str] = []
+        joined_of: dict[tuple[str, str], str] = {}  # labels that need no holders
         for i, (x, beta, d_beta, label) in enumerate(samples):
             # The interval ending at sample i carries the stances of both its ends
             # (the holding stance or chatter pair can change inside a scan step).
             prev = samples[i - 1][3] if i > 0 else label
-            both = prev.split(CHATTER_SEPARATOR) + label.split(CHATTER_SEPARATOR)
-            names = {n for n in both if n}
-            if holders is not None and len(names) == 2 and len(both) == 2:
-                # Two single stances, the preferred one changing inside the step: when
-                # one of them holds the curve at both ends, the interval is that
-                # stance alone (a plain switch at a sample), not chatter.
-                if prev in holders(x):
-                    names = {prev}
-                elif label in holders(samples[i - 1][0]):
-                    names = {label}
-            joined = CHATTER_SEPARATOR.join(sorted(names))
+            joined = joined_of.get((prev, label))
+            if joined is None:
+                both = prev.split(CHATTER_SEPARATOR) + label.split(CHATTER_SEPARATOR)
+                names = {n for n in both if n}
+                if holders is not None and len(names) == 2 and len(both) == 2:
+                    # Two single stances, the preferred one changing inside the step:
+                    # when one of them holds the curve at both ends, the interval is
+                    # that stance alone (a plain switch at a sample), not chatter.
+                    if prev in holders(x):
+                        names = {prev}
+                    elif label in holders(samples[i - 1][0]):
+                        names = {label}
+                    joined = CHATTER_SEPARATOR.join(sorted(names))
+                else:
+                    joined = joined_of[prev, label] = CHATTER_SEPARATOR.join(sorted(names))
             if dense is not None and i > 0:
                 zs, cs, dcs = dense[i - 1]
                 out_x.extend(zs)
-                out_b.extend([max(c, 0.0) for c in cs])
+                out_b.extend(cs)  # clipped at 0 by _densify
                 out_d.extend(dcs)
                 out_l.extend([joined] * len(zs))
             elif curve is not None and i > 0:
@@ -233,7 +238,8 @@ class Scans:
         """:meth:`_fill`'s points ``(xs, betas, slopes)`` on the curve inside every sample
         interval at once by :func:`automaton.kernels.curve_fill_2d` (the per-interval
         loop and :meth:`_refine_curve`, compiled: the same points), or ``None`` without
-        kernels or where the kernel leaves a point to the Python path."""
+        kernels or where the kernel leaves a point to the Python path. The betas are
+        clipped at 0, as the profile stores them."""
         data = self.ctx.kernel_data
         if data is None or len(samples) < 2:
             return None
@@ -248,7 +254,7 @@ class Scans:
             self.ctx.kappa, self.ctx.u_tol, FD_STEP, B_TOL, TIE, KINK)
         if status:
             return None
-        zl, cl, dl = z.tolist(), c.tolist(), dc.tolist()
+        zl, cl, dl = z.tolist(), np.maximum(c, 0.0).tolist(), dc.tolist()
         out, at = [], 0
         for m in counts.tolist():
             out.append((zl[at:at + m], cl[at:at + m], dl[at:at + m]))
