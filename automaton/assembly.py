@@ -15,6 +15,7 @@ import numpy as np
 
 from formulations.timelaw import interval_times
 
+from . import kernels
 from .states import Piece
 
 
@@ -105,6 +106,12 @@ def assemble(pieces: list[Piece], L: float):
 
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
+_GL_NODES = 0.5 * (_GL_X + 1.0)  # on [0, 1]
+# The cubic Hermite basis h00, h10, h01, h11 on [0, 1] at the nodes.
+_T = _GL_NODES
+_HERMITE_AT_NODES = np.array([2 * _T**3 - 3 * _T**2 + 1, _T**3 - 2 * _T**2 + _T,
+                              -2 * _T**3 + 3 * _T**2, _T**3 - _T**2])
+del _T
 
 
 def duration(xi: np.ndarray, b: np.ndarray, d_left: np.ndarray, d_right: np.ndarray,
@@ -119,24 +126,14 @@ def duration(xi: np.ndarray, b: np.ndarray, d_left: np.ndarray, d_right: np.ndar
     ``2 dxi / (s_k + s_{k+1})`` (exact for linear ``b``, the behaviour at rest;
     the samples are graded there).
     """
-    h = np.diff(xi)
     chord = interval_times(xi, np.sqrt(b))  # the one time law's chord rule
-    lo_b, hi_b = np.minimum(b[:-1], b[1:]), np.maximum(b[:-1], b[1:])
-    smooth = (lo_b > 0) & (hi_b <= 1.05 * lo_b) & (h > 0) & (fid != -1)
-    nodes = 0.5 * (_GL_X + 1.0)  # on [0, 1]
-    T = np.where(smooth, 0.0, chord)
-    idx = np.flatnonzero(smooth)
+    idx, x_nodes, bb = kernels.duration_nodes(xi, b, d_left, d_right,
+                                              np.asarray(fid, np.int64), _GL_NODES,
+                                              _HERMITE_AT_NODES)
     if idx.size:
-        x_nodes = xi[idx, None] + h[idx, None] * nodes[None, :]
-        # Hermite basis on [0, 1].
-        t = nodes[None, :]
-        h00, h10 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t
-        h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
-        bb = (h00 * b[idx, None] + h10 * (h[idx] * d_left[idx])[:, None]
-              + h01 * b[idx + 1, None] + h11 * (h[idx] * d_right[idx])[:, None])
         f_idx = fid[idx]
         for g in np.unique(f_idx[f_idx >= 0]).tolist():
             rows = np.flatnonzero(f_idx == g)
             bb[rows] = np.asarray(fn_list[g](x_nodes[rows].ravel())).reshape(len(rows), -1)
-        T[idx] = 0.5 * h[idx] * np.sum(_GL_W[None, :] / np.sqrt(np.maximum(bb, 1e-300)), axis=1)
+    T = kernels.duration_terms(xi, np.asarray(chord, float), idx, bb, _GL_W)
     return float(np.sum(T))

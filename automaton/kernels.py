@@ -1445,18 +1445,29 @@ def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
         for i in range(n - 1):
             mids[i] = etas[i] + 0.5 * (etas[i + 1] - etas[i])
         b_mid, d_mid = _arc_sample(packed, mids, span, h)
-        add = [0.0]
+        added = np.zeros(n - 1, np.bool_)
+        n_add = 0
         for i in range(n - 1):
             hh = etas[i + 1] - etas[i]
             b_mean = 0.5 * (bs[i] + bs[i + 1])
             miss = 0.5 * abs((bs[i + 1] - bs[i]) / hh - d_mid[i]) \
                 + kappa * abs(b_mean - b_mid[i])
             if miss > u_tol and hh > 2.0 * _h_acc(b_mean, rtol, u_tol, floor):
-                add.append(mids[i])
-        if len(add) == 1:
+                added[i] = True
+                n_add += 1
+        if n_add == 0:
             break
-        etas = np.sort(np.concatenate((etas, np.array(add[1:]))))
-        bs, ds = _arc_sample(packed, etas, span, h)
+        # Each added midpoint lies strictly inside its chord (hh > 2 h_acc > 0), so the
+        # sorted samples interleave; its b and slope are the ones just evaluated.
+        e_new, b_new, d_new = np.empty(n + n_add), np.empty(n + n_add), np.empty(n + n_add)
+        j = 0
+        for i in range(n):
+            e_new[j], b_new[j], d_new[j] = etas[i], bs[i], ds[i]
+            j += 1
+            if i < n - 1 and added[i]:
+                e_new[j], b_new[j], d_new[j] = mids[i], b_mid[i], d_mid[i]
+                j += 1
+        etas, bs, ds = e_new, b_new, d_new
     n = etas.shape[0]
     h_min = np.empty(n)
     for i in range(n):
@@ -1466,3 +1477,55 @@ def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
             keep = resolvable_keep(etas, h_min)
             return etas[keep], bs[keep], ds[keep]
     return etas, bs, ds
+
+
+# -- the duration integral (automaton.assembly.duration) -----------------------------
+@njit(cache=True)
+def duration_nodes(xi, b, d_left, d_right, fid, nodes, basis):
+    """The smooth intervals of :func:`automaton.assembly.duration` and their Gauss nodes.
+
+    An interval is smooth where ``0 < min b``, ``max b <= 1.05 min b``, it has length
+    and it is not a gap between pieces (``fid != -1``). Returns ``(idx, x_nodes, bb)``:
+    the smooth intervals, their nodes ``xi_i + h_i nodes`` and the cubic Hermite of
+    ``(b, db/dxi)`` there (``basis``: the four Hermite functions at the nodes, rows
+    ``h00, h10, h01, h11``), computed in the order of the numpy form it replaced.
+    """
+    n = xi.shape[0] - 1
+    q_n = nodes.shape[0]
+    idx = np.empty(n, np.int64)
+    count = 0
+    for i in range(n):
+        h = xi[i + 1] - xi[i]
+        lo_b, hi_b = min(b[i], b[i + 1]), max(b[i], b[i + 1])
+        if lo_b > 0 and hi_b <= 1.05 * lo_b and h > 0 and fid[i] != -1:
+            idx[count] = i
+            count += 1
+    idx = idx[:count]
+    x_nodes = np.empty((count, q_n))
+    bb = np.empty((count, q_n))
+    for r in range(count):
+        i = idx[r]
+        h = xi[i + 1] - xi[i]
+        h_left, h_right = h * d_left[i], h * d_right[i]
+        for q in range(q_n):
+            x_nodes[r, q] = xi[i] + h * nodes[q]
+            bb[r, q] = (basis[0, q] * b[i] + basis[1, q] * h_left + basis[2, q] * b[i + 1]
+                        + basis[3, q] * h_right)
+    return idx, x_nodes, bb
+
+
+@njit(cache=True)
+def duration_terms(xi, chord, idx, bb, weights):
+    """Per-interval times: ``h/2 sum_q w_q / sqrt(b_q)`` on the smooth intervals
+    ``idx`` (Gauss-Legendre on ``bb``), the chord rule's ``chord`` elsewhere."""
+    T = chord.copy()
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        acc = 0.0
+        for q in range(weights.shape[0]):
+            v = bb[r, q]
+            v = 1e-300 if v < 1e-300 else v  # NaN stays NaN, as np.maximum
+            t = weights[q] / math.sqrt(v)
+            acc = t if q == 0 else acc + t
+        T[i] = 0.5 * (xi[i + 1] - xi[i]) * acc
+    return T
