@@ -20,10 +20,45 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
 from . import kernels
+
+
+@cache
+def dot_rounding(trials: int = 64) -> bool:
+    """Whether numpy's BLAS rounds the small dot products of scipy's RK45 (its stage
+    sums ``np.dot(K[:s].T, a[:s])``, error estimate and dense output ``Q . p``, 1 to
+    7 terms) as a fused multiply-add chain (``True``) or as a plain sequence of
+    products and sums (``False``).
+
+    The compiled arcs round them the same way, so that they take scipy's steps
+    exactly (RK45's step control turns one ulp into other step sequences, and
+    durations 1e-9 apart). Which one depends on the BLAS kernel the CPU selects:
+    measured a fused chain on an Intel Xeon and a plain sequence on an AMD EPYC
+    (OpenBLAS 0.3.31, both). Decided on seeded random probes of each length in the
+    stage-sum shape; a BLAS that rounds neither way leaves the fused form (the
+    arcs are then scipy's to the integration tolerance, not to rounding).
+    """
+    rng = np.random.default_rng(20261219)
+    plain = True
+    for n in range(2, 8):
+        for _ in range(trials):
+            K = rng.normal(size=(7, 1))
+            a = rng.normal(size=7)
+            ref = float(np.dot(K[:n].T, a[:n])[0])
+            x, y = K[:n, 0], a[:n]
+            acc = x[0] * y[0]
+            for i in range(1, n):
+                acc = acc + x[i] * y[i]
+            if acc != ref:
+                plain = False
+                break
+        if not plain:
+            break
+    return not plain
 
 # The planner's event names, in the kernels' slot order.
 EVENT_NAMES = ("e_top", "e_bot", "e_cap", "e_better", "e_zero", "e_back", "e_int")
@@ -96,7 +131,8 @@ class ArcSolution:
         if len(self.runs) == 1:
             out = self.runs[0](flat)
         else:
-            out = kernels.composite_many(*self.packed, np.ascontiguousarray(flat))
+            out = kernels.composite_many(*self.packed, np.ascontiguousarray(flat),
+                                         dot_rounding())
         return out.reshape((1,) + np.shape(eta))
 
 
@@ -129,7 +165,7 @@ def arc_data(k: int, sigma: int, x0: float, b_floor: float, m_tol: float, others
             np.array(others, np.int64), ending_mask, float(soon), k_left, kind_left,
             bool(use_ref), float(r_lo), float(r_hi),
             np.full(len(EVENT_NAMES), -math.inf) if arm is None else arm,
-            np.zeros(len(EVENT_NAMES)) if offset is None else offset, used)
+            np.zeros(len(EVENT_NAMES)) if offset is None else offset, used, dot_rounding())
 
 
 def armed(arc: tuple, arming: dict[str, tuple[float, float]]) -> tuple:
@@ -140,7 +176,7 @@ def armed(arc: tuple, arming: dict[str, tuple[float, float]]) -> tuple:
     for name, (a, off) in arming.items():
         arm[EVENT_NAMES.index(name)] = a
         offset[EVENT_NAMES.index(name)] = off
-    return arc[:13] + (arm, offset, arc[15])
+    return arc[:13] + (arm, offset) + arc[15:]
 
 
 def pack_reference(parts: list[tuple[float, float, object]], cap: float):
@@ -204,14 +240,14 @@ def pack_reference(parts: list[tuple[float, float, object]], cap: float):
             cat(seg_q, (0, 4)).reshape(-1, 4), cat(ts_all), np.array(herm_lo, np.int64),
             np.array(herm_hi, np.int64), cat(herm_x),
             np.ascontiguousarray(np.concatenate(herm_cols, axis=1)) if herm_cols
-            else np.zeros((4, 1)), float(cap))
+            else np.zeros((4, 1)), float(cap), dot_rounding())
 
 
 def empty_reference(cap: float):
     """A reference tuple for arcs without one (keeps the kernels' types fixed)."""
     z, zi = np.zeros(0), np.zeros(0, np.int64)
     return (z, zi, zi, z, z, zi, zi, z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z, zi, zi, z,
-            np.zeros((4, 1)), float(cap))
+            np.zeros((4, 1)), float(cap), dot_rounding())
 
 
 def values(data, arc, ref, eta: float, b: float) -> tuple[int, float, np.ndarray]:

@@ -39,11 +39,15 @@ point or step:
     (a sign change between step ends, then brentq on the dense output), and the
     planner's defect test; ``arc_samples_2d`` the arc's output samples.
 
-Every small product is rounded as BLAS (through numpy and scipy) rounds it: a
-sequential fused multiply-add chain (:func:`_dot3`, :func:`_ddot`; measured on
-OpenBLAS for ``(rows x 3) @ (3 x 3)`` and ddot of up to 8 terms), so the
-compiled path repeats the Python path's floats and scipy's step sequences (a
-plain sum differs by an ulp, which step control turns into 1e-8 in T). A point
+Every small product is rounded as BLAS (through numpy and scipy) rounds it, so
+the compiled path repeats the Python path's floats and scipy's step sequences
+(an ulp off, step control turns it into other steps and 1e-9 in T): the
+``(rows x 3) @ (3 x 3)`` products as a sequential fused multiply-add chain
+(:func:`_dot3`; OpenBLAS on Intel and AMD alike), the dot products of up to 8
+terms of RK45 and its dense output as that chain or as a plain multiply-add
+sequence (:func:`_ddot`'s ``fused``), whichever this machine's BLAS kernel does
+(measured once per process by :func:`automaton.compiled.dot_rounding`: fused on
+an Intel Xeon, plain on an AMD EPYC). A point
 the kernels cannot answer (a non-trivial equality row, a NaN slice) returns
 status 1 and the Python path answers it. Scenario data travel as arguments
 (numba freezes globals at compile time) and all kernels live in this one module
@@ -86,11 +90,17 @@ def _dot3(H, r: int, M, c: int) -> float:
 
 
 @njit(cache=True)
-def _ddot(x, y, n: int) -> float:
-    """``np.dot(x[:n], y[:n])`` of 1-D arrays, rounded as BLAS ddot."""
+def _ddot(x, y, n: int, fused: bool) -> float:
+    """``np.dot(x[:n], y[:n])`` of 1-D arrays, rounded as numpy's BLAS rounds the small
+    dot products of scipy's RK45: a fused multiply-add chain (``fused``) or a plain
+    multiply-then-add sequence (:func:`automaton.compiled.dot_rounding` tells which)."""
     acc = x[0] * y[0]
-    for i in range(1, n):
-        acc = _fma(x[i], y[i], acc)
+    if fused:
+        for i in range(1, n):
+            acc = _fma(x[i], y[i], acc)
+    else:
+        for i in range(1, n):
+            acc = acc + x[i] * y[i]
     return acc
 
 
@@ -849,7 +859,7 @@ def _hermite_eval(xk, ck, x: float) -> float:
 
 
 @njit(cache=True)
-def _quartic(seg_t, seg_h, seg_y, seg_q, s: int, t: float, p) -> float:
+def _quartic(seg_t, seg_h, seg_y, seg_q, s: int, t: float, p, fused: bool) -> float:
     """Step ``s``'s dense output at ``t``, rounded as scipy's ``h Q . p + y_old`` (the
     ``Q . p`` a ddot); ``p``: scratch of 4 floats (no allocation per point)."""
     x = (t - seg_t[s]) / seg_h[s]
@@ -857,15 +867,15 @@ def _quartic(seg_t, seg_h, seg_y, seg_q, s: int, t: float, p) -> float:
     p[1] = p[0] * x
     p[2] = p[1] * x
     p[3] = p[2] * x
-    return seg_h[s] * _ddot(seg_q[s], p, 4) + seg_y[s]
+    return seg_h[s] * _ddot(seg_q[s], p, 4, fused) + seg_y[s]
 
 
 @njit(cache=True)
-def _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t: float, p) -> float:
+def _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t: float, p, fused: bool) -> float:
     """One RK45 run's dense output at ``t`` (scipy's OdeSolution segment rule)."""
     nseg = seg_t.shape[0]
     s = np.searchsorted(ts, t, side="left") - 1
-    return _quartic(seg_t, seg_h, seg_y, seg_q, min(max(s, 0), nseg - 1), t, p)
+    return _quartic(seg_t, seg_h, seg_y, seg_q, min(max(s, 0), nseg - 1), t, p, fused)
 
 
 @njit(cache=True)
@@ -897,23 +907,23 @@ def _composite_step(r0: int, r1: int, run_start, seg_lo, seg_hi, ts_lo, ts_all,
 
 @njit(cache=True)
 def _composite_at(r0: int, r1: int, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
-                  seg_q, ts_all, eta: float, p) -> float:
+                  seg_q, ts_all, eta: float, p, fused: bool) -> float:
     """Runs ``r0 .. r1 - 1`` of consecutive RK45 runs at ``eta`` (:func:`_composite_step`,
     then the arithmetic of :func:`_dense_eval`)."""
     s = _composite_step(r0, r1, run_start, seg_lo, seg_hi, ts_lo, ts_all, eta)
-    return _quartic(seg_t, seg_h, seg_y, seg_q, s, eta, p)
+    return _quartic(seg_t, seg_h, seg_y, seg_q, s, eta, p, fused)
 
 
 @njit(cache=True)
 def composite_many(run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all,
-                   etas):
+                   etas, fused: bool):
     """:func:`_composite_at` of all runs at every ``eta`` of ``etas``."""
     out = np.empty(etas.shape[0])
     p = np.empty(4)
     n = run_start.shape[0]
     for i in range(etas.shape[0]):
         out[i] = _composite_at(0, n, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
-                               seg_q, ts_all, etas[i], p)
+                               seg_q, ts_all, etas[i], p, fused)
     return out
 
 
@@ -928,12 +938,12 @@ def _reference(ref, x: float) -> float:
     """
     (starts, kinds, sigmas, x0s, spans, run_lo, run_hi, run_start, seg_lo, seg_hi,
      ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all, herm_lo, herm_hi, herm_x, herm_c,
-     cap) = ref
+     cap, fused) = ref
     i = max(np.searchsorted(starts, x, side="right") - 1, 0)
     if kinds[i] == 0:
         eta = min(max(sigmas[i] * (x - x0s[i]), 0.0), spans[i])
         v = _composite_at(run_lo[i], run_hi[i], run_start, seg_lo, seg_hi, ts_lo, seg_t,
-                          seg_h, seg_y, seg_q, ts_all, eta, np.empty(4))
+                          seg_h, seg_y, seg_q, ts_all, eta, np.empty(4), fused)
     else:
         a, c = herm_lo[i], herm_hi[i]
         v = _hermite_eval(herm_x[a:c + 1], herm_c[:, a:c], x)
@@ -975,7 +985,7 @@ def _events(data, arc, ref, eta: float, b: float, out):
     """The arc's event values at ``(eta, b)`` into ``out`` (armed: ``-1`` before
     ``arm[i]``, less ``offset[i]`` after; slots not in use ``-1``); returns the status."""
     (k, sigma, x0, b_floor, m_tol, others, ending, soon, k_left, kind_left, use_ref,
-     r_lo, r_hi, arm, offset, used) = arc
+     r_lo, r_hi, arm, offset, used, _) = arc
     x = x0 + sigma * eta
     status, M, lines, active, blo, bhi = point_2d(data, x)
     cap, tol = data[22], data[23]
@@ -1036,7 +1046,7 @@ def arc_values(data, arc, ref, eta: float, b: float):
 
 @njit(cache=True)
 def _event_at(data, arc, ref, i: int, seg_t, seg_h, seg_y, seg_q, ts, t: float, buf):
-    b = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t, buf[N_EVENTS:])
+    b = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t, buf[N_EVENTS:], arc[16])
     _events(data, arc, ref, t, b, buf)
     return buf[i]
 
@@ -1130,7 +1140,7 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
     step ends (the last one the event root), the per-step dense output; status
     ``RUN_STIFF`` as soon as the run has more than ``max_steps`` points.
     """
-    k, sigma, x0 = arc[0], arc[1], arc[2]
+    k, sigma, x0, fused = arc[0], arc[1], arc[2], arc[16]
     ts = [t0]
     ys = [y0]
     st_t = [0.0]
@@ -1195,17 +1205,17 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
             # plain loop rounds differently, and the step control turns that into a
             # different step sequence.
             for st in range(1, 6):
-                dy = _ddot(K, _RK_A[st], st) * h
+                dy = _ddot(K, _RK_A[st], st, fused) * h
                 s, K[st] = _rhs(data, k, sigma, x0 + sigma * (t + _RK_C[st] * h), y + dy)
                 bad = bad or s != _ANSWERED
-            y_new = y + h * _ddot(K, _RK_B, 6)
+            y_new = y + h * _ddot(K, _RK_B, 6, fused)
             s, f_new = _rhs(data, k, sigma, x0 + sigma * (t + h), y_new)
             bad = bad or s != _ANSWERED
             if bad:
                 return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
             K[6] = f_new
             scale = atol + max(abs(y), abs(y_new)) * rtol
-            e_n = _ddot(K, _RK_E, 7) * h / scale
+            e_n = _ddot(K, _RK_E, 7, fused) * h / scale
             error_norm = math.sqrt(e_n * e_n)  # scipy's RMS norm of one component
             if error_norm < 1:
                 if error_norm == 0:
@@ -1255,7 +1265,7 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
                         root, which = r_i, i
             status, fired = 1, which
             t = root
-            y = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts_arr, t, buf[N_EVENTS:])
+            y = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts_arr, t, buf[N_EVENTS:], fused)
         for i in range(N_EVENTS):
             g[i] = g_new[i]
         if len(ts) > 1 and ts[len(ts) - 1] == t:
@@ -1287,16 +1297,16 @@ def defect_2d(data, arc, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float
     if n < 2:
         return -1
     d = 1e-7 * max(1.0, ts[n - 1])
-    k, sigma, x0 = arc[0], arc[1], arc[2]
+    k, sigma, x0, fused = arc[0], arc[1], arc[2], arc[16]
     p = np.empty(4)
     for i in range(n - 1):
         h = ts[i + 1] - ts[i]
         worst = 0.0
         for q in range(probes_at.shape[0]):
             e = ts[i] + h * probes_at[q]
-            v = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e, p)
-            slope = (_dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e + d, p)
-                     - _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e - d, p)) / (2 * d)
+            v = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e, p, fused)
+            slope = (_dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e + d, p, fused)
+                     - _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e - d, p, fused)) / (2 * d)
             s, f = _rhs(data, k, sigma, x0 + sigma * e, v)
             if s != _ANSWERED:
                 return -2

@@ -2,7 +2,8 @@
 
 The compiled AF/DB arcs repeat scipy's RK45 (Dormand-Prince step control, dense
 output, event location by Brent's method) operation for operation, with the small
-dot products rounded as BLAS rounds them (a fused multiply-add chain). So on the
+dot products rounded as this machine's BLAS rounds them (a fused multiply-add chain
+or a plain sequence: ``automaton.compiled.dot_rounding``). So on the
 built-ins a plan through the compiled arcs equals the one through ``solve_ivp`` to
 rounding: same events, same samples, durations within 1e-12 relative (measured:
 6e-15 on the built-ins and 60 fuzz scenarios). A looser agreement would mean the
@@ -151,3 +152,21 @@ def test_every_kernel_is_cached_on_disk():
     assert len(dispatchers) > 10
     for d in dispatchers:
         assert d._cache.__class__.__name__ == "FunctionCache", d.__name__
+
+
+@pytest.mark.parametrize("shape", ["stage", "dense"])
+def test_dot_rounding_matches_numpy(shape):
+    """The rounding the kernels chose is numpy's on fresh probes of both shapes scipy's
+    RK45 uses (stage sums ``K[:s].T . a[:s]``, dense output ``Q . p``), every length
+    1-8: the premise of the bitwise agreement above."""
+    fused = compiled.dot_rounding()
+    rng = np.random.default_rng(7)
+    for n in range(1, 9):
+        for _ in range(200):
+            if shape == "stage":
+                K, a = rng.normal(size=(8, 1)), rng.normal(size=8)
+                ref, x, y = float(np.dot(K[:n].T, a[:n])[0]), K[:n, 0].copy(), a[:n].copy()
+            else:
+                Q, p = rng.normal(size=(1, n)), rng.normal(size=n)
+                ref, x, y = float(np.dot(Q, p)[0]), Q[0].copy(), p
+            assert kernels._ddot(x, y, n, fused) == ref
