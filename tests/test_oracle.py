@@ -480,3 +480,21 @@ def test_automaton_engine_b_ranges_keep_the_ballistic_point():
             queries += int(nonempty.sum())
             points += int(np.sum(nonempty & (hi_l - lo_l <= 1e-9 * np.maximum(1.0, hi_l))))
     assert plain >= 8 and queries > 1000 and points > 10  # point polygons were exercised
+
+
+def test_unique_rows_matches_np_unique():
+    """``faces.unique_rows`` (one lexsort) returns ``np.unique(axis=0)``'s rows in its
+    order: rounded float rows with many duplicates, exact ties (the signed zeros
+    a rounding leaves compare equal), integer pairs, and the edge cases with
+    fewer than two rows, no columns, or NaN (handed to ``np.unique``)."""
+    from formulations.oracle.faces import unique_rows
+
+    rng = np.random.default_rng(3)
+    cases = [np.round(rng.normal(size=(n, d)), 1) for n in (2, 7, 40, 300) for d in (1, 3, 7)]
+    cases += [rng.integers(0, 5, size=(200, 2)), np.zeros((0, 3)), np.ones((1, 4)),
+              np.zeros((5, 0)), np.array([[0.0, 1.0], [np.nan, 0.0], [0.0, 1.0]]),
+              np.array([[1.0, 1e-17], [1.0, -1e-17], [0.5, 2.0]]).round(12)]
+    for rows in cases:
+        ours, ref = unique_rows(rows), np.unique(rows, axis=0)
+        assert ours.shape == ref.shape and ours.dtype == ref.dtype
+        np.testing.assert_array_equal(ours, ref)

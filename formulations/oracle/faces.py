@@ -60,12 +60,45 @@ def contact_wrench_vertices(stance: Stance, dim: int) -> np.ndarray:
         torques = moment(np.broadcast_to(contact.position, forces.shape), forces)
         simplex = np.vstack([np.zeros(wrench_dim), np.hstack([forces, torques])])
         total = (total[:, None, :] + simplex[None, :, :]).reshape(-1, wrench_dim)
-    return np.unique(np.round(total, 12), axis=0)
+    return unique_rows(np.round(total, 12))
+
+
+def unique_rows(rows: np.ndarray) -> np.ndarray:
+    """``np.unique(rows, axis=0)`` of a 2-D array without NaN, by one ``lexsort``.
+
+    ``np.unique`` over rows sorts a structured (one field per column) view,
+    comparing rows field by field: the lexicographic order, which
+    ``np.lexsort`` on the columns (first column as primary key) gives as
+    well, at a fraction of the cost (1.3 ms against 19 ms for the ~8000 facet
+    equations of a 3-D tripod stance, 0.04 ms against 0.12 ms for the few
+    points of a 2-D stance). Rows equal as floats count as duplicates in both;
+    the stable lexsort keeps the first of each run, and among rows that differ
+    only in the sign of a zero so may ``np.unique``'s quicksort (its order of
+    equal rows is not specified): the oracle data of the built-in and fuzz
+    scenarios come out bitwise the same. Arrays with NaN (which the two sorts
+    order differently) or no columns go to ``np.unique``.
+    """
+    if rows.ndim != 2 or rows.shape[1] == 0 or (rows.dtype.kind == "f"
+                                                and np.isnan(rows).any()):
+        return np.unique(rows, axis=0)
+    if len(rows) < 2:
+        return rows.copy()
+    ordered = rows[np.lexsort(rows.T[::-1])]
+    keep = np.empty(len(ordered), dtype=bool)
+    keep[0] = True
+    np.any(ordered[1:] != ordered[:-1], axis=1, out=keep[1:])
+    return ordered[keep]
 
 
 def _reduce_to_hull_vertices(points: np.ndarray) -> np.ndarray:
-    """Keep only the hull vertices (keeps the Minkowski sum small)."""
-    points = np.unique(np.round(points, 12), axis=0)
+    """Keep only the hull vertices (keeps the Minkowski sum small).
+
+    At most three points are always returned as they are (rank < 2, or
+    affinely independent): the affine hull is not computed for them.
+    """
+    points = unique_rows(np.round(points, 12))
+    if len(points) <= 3:
+        return points
     w0, basis, _ = _affine_hull(points)
     if basis.shape[1] < 2 or len(points) <= basis.shape[1] + 1:
         return points
@@ -82,7 +115,10 @@ def _affine_hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     centred = points - w0
     if len(points) == 1:
         return w0, np.zeros((points.shape[1], 0)), np.eye(points.shape[1])
-    _, sing, vt = np.linalg.svd(centred, full_matrices=True)
+    # Only the right singular vectors are used: with at least as many points as
+    # coordinates the reduced SVD has all of them (the same LAPACK values as
+    # the full one) without forming the (n, n) left factor.
+    _, sing, vt = np.linalg.svd(centred, full_matrices=len(points) < points.shape[1])
     rank = int(np.sum(sing > _HULL_RANK_TOL * max(sing[0], 1e-300)))
     return w0, vt[:rank].T, vt[rank:].T
 
@@ -108,7 +144,7 @@ class WrenchFaces:
             simplices = renumber[hull.simplices]
             normals, offsets = hull.equations[:, :-1], hull.equations[:, -1]
             # qhull triangulates facets: merge duplicated hyperplanes.
-            eq = np.unique(np.round(np.column_stack([normals, offsets]), 10), axis=0)
+            eq = unique_rows(np.round(np.column_stack([normals, offsets]), 10))
             normals, offsets = eq[:, :-1], eq[:, -1]
         elif rank == 1:
             normals = np.array([[1.0], [-1.0]])
@@ -130,7 +166,7 @@ class WrenchFaces:
         if self.vertices is not None:
             tri = np.sort(simplices, axis=1)
             pairs = np.concatenate([tri[:, [0, 1]], tri[:, [0, 2]], tri[:, [1, 2]]])
-            self.edges = np.unique(pairs, axis=0)
+            self.edges = unique_rows(pairs)
 
 
 class FacesOracle(StanceOracle):
