@@ -29,22 +29,18 @@ import os
 import sys
 from collections import OrderedDict
 from collections.abc import Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from formulations.discretize import Grid
 from formulations.errors import OptionError, ScheduleError, SolverError, SolverNotFound
 from formulations.model import Scenario
 from formulations.plan import Failure, Plan, PlanStatus
 from formulations.registry import MI_SOLVERS, Entry, Registry
-from formulations.schedules import (
-    CHATTER_RULES,
-    Schedule,
-    grid_for,
-    make_schedule,
-    needs_automaton,
-)
+
+if TYPE_CHECKING:  # imported where a fixed-schedule method needs them, not by `mctopp plan`
+    from formulations.discretize import Grid
+    from formulations.schedules import Schedule
 
 # Per-process cache of the automaton plans that the auto* schedules are derived
 # from (a sweep runs many SOCP/toppra runs per scenario): the most recent ones.
@@ -86,6 +82,8 @@ def resolve_schedule(scenario: Scenario, spec: str | Schedule | list[str], grid:
     :func:`~formulations.schedules.make_schedule` as it is. Returns an infeasible
     :class:`Plan` of ``method`` when the automaton proves the path untraversable.
     """
+    from formulations.schedules import CHATTER_RULES, grid_for, make_schedule, needs_automaton
+
     g = grid_for(scenario, grid, spec)
     if chatter not in CHATTER_RULES:
         raise OptionError("chatter", f"must be one of {', '.join(CHATTER_RULES)}, "
@@ -129,6 +127,8 @@ def _positive_or_none(name: str, value: Any, unit: str) -> None:
 
 
 def _check_grid(grid: Any) -> None:
+    from formulations.discretize import Grid  # lazy: see the imports above
+
     if not isinstance(grid, Grid):
         _positive_int("grid", grid)
 
@@ -172,6 +172,8 @@ def _automaton(scenario: Scenario, *, backend: str | None = None, **_: Any) -> P
 
 def _fixed_schedule(scenario: Scenario, method: str, schedule: Any, grid: Any, backend: str,
                     chatter: str | None) -> Schedule | Plan:
+    from formulations.schedules import Schedule  # lazy: see the imports above
+
     _check_grid(grid)
     if schedule is not None and not isinstance(schedule, str | Schedule | list | tuple):
         raise OptionError("schedule", f"must be a schedule source, got {schedule!r}")

@@ -51,18 +51,21 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sp
 
-from .discretize import Grid, interval_dynamics
 from .dynamics import SparseRows, sparse_rows, stack_sparse
 from .model import Scenario
 from .oracle import EXACT_BACKEND, make_stance_oracle
 from .plan import Failure, Plan, PlanStatus
 from .registry import Entry, Registry
-from .schedules import Schedule, grid_for, make_schedule
+
+if TYPE_CHECKING:  # the grids and schedules are imported where a problem is built:
+    # the command line imports this module for SOCP_BACKENDS' names only
+    from .discretize import Grid
+    from .schedules import Schedule
 
 log = logging.getLogger(__name__)
 
@@ -145,6 +148,8 @@ def solve_socp(scenario: Scenario, schedule: str | Schedule | list[str], grid: i
     midpoint (exact check with the faces oracle). ``time_limit`` in seconds;
     ``solver_opts`` override the defaults above.
     """
+    from .schedules import grid_for, make_schedule
+
     runner = SOCP_BACKENDS.require(backend).target
     g = grid_for(scenario, grid, schedule)
     method = "socp"
@@ -190,6 +195,7 @@ def build_cvxpy_problem(scenario: Scenario, schedule: Schedule) -> tuple[Any, An
     """The CVXPY problem and its ``b`` variable (one vectorised block per stance)."""
     import cvxpy as cp
 
+    from .discretize import interval_dynamics
     from .lipp_boyd import lipp_boyd_core, stance_dynamics_constraints
 
     g = schedule.grid
@@ -267,6 +273,8 @@ def build_linear_layout(scenario: Scenario, schedule: Schedule) -> LinearLayout:
     statement at the midpoints, with ``u = a_k`` and ``b = (b_k + b_k+1) / 2``
     (the same rows as the CVXPY model's :func:`~formulations.dynamics.cvxpy_constraints`).
     """
+    from .discretize import interval_dynamics
+
     g = schedule.grid
     n = g.n_intervals
     nb, nc = n + 1, n + 1
