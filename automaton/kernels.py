@@ -110,6 +110,15 @@ def wrench_2d(xi: float, length: float, tx_breaks: np.ndarray, tx_coef: np.ndarr
     ``tx_coef`` (pieces, 4): cubic coefficients of ``t(xi)``, highest first;
     ``c_coef`` (pieces, 4, 2): those of the planar curve ``c(t)``.
     """
+    out = np.empty((3, 3))
+    _wrench_into(out, xi, length, tx_breaks, tx_coef, c_breaks, c_coef, mass, g0, g1)
+    return out
+
+
+@njit(cache=True)
+def _wrench_into(out, xi: float, length: float, tx_breaks, tx_coef, c_breaks, c_coef,
+                 mass: float, g0: float, g1: float) -> None:
+    """:func:`wrench_2d` into ``out`` (3 x 3): the compiled loops reuse one buffer."""
     x = min(max(xi, 0.0), length)
     i = _piece_index(tx_breaks, x)
     d = x - tx_breaks[i]
@@ -132,13 +141,58 @@ def wrench_2d(xi: float, length: float, tx_breaks: np.ndarray, tx_coef: np.ndarr
     dot = d2x * tx + d2y * ty
     kx, ky = (d2x - dot * tx) / sp2, (d2y - dot * ty) / sp2
     m = mass
-    out = np.empty((3, 3))
     out[0, 0], out[0, 1], out[0, 2] = m * tx, m * kx, -m * g0
     out[1, 0], out[1, 1], out[1, 2] = m * ty, m * ky, -m * g1
     out[2, 0] = m * (x0 * ty - x1 * tx)
     out[2, 1] = m * (x0 * ky - x1 * kx)
     out[2, 2] = -m * (x0 * g1 - x1 * g0)
-    return out
+
+
+@njit(cache=True)
+def _stance_lines(M, H, h, offsets, counts, k: int, lines, row: int, eps: float,
+                  u_box: float, cap: float) -> None:
+    """Stance ``k``'s envelope lines at ``M`` into row ``row`` of the line buffers
+    ``lines`` (the layout of :func:`lines_2d`), its three counts included."""
+    up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z = lines
+    up_c[row, 0], up_s[row, 0] = u_box * 1.0, 0.0 * 1.0
+    lw_c[row, 0], lw_s[row, 0] = u_box * -1.0, 0.0 * -1.0
+    z_gb[row, 0], z_g[row, 0] = 1.0, cap
+    z_gb[row, 1], z_g[row, 1] = -1.0, 0.0
+    iu, il, iz = 1, 1, 2
+    for r in range(offsets[k], offsets[k] + counts[k]):
+        a, gb = _dot3(H, r, M, 0), _dot3(H, r, M, 1)
+        g = h[r] - _dot3(H, r, M, 2)
+        if a > eps:
+            inv = 1.0 / a
+            up_c[row, iu], up_s[row, iu] = g * inv, gb * inv
+            iu += 1
+        elif a < -eps:
+            inv = 1.0 / a
+            lw_c[row, il], lw_s[row, il] = g * inv, gb * inv
+            il += 1
+        else:
+            z_gb[row, iz], z_g[row, iz] = gb, g
+            iz += 1
+    n_up[row], n_lw[row], n_z[row] = iu, il, iz
+
+
+@njit(cache=True)
+def _line_buffers(n: int, width: int):
+    """Empty line buffers of ``n`` stances (rows) of up to ``width`` lines each: the
+    tuple ``(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z)`` of :func:`lines_2d`
+    (no lines in any row)."""
+    return (np.empty((n, width)), np.empty((n, width)), np.zeros(n, np.int64),
+            np.empty((n, width)), np.empty((n, width)), np.zeros(n, np.int64),
+            np.empty((n, width)), np.empty((n, width)), np.zeros(n, np.int64))
+
+
+@njit(cache=True)
+def _line_width(counts) -> int:
+    """Lines per stance at most: its rows and the two box rows (at least 2)."""
+    width = 2
+    for k in range(counts.shape[0]):
+        width = max(width, counts[k] + 2)
+    return width
 
 
 @njit(cache=True)
@@ -150,46 +204,68 @@ def lines_2d(M: np.ndarray, H: np.ndarray, h: np.ndarray, offsets: np.ndarray,
     (rows of the ``(n, R + 2)`` arrays) the upper lines ``u <= up_c - up_s b``
     (the box line ``u <= u_box`` first), the lower lines, and the pure-``b`` rows
     ``z_gb b <= z_g`` (the box rows ``b <= cap``, ``-b <= 0`` first). Inactive
-    stances have no lines.
+    stances have no lines. (The rows ``G (u, b) <= g`` are ``H [A | c]``, rounded as
+    numpy's matrix product.)
     """
     n = counts.shape[0]
-    # rows (a, G_b, H c) = H [A | c], rounded as numpy's matrix product
-    width = 2
+    lines = _line_buffers(n, _line_width(counts))
     for k in range(n):
-        width = max(width, counts[k] + 2)
-    up_c = np.empty((n, width))
-    up_s = np.empty((n, width))
-    lw_c = np.empty((n, width))
-    lw_s = np.empty((n, width))
-    z_gb = np.empty((n, width))
-    z_g = np.empty((n, width))
-    n_up = np.zeros(n, np.int64)
-    n_lw = np.zeros(n, np.int64)
-    n_z = np.zeros(n, np.int64)
-    for k in range(n):
-        if not active[k]:
-            continue
-        up_c[k, 0], up_s[k, 0] = u_box * 1.0, 0.0 * 1.0
-        lw_c[k, 0], lw_s[k, 0] = u_box * -1.0, 0.0 * -1.0
-        z_gb[k, 0], z_g[k, 0] = 1.0, cap
-        z_gb[k, 1], z_g[k, 1] = -1.0, 0.0
-        iu, il, iz = 1, 1, 2
-        for r in range(offsets[k], offsets[k] + counts[k]):
-            a, gb = _dot3(H, r, M, 0), _dot3(H, r, M, 1)
-            g = h[r] - _dot3(H, r, M, 2)
-            if a > eps:
-                inv = 1.0 / a
-                up_c[k, iu], up_s[k, iu] = g * inv, gb * inv
-                iu += 1
-            elif a < -eps:
-                inv = 1.0 / a
-                lw_c[k, il], lw_s[k, il] = g * inv, gb * inv
-                il += 1
+        if active[k]:
+            _stance_lines(M, H, h, offsets, counts, k, lines, k, eps, u_box, cap)
+    return lines
+
+
+@njit(cache=True)
+def _stance_range(lines, row: int, tol: float, ballistic_b: float):
+    """``(b_min, b_max)`` of the (valid) stance whose lines are row ``row`` of ``lines``
+    (the rule of :func:`b_ranges_2d`)."""
+    up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z = lines
+    b_lo, b_hi = EMPTY_LO, EMPTY_HI
+    lo, hi, bad = -math.inf, math.inf, False
+    for j in range(n_up[row]):
+        cj, sj = up_c[row, j], up_s[row, j]
+        for i in range(n_lw[row]):
+            alpha = cj - lw_c[row, i]
+            beta = lw_s[row, i] - sj
+            scale = alpha if alpha > 1.0 else (-alpha if alpha < -1.0 else 1.0)
+            if (beta if beta >= 0.0 else -beta) <= 1e-15 * scale:
+                if alpha < -tol * scale:
+                    bad = True
+            elif beta < 0.0:
+                r = -alpha / beta
+                if r < hi:
+                    hi = r
             else:
-                z_gb[k, iz], z_g[k, iz] = gb, g
-                iz += 1
-        n_up[k], n_lw[k], n_z[k] = iu, il, iz
-    return up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z
+                r = -alpha / beta
+                if r > lo:
+                    lo = r
+    for i in range(n_z[row]):
+        gb, g = z_gb[row, i], z_g[row, i]
+        if gb > 0.0:
+            r = g / gb
+            if r < hi:
+                hi = r
+        elif gb < 0.0:
+            r = g / gb
+            if r > lo:
+                lo = r
+        elif g < -tol * max(1.0, abs(g)):
+            bad = True
+    if lo > hi + tol * max(1.0, abs(hi) if math.isfinite(hi) else 0.0):
+        bad = True
+    hi = max(hi, lo)
+    if not bad:
+        lo = max(lo, 0.0)
+        if lo <= hi:
+            b_lo, b_hi = lo, hi
+    if not math.isnan(ballistic_b):
+        if b_lo > b_hi:
+            b_lo = b_hi = ballistic_b
+        elif ballistic_b > b_hi:
+            b_hi = ballistic_b
+        elif ballistic_b < b_lo:
+            b_lo = ballistic_b
+    return b_lo, b_hi
 
 
 @njit(cache=True)
@@ -204,53 +280,10 @@ def b_ranges_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z, active: np.n
     n = n_up.shape[0]
     blo = np.full(n, EMPTY_LO)
     bhi = np.full(n, EMPTY_HI)
+    lines = (up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z)
     for k in range(n):
-        if not active[k]:
-            continue
-        lo, hi, bad = -math.inf, math.inf, False
-        for j in range(n_up[k]):
-            cj, sj = up_c[k, j], up_s[k, j]
-            for i in range(n_lw[k]):
-                alpha = cj - lw_c[k, i]
-                beta = lw_s[k, i] - sj
-                scale = alpha if alpha > 1.0 else (-alpha if alpha < -1.0 else 1.0)
-                if (beta if beta >= 0.0 else -beta) <= 1e-15 * scale:
-                    if alpha < -tol * scale:
-                        bad = True
-                elif beta < 0.0:
-                    r = -alpha / beta
-                    if r < hi:
-                        hi = r
-                else:
-                    r = -alpha / beta
-                    if r > lo:
-                        lo = r
-        for i in range(n_z[k]):
-            gb, g = z_gb[k, i], z_g[k, i]
-            if gb > 0.0:
-                r = g / gb
-                if r < hi:
-                    hi = r
-            elif gb < 0.0:
-                r = g / gb
-                if r > lo:
-                    lo = r
-            elif g < -tol * max(1.0, abs(g)):
-                bad = True
-        if lo > hi + tol * max(1.0, abs(hi) if math.isfinite(hi) else 0.0):
-            bad = True
-        hi = max(hi, lo)
-        if not bad:
-            lo = max(lo, 0.0)
-            if lo <= hi:
-                blo[k], bhi[k] = lo, hi
-        if not math.isnan(ballistic_b):
-            if blo[k] > bhi[k]:
-                blo[k] = bhi[k] = ballistic_b
-            elif ballistic_b > bhi[k]:
-                bhi[k] = ballistic_b
-            elif ballistic_b < blo[k]:
-                blo[k] = ballistic_b
+        if active[k]:
+            blo[k], bhi[k] = _stance_range(lines, k, tol, ballistic_b)
     return blo, bhi
 
 
@@ -271,14 +304,22 @@ def slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k: int, b: float):
 
 
 @njit(cache=True)
+def _slices_into(up_c, up_s, n_up, lw_c, lw_s, n_lw, active, b: float, lo, hi) -> None:
+    """:func:`slices_2d` into ``lo``, ``hi``."""
+    for k in range(n_up.shape[0]):
+        if active[k]:
+            lo[k], hi[k] = slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k, b)
+        else:
+            lo[k], hi[k] = EMPTY_LO, EMPTY_HI
+
+
+@njit(cache=True)
 def slices_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, active: np.ndarray, b: float):
     """``(u_min, u_max)`` per active stance at ``b`` from its lines (inactive: empty)."""
     n = n_up.shape[0]
-    lo = np.full(n, EMPTY_LO)
-    hi = np.full(n, EMPTY_HI)
-    for k in range(n):
-        if active[k]:
-            lo[k], hi[k] = slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k, b)
+    lo = np.empty(n)
+    hi = np.empty(n)
+    _slices_into(up_c, up_s, n_up, lw_c, lw_s, n_lw, active, b, lo, hi)
     return lo, hi
 
 
@@ -335,50 +376,136 @@ _ANSWERED = 0
 _FALLBACK = 1
 
 
+# The compiled loops evaluate a point into buffers made once per top-level call
+# (:func:`_workspace`), not into fresh arrays: a dozen small allocations per point
+# cost more than the point's arithmetic. ``pt`` = (M, lines, active, blo, bhi) holds
+# the point a caller works on, ``sl`` = (lo, hi, no_mask) its exact slices, and the
+# neighbours of a finite difference go through ``sc`` = (M, one stance's lines, 4
+# floats of dense-output scratch) and compute only the stances they need.
+
+
 @njit(cache=True)
-def _active_at(xi: float, iv_lo, iv_hi, iv_stance, n: int) -> np.ndarray:
-    """Stances valid at ``xi``: inside one of their closed validity intervals."""
-    active = np.zeros(n, np.bool_)
+def _point_buffers(n: int, width: int):
+    """``(M, lines, active, blo, bhi)`` for ``n`` stances of up to ``width`` lines."""
+    return (np.empty((3, 3)), _line_buffers(n, width), np.zeros(n, np.bool_),
+            np.full(n, EMPTY_LO), np.full(n, EMPTY_HI))
+
+
+@njit(cache=True)
+def _workspace(data):
+    """The buffers ``(pt, sl, sc)`` of one top-level kernel call (see above)."""
+    cnt = data[11]
+    n = cnt.shape[0]
+    width = _line_width(cnt)
+    pt = _point_buffers(n, width)
+    sl = (np.empty(n), np.empty(n), np.zeros(n, np.bool_))
+    sc = (np.empty((3, 3)), _line_buffers(1, width), np.empty(4))
+    return pt, sl, sc
+
+
+@njit(cache=True)
+def _active_into(active, xi: float, iv_lo, iv_hi, iv_stance) -> None:
+    """Stances valid at ``xi`` into ``active``: inside one of their closed validity
+    intervals."""
+    for k in range(active.shape[0]):
+        active[k] = False
     for i in range(iv_lo.shape[0]):
         if iv_lo[i] <= xi <= iv_hi[i]:
             active[iv_stance[i]] = True
-    return active
+
+
+# Equalities (M_u, M_b) z = e - E c: a trivially infeasible one empties its stance, a
+# real line (any stance's) hands this xi to the Python path.
+@njit(cache=True)
+def _equality_status(E, e_off, e_cnt, e_tol, M, n: int) -> int:
+    """``_FALLBACK`` where an equality row of any of the ``n`` stances is a real line."""
+    for k in range(n):
+        for r in range(e_off[k], e_off[k] + e_cnt[k]):
+            if abs(_dot3(E, r, M, 0)) > e_tol[k] or abs(_dot3(E, r, M, 1)) > e_tol[k]:
+                return _FALLBACK
+    return _ANSWERED
+
+
+@njit(cache=True)
+def _equality_empties(E, e, e_off, e_cnt, e_tol, M, k: int) -> bool:
+    """Whether an equality row of stance ``k`` is trivially infeasible."""
+    for r in range(e_off[k], e_off[k] + e_cnt[k]):
+        if abs(e[r] - _dot3(E, r, M, 2)) > e_tol[k]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _point(data, xi: float, pt) -> int:
+    """:func:`point_2d` into the buffers ``pt`` = (M, lines, active, blo, bhi); returns
+    the status."""
+    (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
+    M, lines, active, blo, bhi = pt
+    n = cnt.shape[0]
+    _wrench_into(M, xi, length, txb, txc, cb, cc, mass, g0, g1)
+    _active_into(active, xi, iv_lo, iv_hi, iv_k)
+    status = _ANSWERED
+    if E.shape[0] > 0:
+        status = _equality_status(E, e_off, e_cnt, e_tol, M, n)
+        for k in range(n):
+            if _equality_empties(E, e, e_off, e_cnt, e_tol, M, k):
+                active[k] = False
+    n_up, n_lw, n_z = lines[2], lines[5], lines[8]
+    for k in range(n):
+        if active[k]:
+            _stance_lines(M, H, h, off, cnt, k, lines, k, eps, u_box, cap)
+        else:
+            n_up[k], n_lw[k], n_z[k] = 0, 0, 0
+    b_b = ballistic_2d(M, mass, cap, tol)[1]
+    for k in range(n):
+        if active[k]:
+            blo[k], bhi[k] = _stance_range(lines, k, tol, b_b)
+        else:
+            blo[k], bhi[k] = EMPTY_LO, EMPTY_HI
+    return status
 
 
 @njit(cache=True)
 def point_2d(data, xi: float):
     """``(status, M, lines, active, blo, bhi)`` at ``xi``: the wrench map, every valid
-    stance's envelope lines and exact b-range (the ballistic point kept)."""
-    (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
-     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
-    n = cnt.shape[0]
-    M = wrench_2d(xi, length, txb, txc, cb, cc, mass, g0, g1)
-    active = _active_at(xi, iv_lo, iv_hi, iv_k, n)
-    status = _ANSWERED
-    if E.shape[0] > 0:
-        # Equalities (M_u, M_b) z = e - E c: a trivially infeasible one empties its
-        # stance, a real line hands this xi to the Python path.
-        for k in range(n):
-            for r in range(e_off[k], e_off[k] + e_cnt[k]):
-                if abs(_dot3(E, r, M, 0)) > e_tol[k] or abs(_dot3(E, r, M, 1)) > e_tol[k]:
-                    status = _FALLBACK
-                if abs(e[r] - _dot3(E, r, M, 2)) > e_tol[k]:
-                    active[k] = False
-    lines = lines_2d(M, H, h, off, cnt, active, eps, u_box, cap)
-    b_b = ballistic_2d(M, mass, cap, tol)[1]
-    up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z = lines
-    blo, bhi = b_ranges_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z, active, tol,
-                           b_b)
-    return status, M, lines, active, blo, bhi
+    stance's envelope lines and exact b-range (the ballistic point kept), in new
+    arrays (the Python path keeps them)."""
+    cnt = data[11]
+    pt = _point_buffers(cnt.shape[0], _line_width(cnt))
+    status = _point(data, xi, pt)
+    return status, pt[0], pt[1], pt[2], pt[3], pt[4]
 
 
 @njit(cache=True)
-def _exact_slices(lines, active, blo, bhi, b: float, tol: float, out_mask):
-    """Exact ``(u_min, u_max)`` per stance at ``b``: the line slice where ``b`` is in the
-    stance's range (to ``tol max(1, |b|)``), else empty; stances in ``out_mask`` empty."""
+def _stance_b(data, M, k: int, xi: float, lines1, b_b: float):
+    """Stance ``k``'s ``(b_min, b_max)`` at ``xi`` alone (``M`` its wrench map, ``b_b``
+    the ballistic ``b``), its lines formed in the one-stance buffers ``lines1``: what
+    :func:`_point` gives that stance, without the others."""
+    (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
+    valid = False
+    for i in range(iv_lo.shape[0]):
+        if iv_k[i] == k and iv_lo[i] <= xi <= iv_hi[i]:
+            valid = True
+            break
+    if valid and E.shape[0] > 0 and _equality_empties(E, e, e_off, e_cnt, e_tol, M, k):
+        valid = False
+    if not valid:
+        return EMPTY_LO, EMPTY_HI
+    _stance_lines(M, H, h, off, cnt, k, lines1, 0, eps, u_box, cap)
+    return _stance_range(lines1, 0, tol, b_b)
+
+
+@njit(cache=True)
+def _exact_slices(pt, b: float, tol: float, out_mask, lo, hi) -> None:
+    """Exact ``(u_min, u_max)`` per stance at ``b`` into ``lo``, ``hi``: the line slice
+    of the point ``pt`` where ``b`` is in the stance's range (to ``tol max(1, |b|)``),
+    else empty; stances in ``out_mask`` empty."""
+    lines, active, blo, bhi = pt[1], pt[2], pt[3], pt[4]
     up_c, up_s, n_up, lw_c, lw_s, n_lw = lines[0], lines[1], lines[2], lines[3], lines[4], \
         lines[5]
-    lo, hi = slices_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, active, b)
+    _slices_into(up_c, up_s, n_up, lw_c, lw_s, n_lw, active, b, lo, hi)
     t = tol * max(1.0, abs(b))
     for k in range(lo.shape[0]):
         if blo[k] - t <= b <= bhi[k] + t:
@@ -388,7 +515,6 @@ def _exact_slices(lines, active, blo, bhi, b: float, tol: float, out_mask):
             lo[k], hi[k] = EMPTY_LO, EMPTY_HI
         if out_mask[k]:
             lo[k], hi[k] = EMPTY_LO, EMPTY_HI
-    return lo, hi
 
 
 # Curve kinds of :func:`curve_at`: the MVC of a window, a stance's b_max or b_min.
@@ -412,32 +538,51 @@ def _curve_value(blo, bhi, kind: int, k: int, stances, cap: float) -> float:
 
 
 @njit(cache=True)
-def _curve_only(data, x: float, kind: int, k: int, stances):
-    st, _, _, _, blo, bhi = point_2d(data, x)
-    return st, _curve_value(blo, bhi, kind, k, stances, data[22])
+def _curve_only(data, x: float, kind: int, k: int, stances, sc):
+    """``(status, curve at x)`` (the rule of :func:`_curve_value` on :func:`_point`'s
+    b-ranges): only the stances the curve reads are formed, in the scratch ``sc``."""
+    (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
+    M, lines1 = sc[0], sc[1]
+    _wrench_into(M, x, length, txb, txc, cb, cc, mass, g0, g1)
+    status = _ANSWERED
+    if E.shape[0] > 0:
+        status = _equality_status(E, e_off, e_cnt, e_tol, M, cnt.shape[0])
+    b_b = ballistic_2d(M, mass, cap, tol)[1]
+    if kind == CURVE_MVC:
+        if stances.shape[0] == 0:
+            return status, -math.inf
+        best = _stance_b(data, M, stances[0], x, lines1, b_b)[1]
+        for i in range(1, stances.shape[0]):
+            v = _stance_b(data, M, stances[i], x, lines1, b_b)[1]
+            if v > best:
+                best = v
+        return status, min(cap, best)
+    lo, hi = _stance_b(data, M, k, x, lines1, b_b)
+    return status, (hi if kind == CURVE_MAX else lo)
 
 
 # Constants of the planner's curve rules (automaton.planner: _FD_STEP, _B_TOL, _TIE,
 # _KINK), passed in so they stay defined in one place.
 @njit(cache=True)
 def _own_slope(data, x: float, kind: int, k: int, stances, x_lo: float, x_hi: float,
-               sigma: int, fd: float, kink: float):
+               sigma: int, fd: float, kink: float, sc):
     """Central difference of a curve inside ``[x_lo, x_hi]`` with the planner's rules
     (one-sided at a kink on the travel side, where the curve ends one-sided)."""
     a = max(x - fd, x_lo)
     c = min(x + fd, x_hi)
-    s_a, f_a = _curve_only(data, a, kind, k, stances)
-    s_c, f_c = _curve_only(data, c, kind, k, stances)
+    s_a, f_a = _curve_only(data, a, kind, k, stances, sc)
+    s_c, f_c = _curve_only(data, c, kind, k, stances, sc)
     status = max(s_a, s_c)
     if sigma != 0 and kind != CURVE_MVC and math.isfinite(f_a) and math.isfinite(f_c) \
             and a < x < c:
-        s_x, f_x = _curve_only(data, x, kind, k, stances)
+        s_x, f_x = _curve_only(data, x, kind, k, stances, sc)
         status = max(status, s_x)
         left, right = (f_x - f_a) / (x - a), (f_c - f_x) / (c - x)
         if abs(left - right) > kink * (1.0 + abs(left) + abs(right)):
             return status, (right if sigma > 0 else left)
     if not math.isfinite(f_c) or not math.isfinite(f_a):
-        s_x, f_x = _curve_only(data, x, kind, k, stances)
+        s_x, f_x = _curve_only(data, x, kind, k, stances, sc)
         status = max(status, s_x)
         if math.isfinite(f_x) and math.isfinite(f_a) and a < x:
             return status, (f_x - f_a) / (x - a)
@@ -449,7 +594,7 @@ def _own_slope(data, x: float, kind: int, k: int, stances, x_lo: float, x_hi: fl
 
 @njit(cache=True)
 def _slope(data, x: float, bhi, kind: int, k: int, stances, x_lo: float, x_hi: float,
-           sigma: int, fd: float, b_tol: float, tie: float, kink: float):
+           sigma: int, fd: float, b_tol: float, tie: float, kink: float, sc):
     """``d beta / d xi`` of a curve at ``x`` (``bhi``: the b-range tops at ``x``), the
     rules of :meth:`automaton.planner._Automaton.slope`: below the cap the MVC's slope
     is the steepest of the stance curves achieving it, on the cap 0."""
@@ -469,16 +614,16 @@ def _slope(data, x: float, bhi, kind: int, k: int, stances, x_lo: float, x_hi: f
                 kk = stances[i]
                 if bhi[kk] >= best - t:
                     s, v = _own_slope(data, x, CURVE_MAX, kk, stances, x_lo, x_hi, 0, fd,
-                                      kink)
+                                      kink, sc)
                     status = max(status, s)
                     if v > out:
                         out = v
             return status, out
-        s_a, f_a = _curve_only(data, max(x - fd, x_lo), CURVE_MVC, -1, stances)
-        s_c, f_c = _curve_only(data, min(x + fd, x_hi), CURVE_MVC, -1, stances)
+        s_a, f_a = _curve_only(data, max(x - fd, x_lo), CURVE_MVC, -1, stances, sc)
+        s_c, f_c = _curve_only(data, min(x + fd, x_hi), CURVE_MVC, -1, stances, sc)
         if f_a >= cap * (1 - b_tol) and f_c >= cap * (1 - b_tol):
             return max(s_a, s_c), 0.0
-    return _own_slope(data, x, kind, k, stances, x_lo, x_hi, sigma, fd, kink)
+    return _own_slope(data, x, kind, k, stances, x_lo, x_hi, sigma, fd, kink, sc)
 
 
 # Label kinds of :func:`ff_2d`: none (no admissible slice), one stance holding the
@@ -490,12 +635,16 @@ LABEL_PAIR = 2
 
 @njit(cache=True)
 def _ff_point(data, x: float, stances, out_mask, x_lo: float, x_hi: float, side: float,
-              m_tol: float, fd: float, b_tol: float, tie: float, kink: float, holds):
+              m_tol: float, fd: float, b_tol: float, tie: float, kink: float, holds, ws):
     """FF at one ``x`` (see :func:`ff_2d`): ``(status, m0, m1, beta, d_beta, label_kind,
-    label_a, label_b, min_speed)``, ``holds`` (one row per stance) filled in."""
+    label_a, label_b, min_speed)``, ``holds`` (one row per stance) filled in; ``ws``
+    the buffers of :func:`_workspace`."""
     n = out_mask.shape[0]
     tol = data[23]
-    s, M, lines, active, blo, bhi = point_2d(data, x)
+    pt, sl, sc = ws
+    lo, hi = sl[0], sl[1]
+    s = _point(data, x, pt)
+    blo, bhi = pt[3], pt[4]
     beta = _curve_value(blo, bhi, CURVE_MVC, -1, stances, data[22])
     ms = math.inf
     for q in range(stances.shape[0]):
@@ -507,16 +656,15 @@ def _ff_point(data, x: float, stances, out_mask, x_lo: float, x_hi: float, side:
     if not math.isfinite(beta) or beta <= 0:
         return s, -1.0, -1.0, beta, 0.0, LABEL_NONE, -1, -1, ms
     s2, d_beta = _slope(data, x, bhi, CURVE_MVC, -1, stances, x_lo, x_hi, 0, fd, b_tol, tie,
-                        kink)
+                        kink, sc)
     status = max(s, s2)
-    lo, hi = _exact_slices(lines, active, blo, bhi, beta - side * max(1.0, beta), tol,
-                           out_mask)
+    _exact_slices(pt, beta - side * max(1.0, beta), tol, out_mask, lo, hi)
     n_ok = 0
     for kk in range(n):
         if math.isfinite(hi[kk]):
             n_ok += 1
     if n_ok == 0:
-        lo, hi = _exact_slices(lines, active, blo, bhi, beta, tol, out_mask)
+        _exact_slices(pt, beta, tol, out_mask, lo, hi)
         for kk in range(n):
             if math.isfinite(hi[kk]):
                 n_ok += 1
@@ -583,10 +731,11 @@ def ff_2d(data, xs, stances, out_mask, x_lo: float, x_hi: float, side: float, m_
     lb = np.full(N, -1, np.int64)
     holds = np.zeros((N, n), np.bool_)
     min_speed = np.full(N, math.inf)
+    ws = _workspace(data)
     for i in range(N):
         (status[i], margins[i, 0], margins[i, 1], beta[i], d_beta[i], kind[i], la[i], lb[i],
          min_speed[i]) = _ff_point(data, xs[i], stances, out_mask, x_lo, x_hi, side, m_tol,
-                                   fd, b_tol, tie, kink, holds[i])
+                                   fd, b_tol, tie, kink, holds[i], ws)
     return status, margins, beta, d_beta, kind, la, lb, holds, min_speed
 
 
@@ -596,13 +745,14 @@ SCAN_SA = 1
 
 
 @njit(cache=True)
-def _scan_margin(data, mode: int, x: float, stances, out_mask, x_lo, x_hi, rules, holds):
+def _scan_margin(data, mode: int, x: float, stances, out_mask, x_lo, x_hi, rules, holds,
+                 ws):
     """The scan's two margins at ``x`` (FF: not forced to decelerate / accelerate; SA:
     forced acceleration goes on / the MVC stays above the minimum speed), its sample
     ``(beta, d_beta, label)`` and status."""
     (s, m0, m1, beta, d_beta, kind, la, lb, ms) = _ff_point(
         data, x, stances, out_mask, x_lo, x_hi, rules[0], rules[1], rules[2], rules[3],
-        rules[4], rules[5], holds)
+        rules[4], rules[5], holds, ws)
     if mode == SCAN_SA:
         if not math.isfinite(beta) or beta <= ms * (1 - 1e-9) - 1e-12 or beta <= 0:
             m0, m1 = 1.0, -1.0
@@ -626,6 +776,7 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
     """
     n = out_mask.shape[0]
     holds = np.zeros(n, np.bool_)
+    ws = _workspace(data)
     sx, sb, sd = [0.0], [0.0], [0.0]
     sk, sa, sl = [0], [0], [0]
     status = _ANSWERED
@@ -634,7 +785,7 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
     span = abs(xs[m_count - 1] - x0)
     sigma = 1.0 if xs[m_count - 1] >= x0 else -1.0
     s, a0, a1, b_, d_, k_, p_, q_ = _scan_margin(data, mode, x0, stances, out_mask, x_lo,
-                                                 x_hi, rules, holds)
+                                                 x_hi, rules, holds, ws)
     status = max(status, s)
     sx.append(x0)
     sb.append(b_)
@@ -646,7 +797,7 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
     stop, failed = x0, -2
     if skip_start and span > 0:
         s, a0, a1 = _scan_margin(data, mode, probe, stances, out_mask, x_lo, x_hi, rules,
-                                 holds)[:3]
+                                 holds, ws)[:3]
         status = max(status, s)
         if min(a0, a1) > 0:
             x_left = probe
@@ -660,12 +811,12 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
         for i in range(1, m_count):
             x = xs[i]
             s, c0, c1, b_, d_, k_, p_, q_ = _scan_margin(data, mode, x, stances, out_mask, x_lo,
-                                                         x_hi, rules, holds)
+                                                         x_hi, rules, holds, ws)
             status = max(status, s)
             if min(c0, c1) <= 0:
                 root = x_left
                 s, e0, e1 = _scan_margin(data, mode, x_left, stances, out_mask, x_lo, x_hi,
-                                         rules, holds)[:3]
+                                         rules, holds, ws)[:3]
                 status = max(status, s)
                 f_left = min(e0, e1)
                 if f_left > 0:
@@ -681,12 +832,13 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
                                 root = z
                                 break
                             s, g0, g1 = _scan_margin(data, mode, z, stances, out_mask, x_lo,
-                                                     x_hi, rules, holds)[:3]
+                                                     x_hi, rules, holds, ws)[:3]
                             status = max(status, s)
                             st[_BR_FCUR] = min(g0, g1)
                             root = st[_BR_XCUR]
                 s, r0, r1, b_, d_, k_, p_, q_ = _scan_margin(data, mode, root, stances,
-                                                             out_mask, x_lo, x_hi, rules, holds)
+                                                             out_mask, x_lo, x_hi, rules, holds,
+                                                             ws)
                 status = max(status, s)
                 sx.append(root)
                 sb.append(b_)
@@ -698,7 +850,7 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
                     z = root + sigma * 1e-12 * max(1.0, abs(root))
                     if (z - x) * sigma < 0:
                         s, z0, z1 = _scan_margin(data, mode, z, stances, out_mask, x_lo,
-                                                 x_hi, rules, holds)[:3]
+                                                 x_hi, rules, holds, ws)[:3]
                         status = max(status, s)
                     else:
                         z0, z1 = c0, c1
@@ -721,10 +873,12 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
 
 @njit(cache=True)
 def _sample_curve(data, x: float, kind: int, k: int, stances, x_lo: float, x_hi: float,
-                  fd: float, b_tol: float, tie: float, kink: float):
-    s, _, _, _, blo, bhi = point_2d(data, x)
+                  fd: float, b_tol: float, tie: float, kink: float, ws):
+    pt, sc = ws[0], ws[2]
+    s = _point(data, x, pt)
+    blo, bhi = pt[3], pt[4]
     c = _curve_value(blo, bhi, kind, k, stances, data[22])
-    s2, d = _slope(data, x, bhi, kind, k, stances, x_lo, x_hi, 0, fd, b_tol, tie, kink)
+    s2, d = _slope(data, x, bhi, kind, k, stances, x_lo, x_hi, 0, fd, b_tol, tie, kink, sc)
     return max(s, s2), c, d
 
 
@@ -744,6 +898,7 @@ def curve_fill_2d(data, kind: int, k: int, stances, x_lo: float, x_hi: float, xa
     """
     m_int = xa.shape[0]
     counts = np.zeros(m_int, np.int64)
+    ws = _workspace(data)
     zs, cs, ds = [0.0], [0.0], [0.0]
     status = _ANSWERED
     for i in range(m_int):
@@ -755,7 +910,7 @@ def curve_fill_2d(data, kind: int, k: int, stances, x_lo: float, x_hi: float, xa
         for m in range(1, n):
             z = xa[i] + (xb[i] - xa[i]) * m / n
             s, c, d = _sample_curve(data, z, kind, k, stances, x_lo, x_hi, fd, b_tol, tie,
-                                    kink)
+                                    kink, ws)
             status = max(status, s)
             X[m], C[m], D[m] = z, c, d
         X[n], C[n], D[n] = xb[i], cb[i], db[i]
@@ -772,7 +927,7 @@ def curve_fill_2d(data, kind: int, k: int, stances, x_lo: float, x_hi: float, xa
                 if abs(h) > min_h:
                     zm = 0.5 * (X[q] + X[q + 1])
                     s, cm, dm = _sample_curve(data, zm, kind, k, stances, x_lo, x_hi, fd,
-                                              b_tol, tie, kink)
+                                              b_tol, tie, kink, ws)
                     status = max(status, s)
                     miss = 0.5 * abs((C[q + 1] - C[q]) / h - dm) \
                         + kappa * abs(0.5 * (C[q] + C[q + 1]) - cm)
@@ -918,13 +1073,13 @@ def composite_many(run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q,
 
 
 @njit(cache=True)
-def _reference(ref, x: float) -> float:
+def _reference(ref, x: float, p) -> float:
     """The forward trajectory ``b(xi)`` of DB's intersection event, capped at ``cap``.
 
     One part per forward piece (chosen by its start in ``xi``): a cubic Hermite of
     its samples (``kind`` 1, scipy's PPoly layout) or the dense output of its RK45
     runs (``kind`` 0) in the piece's own ``eta = sigma (xi - x0)`` clipped to
-    ``[0, span]``, the run chosen by its start in ``eta``.
+    ``[0, span]``, the run chosen by its start in ``eta``; ``p``: 4 floats of scratch.
     """
     (starts, kinds, sigmas, x0s, spans, run_lo, run_hi, run_start, seg_lo, seg_hi,
      ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all, herm_lo, herm_hi, herm_x, herm_c,
@@ -933,7 +1088,7 @@ def _reference(ref, x: float) -> float:
     if kinds[i] == 0:
         eta = min(max(sigmas[i] * (x - x0s[i]), 0.0), spans[i])
         v = _composite_at(run_lo[i], run_hi[i], run_start, seg_lo, seg_hi, ts_lo, seg_t,
-                          seg_h, seg_y, seg_q, ts_all, eta, np.empty(4))
+                          seg_h, seg_y, seg_q, ts_all, eta, p)
     else:
         a, c = herm_lo[i], herm_hi[i]
         v = _hermite_eval(herm_x[a:c + 1], herm_c[:, a:c], x)
@@ -945,9 +1100,15 @@ def u_extended_one_2d(data, x: float, b: float, k: int):
     """``(status, u_min, u_max)`` of stance ``k`` at ``(x, b)`` from its own rows, the
     continuous extension of :func:`u_one_2d` (empty where an equality row is
     trivially infeasible; status 1 where one is a real line)."""
+    return _u_extended_one(data, x, b, k, np.empty((3, 3)))
+
+
+@njit(cache=True)
+def _u_extended_one(data, x: float, b: float, k: int, M):
+    """:func:`u_extended_one_2d` with ``M`` (3 x 3) the buffer of the wrench map."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
      iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
-    M = wrench_2d(x, length, txb, txc, cb, cc, mass, g0, g1)
+    _wrench_into(M, x, length, txb, txc, cb, cc, mass, g0, g1)
     for r in range(e_off[k], e_off[k] + e_cnt[k]):
         if abs(_dot3(E, r, M, 0)) > e_tol[k] or abs(_dot3(E, r, M, 1)) > e_tol[k]:
             return _FALLBACK, EMPTY_LO, EMPTY_HI
@@ -959,11 +1120,11 @@ def u_extended_one_2d(data, x: float, b: float, k: int):
 
 
 @njit(cache=True)
-def _rhs(data, k: int, sigma: int, x: float, b: float):
+def _rhs(data, k: int, sigma: int, x: float, b: float, M):
     """``(status, 2 p)``: the extremal's ``db/deta`` with ``p = u_max,k`` forward,
     ``-u_min,k`` backward (the continuous extension of the stance's rows; 0 where
-    the stance is empty)."""
-    status, lo, hi = u_extended_one_2d(data, x, b, k)
+    the stance is empty); ``M``: a 3 x 3 buffer."""
+    status, lo, hi = _u_extended_one(data, x, b, k, M)
     v = hi if sigma > 0 else -lo
     if not math.isfinite(v):
         v = 0.0
@@ -971,13 +1132,16 @@ def _rhs(data, k: int, sigma: int, x: float, b: float):
 
 
 @njit(cache=True)
-def _events(data, arc, ref, eta: float, b: float, out):
+def _events(data, arc, ref, eta: float, b: float, out, ws):
     """The arc's event values at ``(eta, b)`` into ``out`` (armed: ``-1`` before
-    ``arm[i]``, less ``offset[i]`` after; slots not in use ``-1``); returns the status."""
+    ``arm[i]``, less ``offset[i]`` after; slots not in use ``-1``); returns the status.
+    ``ws``: the buffers of :func:`_workspace`."""
     (k, sigma, x0, b_floor, m_tol, others, ending, soon, k_left, kind_left, use_ref,
      r_lo, r_hi, arm, offset, used) = arc
     x = x0 + sigma * eta
-    status, M, lines, active, blo, bhi = point_2d(data, x)
+    pt, sl, sc = ws
+    status = _point(data, x, pt)
+    lines, active, blo, bhi = pt[1], pt[2], pt[3], pt[4]
     cap, tol = data[22], data[23]
     for i in range(N_EVENTS):
         out[i] = -1.0
@@ -986,8 +1150,8 @@ def _events(data, arc, ref, eta: float, b: float, out):
     out[E_CAP] = b - cap
     out[E_ZERO] = b_floor - b
     if others.shape[0] > 0:
-        no_mask = np.zeros(blo.shape[0], np.bool_)
-        lo, hi = _exact_slices(lines, active, blo, bhi, b, tol, no_mask)
+        lo, hi, no_mask = sl
+        _exact_slices(pt, b, tol, no_mask, lo, hi)
         up_c, up_s, n_up, lw_c, lw_s, n_lw = lines[0], lines[1], lines[2], lines[3], \
             lines[4], lines[5]
         if active[k]:
@@ -1014,7 +1178,7 @@ def _events(data, arc, ref, eta: float, b: float, out):
         v = bhi[k_left] - b if kind_left == CURVE_MAX else b - blo[k_left]
         out[E_BACK] = v if math.isfinite(v) else -1.0
     if use_ref:
-        out[E_INT] = -1.0 if (x < r_lo or x > r_hi) else b - _reference(ref, x)
+        out[E_INT] = -1.0 if (x < r_lo or x > r_hi) else b - _reference(ref, x, sc[2])
     for i in range(N_EVENTS):
         if not used[i]:
             out[i] = -1.0
@@ -1029,15 +1193,16 @@ def _events(data, arc, ref, eta: float, b: float, out):
 def arc_values(data, arc, ref, eta: float, b: float):
     """``(status, db/deta, event values)`` of an arc at one point (for the arming rule)."""
     out = np.empty(N_EVENTS)
-    s1 = _events(data, arc, ref, eta, b, out)
-    s2, f = _rhs(data, arc[0], arc[1], arc[2] + arc[1] * eta, b)
+    ws = _workspace(data)
+    s1 = _events(data, arc, ref, eta, b, out, ws)
+    s2, f = _rhs(data, arc[0], arc[1], arc[2] + arc[1] * eta, b, ws[2][0])
     return max(s1, s2), f, out
 
 
 @njit(cache=True)
-def _event_at(data, arc, ref, i: int, seg_t, seg_h, seg_y, seg_q, ts, t: float, buf):
+def _event_at(data, arc, ref, i: int, seg_t, seg_h, seg_y, seg_q, ts, t: float, buf, ws):
     b = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t, buf[N_EVENTS:])
-    _events(data, arc, ref, t, b, buf)
+    _events(data, arc, ref, t, b, buf, ws)
     return buf[i]
 
 
@@ -1101,11 +1266,11 @@ def _brent_next(st):
 
 @njit(cache=True)
 def _brent_event(data, arc, ref, i: int, seg_t, seg_h, seg_y, seg_q, ts, xa: float,
-                 xb: float, buf):
+                 xb: float, buf, ws):
     """Root of event ``i`` on the dense output in ``[xa, xb]`` (solve_ivp's rule:
     brentq with xtol = rtol = 4 eps)."""
-    fa = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xa, buf)
-    fb = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xb, buf)
+    fa = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xa, buf, ws)
+    fb = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xb, buf, ws)
     if fa == 0:
         return xa
     if fb == 0:
@@ -1116,7 +1281,7 @@ def _brent_event(data, arc, ref, i: int, seg_t, seg_h, seg_y, seg_q, ts, xa: flo
         done, x = _brent_next(st)
         if done:
             return x
-        st[_BR_FCUR] = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, x, buf)
+        st[_BR_FCUR] = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, x, buf, ws)
     return st[_BR_XCUR]
 
 
@@ -1139,7 +1304,9 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
     st_q = [np.zeros(4)]
     empty = np.zeros(0)
     K = np.empty(7)
-    s, f = _rhs(data, k, sigma, x0 + sigma * t0, y0)
+    ws = _workspace(data)
+    M = ws[2][0]  # the right-hand side's wrench map (never nested in an event)
+    s, f = _rhs(data, k, sigma, x0 + sigma * t0, y0, M)
     if s != _ANSWERED:
         return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
     interval = abs(t_bound - t0)
@@ -1153,7 +1320,7 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
         d1 = math.sqrt((f / scale) * (f / scale))
         h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
         h0 = min(h0, interval)
-        s, f1 = _rhs(data, k, sigma, x0 + sigma * (t0 + h0), y0 + h0 * f)
+        s, f1 = _rhs(data, k, sigma, x0 + sigma * (t0 + h0), y0 + h0 * f, M)
         if s != _ANSWERED:
             return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
         d2 = math.sqrt(((f1 - f) / scale) * ((f1 - f) / scale)) / h0
@@ -1165,7 +1332,7 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
     g = np.empty(N_EVENTS)
     g_new = np.empty(N_EVENTS)
     buf = np.empty(N_EVENTS + 4)  # event values, then the dense output's scratch
-    if _events(data, arc, ref, t0, y0, g) != _ANSWERED:
+    if _events(data, arc, ref, t0, y0, g, ws) != _ANSWERED:
         return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
     t, y = t0, y0
     status, fired = -5, -1
@@ -1196,10 +1363,10 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
             # different step sequence.
             for st in range(1, 6):
                 dy = _ddot(K, _RK_A[st], st) * h
-                s, K[st] = _rhs(data, k, sigma, x0 + sigma * (t + _RK_C[st] * h), y + dy)
+                s, K[st] = _rhs(data, k, sigma, x0 + sigma * (t + _RK_C[st] * h), y + dy, M)
                 bad = bad or s != _ANSWERED
             y_new = y + h * _ddot(K, _RK_B, 6)
-            s, f_new = _rhs(data, k, sigma, x0 + sigma * (t + h), y_new)
+            s, f_new = _rhs(data, k, sigma, x0 + sigma * (t + h), y_new, M)
             bad = bad or s != _ANSWERED
             if bad:
                 return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
@@ -1230,7 +1397,7 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
         n_steps += 1
         if t - t_bound >= 0:
             status = 0
-        if _events(data, arc, ref, t, y, g_new) != _ANSWERED:
+        if _events(data, arc, ref, t, y, g_new, ws) != _ANSWERED:
             return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
         # events that changed sign upwards in this step: the earliest root ends the run
         crossed = False
@@ -1250,7 +1417,7 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
             for i in range(N_EVENTS):
                 if g[i] <= 0 and g_new[i] >= 0:
                     r_i = _brent_event(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts_arr,
-                                       t_old, t, buf)
+                                       t_old, t, buf, ws)
                     if r_i < root:
                         root, which = r_i, i
             status, fired = 1, which
@@ -1289,6 +1456,7 @@ def defect_2d(data, arc, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float
     d = 1e-7 * max(1.0, ts[n - 1])
     k, sigma, x0 = arc[0], arc[1], arc[2]
     p = np.empty(4)
+    M = np.empty((3, 3))
     for i in range(n - 1):
         h = ts[i + 1] - ts[i]
         worst = 0.0
@@ -1297,7 +1465,7 @@ def defect_2d(data, arc, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float
             v = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e, p)
             slope = (_dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e + d, p)
                      - _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e - d, p)) / (2 * d)
-            s, f = _rhs(data, k, sigma, x0 + sigma * e, v)
+            s, f = _rhs(data, k, sigma, x0 + sigma * e, v, M)
             if s != _ANSWERED:
                 return -2
             dev = abs(0.5 * slope - 0.5 * f)
@@ -1351,15 +1519,17 @@ def query_sweep_2d(data, xs, frac: float) -> float:
     (:func:`point_2d`) and its exact slice at ``frac`` of the largest ``b_max``.
     Returns a checksum of the slices (so the work is not optimised away)."""
     n = data[11].shape[0]
-    none = np.zeros(n, np.bool_)
+    pt, sl, _ = _workspace(data)
+    lo, hi, none = sl
+    bhi = pt[4]
     acc = 0.0
     for i in range(xs.shape[0]):
-        _, M, lines, active, blo, bhi = point_2d(data, xs[i])
+        _point(data, xs[i], pt)
         top = 0.0
         for k in range(n):
             if math.isfinite(bhi[k]) and bhi[k] > top:
                 top = bhi[k]
-        lo, hi = _exact_slices(lines, active, blo, bhi, frac * top, data[23], none)
+        _exact_slices(pt, frac * top, data[23], none, lo, hi)
         for k in range(n):
             if math.isfinite(hi[k]):
                 acc += hi[k] - lo[k]
