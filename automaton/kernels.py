@@ -115,7 +115,7 @@ def wrench_2d(xi: float, length: float, tx_breaks: np.ndarray, tx_coef: np.ndarr
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _wrench_into(out, xi: float, length: float, tx_breaks, tx_coef, c_breaks, c_coef,
                  mass: float, g0: float, g1: float) -> None:
     """:func:`wrench_2d` into ``out`` (3 x 3): the compiled loops reuse one buffer."""
@@ -148,42 +148,54 @@ def _wrench_into(out, xi: float, length: float, tx_breaks, tx_coef, c_breaks, c_
     out[2, 2] = -m * (x0 * g1 - x1 * g0)
 
 
-@njit(cache=True)
-def _stance_lines(M, H, h, offsets, counts, k: int, lines, row: int, eps: float,
+# The line buffers of the compiled loops: one float array ``L`` (6, n, W) with the
+# planes up_c, up_s, lw_c, lw_s, z_gb, z_g and one int array ``C`` (3, n) with the
+# counts n_up, n_lw, n_z (stance = row): two arrays to pass instead of nine, which
+# numba would reference-count one by one at every call.
+_UP_C, _UP_S, _LW_C, _LW_S, _Z_GB, _Z_G = 0, 1, 2, 3, 4, 5
+_N_UP, _N_LW, _N_Z = 0, 1, 2
+
+
+@njit(cache=True, inline="always")
+def _stance_lines(M, H, h, offsets, counts, k: int, L, C, row: int, eps: float,
                   u_box: float, cap: float) -> None:
     """Stance ``k``'s envelope lines at ``M`` into row ``row`` of the line buffers
-    ``lines`` (the layout of :func:`lines_2d`), its three counts included."""
-    up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z = lines
-    up_c[row, 0], up_s[row, 0] = u_box * 1.0, 0.0 * 1.0
-    lw_c[row, 0], lw_s[row, 0] = u_box * -1.0, 0.0 * -1.0
-    z_gb[row, 0], z_g[row, 0] = 1.0, cap
-    z_gb[row, 1], z_g[row, 1] = -1.0, 0.0
+    ``L``, ``C`` (the rules of :func:`lines_2d`), its three counts included."""
+    L[_UP_C, row, 0], L[_UP_S, row, 0] = u_box * 1.0, 0.0 * 1.0
+    L[_LW_C, row, 0], L[_LW_S, row, 0] = u_box * -1.0, 0.0 * -1.0
+    L[_Z_GB, row, 0], L[_Z_G, row, 0] = 1.0, cap
+    L[_Z_GB, row, 1], L[_Z_G, row, 1] = -1.0, 0.0
     iu, il, iz = 1, 1, 2
     for r in range(offsets[k], offsets[k] + counts[k]):
         a, gb = _dot3(H, r, M, 0), _dot3(H, r, M, 1)
         g = h[r] - _dot3(H, r, M, 2)
         if a > eps:
             inv = 1.0 / a
-            up_c[row, iu], up_s[row, iu] = g * inv, gb * inv
+            L[_UP_C, row, iu], L[_UP_S, row, iu] = g * inv, gb * inv
             iu += 1
         elif a < -eps:
             inv = 1.0 / a
-            lw_c[row, il], lw_s[row, il] = g * inv, gb * inv
+            L[_LW_C, row, il], L[_LW_S, row, il] = g * inv, gb * inv
             il += 1
         else:
-            z_gb[row, iz], z_g[row, iz] = gb, g
+            L[_Z_GB, row, iz], L[_Z_G, row, iz] = gb, g
             iz += 1
-    n_up[row], n_lw[row], n_z[row] = iu, il, iz
+    C[_N_UP, row], C[_N_LW, row], C[_N_Z, row] = iu, il, iz
 
 
 @njit(cache=True)
 def _line_buffers(n: int, width: int):
-    """Empty line buffers of ``n`` stances (rows) of up to ``width`` lines each: the
-    tuple ``(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z)`` of :func:`lines_2d`
+    """Empty line buffers ``(L, C)`` of ``n`` stances of up to ``width`` lines each
     (no lines in any row)."""
-    return (np.empty((n, width)), np.empty((n, width)), np.zeros(n, np.int64),
-            np.empty((n, width)), np.empty((n, width)), np.zeros(n, np.int64),
-            np.empty((n, width)), np.empty((n, width)), np.zeros(n, np.int64))
+    return np.empty((6, n, width)), np.zeros((3, n), np.int64)
+
+
+@njit(cache=True)
+def _line_tuple(L, C):
+    """The buffers as :func:`lines_2d`'s ``(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb,
+    z_g, n_z)`` (views)."""
+    return (L[_UP_C], L[_UP_S], C[_N_UP], L[_LW_C], L[_LW_S], C[_N_LW], L[_Z_GB], L[_Z_G],
+            C[_N_Z])
 
 
 @njit(cache=True)
@@ -208,25 +220,24 @@ def lines_2d(M: np.ndarray, H: np.ndarray, h: np.ndarray, offsets: np.ndarray,
     numpy's matrix product.)
     """
     n = counts.shape[0]
-    lines = _line_buffers(n, _line_width(counts))
+    L, C = _line_buffers(n, _line_width(counts))
     for k in range(n):
         if active[k]:
-            _stance_lines(M, H, h, offsets, counts, k, lines, k, eps, u_box, cap)
-    return lines
+            _stance_lines(M, H, h, offsets, counts, k, L, C, k, eps, u_box, cap)
+    return _line_tuple(L, C)
 
 
-@njit(cache=True)
-def _stance_range(lines, row: int, tol: float, ballistic_b: float):
-    """``(b_min, b_max)`` of the (valid) stance whose lines are row ``row`` of ``lines``
-    (the rule of :func:`b_ranges_2d`)."""
-    up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z = lines
+@njit(cache=True, inline="always")
+def _stance_range(L, C, row: int, tol: float, ballistic_b: float):
+    """``(b_min, b_max)`` of the (valid) stance whose lines are row ``row`` of ``L``,
+    ``C`` (the rule of :func:`b_ranges_2d`)."""
     b_lo, b_hi = EMPTY_LO, EMPTY_HI
     lo, hi, bad = -math.inf, math.inf, False
-    for j in range(n_up[row]):
-        cj, sj = up_c[row, j], up_s[row, j]
-        for i in range(n_lw[row]):
-            alpha = cj - lw_c[row, i]
-            beta = lw_s[row, i] - sj
+    for j in range(C[_N_UP, row]):
+        cj, sj = L[_UP_C, row, j], L[_UP_S, row, j]
+        for i in range(C[_N_LW, row]):
+            alpha = cj - L[_LW_C, row, i]
+            beta = L[_LW_S, row, i] - sj
             scale = alpha if alpha > 1.0 else (-alpha if alpha < -1.0 else 1.0)
             if (beta if beta >= 0.0 else -beta) <= 1e-15 * scale:
                 if alpha < -tol * scale:
@@ -239,8 +250,8 @@ def _stance_range(lines, row: int, tol: float, ballistic_b: float):
                 r = -alpha / beta
                 if r > lo:
                     lo = r
-    for i in range(n_z[row]):
-        gb, g = z_gb[row, i], z_g[row, i]
+    for i in range(C[_N_Z, row]):
+        gb, g = L[_Z_GB, row, i], L[_Z_G, row, i]
         if gb > 0.0:
             r = g / gb
             if r < hi:
@@ -280,10 +291,13 @@ def b_ranges_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z, active: np.n
     n = n_up.shape[0]
     blo = np.full(n, EMPTY_LO)
     bhi = np.full(n, EMPTY_HI)
-    lines = (up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z)
+    L, C = _line_buffers(n, up_c.shape[1])
+    L[_UP_C], L[_UP_S], L[_LW_C], L[_LW_S], L[_Z_GB], L[_Z_G] = up_c, up_s, lw_c, lw_s, \
+        z_gb, z_g
+    C[_N_UP], C[_N_LW], C[_N_Z] = n_up, n_lw, n_z
     for k in range(n):
         if active[k]:
-            blo[k], bhi[k] = _stance_range(lines, k, tol, ballistic_b)
+            blo[k], bhi[k] = _stance_range(L, C, k, tol, ballistic_b)
     return blo, bhi
 
 
@@ -303,23 +317,31 @@ def slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k: int, b: float):
     return v_lo, v_hi
 
 
-@njit(cache=True)
-def _slices_into(up_c, up_s, n_up, lw_c, lw_s, n_lw, active, b: float, lo, hi) -> None:
-    """:func:`slices_2d` into ``lo``, ``hi``."""
-    for k in range(n_up.shape[0]):
-        if active[k]:
-            lo[k], hi[k] = slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k, b)
-        else:
-            lo[k], hi[k] = EMPTY_LO, EMPTY_HI
+@njit(cache=True, inline="always")
+def _slice_one(L, C, k: int, b: float):
+    """:func:`slice_one_2d` on the line buffers ``L``, ``C``."""
+    v_hi = L[_UP_C, k, 0] - L[_UP_S, k, 0] * b
+    for j in range(1, C[_N_UP, k]):
+        v = L[_UP_C, k, j] - L[_UP_S, k, j] * b
+        if v < v_hi:
+            v_hi = v
+    v_lo = L[_LW_C, k, 0] - L[_LW_S, k, 0] * b
+    for i in range(1, C[_N_LW, k]):
+        v = L[_LW_C, k, i] - L[_LW_S, k, i] * b
+        if v > v_lo:
+            v_lo = v
+    return v_lo, v_hi
 
 
 @njit(cache=True)
 def slices_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, active: np.ndarray, b: float):
     """``(u_min, u_max)`` per active stance at ``b`` from its lines (inactive: empty)."""
     n = n_up.shape[0]
-    lo = np.empty(n)
-    hi = np.empty(n)
-    _slices_into(up_c, up_s, n_up, lw_c, lw_s, n_lw, active, b, lo, hi)
+    lo = np.full(n, EMPTY_LO)
+    hi = np.full(n, EMPTY_HI)
+    for k in range(n):
+        if active[k]:
+            lo[k], hi[k] = slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k, b)
     return lo, hi
 
 
@@ -378,17 +400,20 @@ _FALLBACK = 1
 
 # The compiled loops evaluate a point into buffers made once per top-level call
 # (:func:`_workspace`), not into fresh arrays: a dozen small allocations per point
-# cost more than the point's arithmetic. ``pt`` = (M, lines, active, blo, bhi) holds
+# cost more than the point's arithmetic. ``pt`` = (M, L, C, active, blo, bhi) holds
 # the point a caller works on, ``sl`` = (lo, hi, no_mask) its exact slices, and the
-# neighbours of a finite difference go through ``sc`` = (M, one stance's lines, 4
-# floats of dense-output scratch) and compute only the stances they need.
+# neighbours of a finite difference go through ``sc`` = (M, one stance's L, C, 4
+# floats of dense-output scratch) and compute only the stances they need. The small
+# helpers are inlined (``inline="always"``): numba reference-counts every array a call
+# passes, which costs more than these helpers' arithmetic.
 
 
 @njit(cache=True)
 def _point_buffers(n: int, width: int):
-    """``(M, lines, active, blo, bhi)`` for ``n`` stances of up to ``width`` lines."""
-    return (np.empty((3, 3)), _line_buffers(n, width), np.zeros(n, np.bool_),
-            np.full(n, EMPTY_LO), np.full(n, EMPTY_HI))
+    """``(M, L, C, active, blo, bhi)`` for ``n`` stances of up to ``width`` lines."""
+    L, C = _line_buffers(n, width)
+    return (np.empty((3, 3)), L, C, np.zeros(n, np.bool_), np.full(n, EMPTY_LO),
+            np.full(n, EMPTY_HI))
 
 
 @njit(cache=True)
@@ -399,11 +424,12 @@ def _workspace(data):
     width = _line_width(cnt)
     pt = _point_buffers(n, width)
     sl = (np.empty(n), np.empty(n), np.zeros(n, np.bool_))
-    sc = (np.empty((3, 3)), _line_buffers(1, width), np.empty(4))
+    L1, C1 = _line_buffers(1, width)
+    sc = (np.empty((3, 3)), L1, C1, np.empty(4))
     return pt, sl, sc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _active_into(active, xi: float, iv_lo, iv_hi, iv_stance) -> None:
     """Stances valid at ``xi`` into ``active``: inside one of their closed validity
     intervals."""
@@ -437,11 +463,11 @@ def _equality_empties(E, e, e_off, e_cnt, e_tol, M, k: int) -> bool:
 
 @njit(cache=True)
 def _point(data, xi: float, pt) -> int:
-    """:func:`point_2d` into the buffers ``pt`` = (M, lines, active, blo, bhi); returns
+    """:func:`point_2d` into the buffers ``pt`` = (M, L, C, active, blo, bhi); returns
     the status."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
      iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
-    M, lines, active, blo, bhi = pt
+    M, L, C, active, blo, bhi = pt
     n = cnt.shape[0]
     _wrench_into(M, xi, length, txb, txc, cb, cc, mass, g0, g1)
     _active_into(active, xi, iv_lo, iv_hi, iv_k)
@@ -451,16 +477,15 @@ def _point(data, xi: float, pt) -> int:
         for k in range(n):
             if _equality_empties(E, e, e_off, e_cnt, e_tol, M, k):
                 active[k] = False
-    n_up, n_lw, n_z = lines[2], lines[5], lines[8]
     for k in range(n):
         if active[k]:
-            _stance_lines(M, H, h, off, cnt, k, lines, k, eps, u_box, cap)
+            _stance_lines(M, H, h, off, cnt, k, L, C, k, eps, u_box, cap)
         else:
-            n_up[k], n_lw[k], n_z[k] = 0, 0, 0
+            C[_N_UP, k], C[_N_LW, k], C[_N_Z, k] = 0, 0, 0
     b_b = ballistic_2d(M, mass, cap, tol)[1]
     for k in range(n):
         if active[k]:
-            blo[k], bhi[k] = _stance_range(lines, k, tol, b_b)
+            blo[k], bhi[k] = _stance_range(L, C, k, tol, b_b)
         else:
             blo[k], bhi[k] = EMPTY_LO, EMPTY_HI
     return status
@@ -474,13 +499,13 @@ def point_2d(data, xi: float):
     cnt = data[11]
     pt = _point_buffers(cnt.shape[0], _line_width(cnt))
     status = _point(data, xi, pt)
-    return status, pt[0], pt[1], pt[2], pt[3], pt[4]
+    return status, pt[0], _line_tuple(pt[1], pt[2]), pt[3], pt[4], pt[5]
 
 
-@njit(cache=True)
-def _stance_b(data, M, k: int, xi: float, lines1, b_b: float):
+@njit(cache=True, inline="always")
+def _stance_b(data, M, k: int, xi: float, L1, C1, b_b: float):
     """Stance ``k``'s ``(b_min, b_max)`` at ``xi`` alone (``M`` its wrench map, ``b_b``
-    the ballistic ``b``), its lines formed in the one-stance buffers ``lines1``: what
+    the ballistic ``b``), its lines formed in the one-stance buffers ``L1``, ``C1``: what
     :func:`_point` gives that stance, without the others."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
      iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
@@ -493,8 +518,8 @@ def _stance_b(data, M, k: int, xi: float, lines1, b_b: float):
         valid = False
     if not valid:
         return EMPTY_LO, EMPTY_HI
-    _stance_lines(M, H, h, off, cnt, k, lines1, 0, eps, u_box, cap)
-    return _stance_range(lines1, 0, tol, b_b)
+    _stance_lines(M, H, h, off, cnt, k, L1, C1, 0, eps, u_box, cap)
+    return _stance_range(L1, C1, 0, tol, b_b)
 
 
 @njit(cache=True)
@@ -502,10 +527,12 @@ def _exact_slices(pt, b: float, tol: float, out_mask, lo, hi) -> None:
     """Exact ``(u_min, u_max)`` per stance at ``b`` into ``lo``, ``hi``: the line slice
     of the point ``pt`` where ``b`` is in the stance's range (to ``tol max(1, |b|)``),
     else empty; stances in ``out_mask`` empty."""
-    lines, active, blo, bhi = pt[1], pt[2], pt[3], pt[4]
-    up_c, up_s, n_up, lw_c, lw_s, n_lw = lines[0], lines[1], lines[2], lines[3], lines[4], \
-        lines[5]
-    _slices_into(up_c, up_s, n_up, lw_c, lw_s, n_lw, active, b, lo, hi)
+    L, C, active, blo, bhi = pt[1], pt[2], pt[3], pt[4], pt[5]
+    for k in range(lo.shape[0]):
+        if active[k]:
+            lo[k], hi[k] = _slice_one(L, C, k, b)
+        else:
+            lo[k], hi[k] = EMPTY_LO, EMPTY_HI
     t = tol * max(1.0, abs(b))
     for k in range(lo.shape[0]):
         if blo[k] - t <= b <= bhi[k] + t:
@@ -543,7 +570,7 @@ def _curve_only(data, x: float, kind: int, k: int, stances, sc):
     b-ranges): only the stances the curve reads are formed, in the scratch ``sc``."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
      iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
-    M, lines1 = sc[0], sc[1]
+    M, L1, C1 = sc[0], sc[1], sc[2]
     _wrench_into(M, x, length, txb, txc, cb, cc, mass, g0, g1)
     status = _ANSWERED
     if E.shape[0] > 0:
@@ -552,13 +579,13 @@ def _curve_only(data, x: float, kind: int, k: int, stances, sc):
     if kind == CURVE_MVC:
         if stances.shape[0] == 0:
             return status, -math.inf
-        best = _stance_b(data, M, stances[0], x, lines1, b_b)[1]
+        best = _stance_b(data, M, stances[0], x, L1, C1, b_b)[1]
         for i in range(1, stances.shape[0]):
-            v = _stance_b(data, M, stances[i], x, lines1, b_b)[1]
+            v = _stance_b(data, M, stances[i], x, L1, C1, b_b)[1]
             if v > best:
                 best = v
         return status, min(cap, best)
-    lo, hi = _stance_b(data, M, k, x, lines1, b_b)
+    lo, hi = _stance_b(data, M, k, x, L1, C1, b_b)
     return status, (hi if kind == CURVE_MAX else lo)
 
 
@@ -644,7 +671,7 @@ def _ff_point(data, x: float, stances, out_mask, x_lo: float, x_hi: float, side:
     pt, sl, sc = ws
     lo, hi = sl[0], sl[1]
     s = _point(data, x, pt)
-    blo, bhi = pt[3], pt[4]
+    blo, bhi = pt[4], pt[5]
     beta = _curve_value(blo, bhi, CURVE_MVC, -1, stances, data[22])
     ms = math.inf
     for q in range(stances.shape[0]):
@@ -876,7 +903,7 @@ def _sample_curve(data, x: float, kind: int, k: int, stances, x_lo: float, x_hi:
                   fd: float, b_tol: float, tie: float, kink: float, ws):
     pt, sc = ws[0], ws[2]
     s = _point(data, x, pt)
-    blo, bhi = pt[3], pt[4]
+    blo, bhi = pt[4], pt[5]
     c = _curve_value(blo, bhi, kind, k, stances, data[22])
     s2, d = _slope(data, x, bhi, kind, k, stances, x_lo, x_hi, 0, fd, b_tol, tie, kink, sc)
     return max(s, s2), c, d
@@ -1141,7 +1168,7 @@ def _events(data, arc, ref, eta: float, b: float, out, ws):
     x = x0 + sigma * eta
     pt, sl, sc = ws
     status = _point(data, x, pt)
-    lines, active, blo, bhi = pt[1], pt[2], pt[3], pt[4]
+    L, C, active, blo, bhi = pt[1], pt[2], pt[3], pt[4], pt[5]
     cap, tol = data[22], data[23]
     for i in range(N_EVENTS):
         out[i] = -1.0
@@ -1152,10 +1179,8 @@ def _events(data, arc, ref, eta: float, b: float, out, ws):
     if others.shape[0] > 0:
         lo, hi, no_mask = sl
         _exact_slices(pt, b, tol, no_mask, lo, hi)
-        up_c, up_s, n_up, lw_c, lw_s, n_lw = lines[0], lines[1], lines[2], lines[3], \
-            lines[4], lines[5]
         if active[k]:
-            lo_k, hi_k = slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k, b)
+            lo_k, hi_k = _slice_one(L, C, k, b)
         else:
             lo_k, hi_k = EMPTY_LO, EMPTY_HI
         pk = hi_k if sigma > 0 else -lo_k
@@ -1178,7 +1203,7 @@ def _events(data, arc, ref, eta: float, b: float, out, ws):
         v = bhi[k_left] - b if kind_left == CURVE_MAX else b - blo[k_left]
         out[E_BACK] = v if math.isfinite(v) else -1.0
     if use_ref:
-        out[E_INT] = -1.0 if (x < r_lo or x > r_hi) else b - _reference(ref, x, sc[2])
+        out[E_INT] = -1.0 if (x < r_lo or x > r_hi) else b - _reference(ref, x, sc[3])
     for i in range(N_EVENTS):
         if not used[i]:
             out[i] = -1.0
@@ -1521,7 +1546,7 @@ def query_sweep_2d(data, xs, frac: float) -> float:
     n = data[11].shape[0]
     pt, sl, _ = _workspace(data)
     lo, hi, none = sl
-    bhi = pt[4]
+    bhi = pt[5]
     acc = 0.0
     for i in range(xs.shape[0]):
         _point(data, xs[i], pt)
