@@ -522,7 +522,7 @@ def _stance_b(data, M, k: int, xi: float, L1, C1, b_b: float):
     return _stance_range(L1, C1, 0, tol, b_b)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _exact_slices(pt, b: float, tol: float, out_mask, lo, hi) -> None:
     """Exact ``(u_min, u_max)`` per stance at ``b`` into ``lo``, ``hi``: the line slice
     of the point ``pt`` where ``b`` is in the stance's range (to ``tol max(1, |b|)``),
@@ -1130,7 +1130,7 @@ def u_extended_one_2d(data, x: float, b: float, k: int):
     return _u_extended_one(data, x, b, k, np.empty((3, 3)))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _u_extended_one(data, x: float, b: float, k: int, M):
     """:func:`u_extended_one_2d` with ``M`` (3 x 3) the buffer of the wrench map."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
@@ -1146,7 +1146,7 @@ def _u_extended_one(data, x: float, b: float, k: int, M):
     return _ANSWERED, lo, hi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rhs(data, k: int, sigma: int, x: float, b: float, M):
     """``(status, 2 p)``: the extremal's ``db/deta`` with ``p = u_max,k`` forward,
     ``-u_min,k`` backward (the continuous extension of the stance's rows; 0 where
