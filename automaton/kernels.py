@@ -48,6 +48,13 @@ the kernels cannot answer (a non-trivial equality row, a NaN slice) returns
 status 1 and the Python path answers it. Scenario data travel as arguments
 (numba freezes globals at compile time) and all kernels live in this one module
 (numba's cache does not see a changed callee in another file).
+
+Inside the compiled loops a point is evaluated into buffers made once per kernel
+call (:func:`_workspace`), a finite difference's neighbours form only the stances
+their curve reads (:func:`_curve_only`), and the small per-stance helpers are
+inlined: a dozen small arrays per point, and numba's reference counting of every
+array a call passes, cost more than the point's arithmetic. The arithmetic is the
+same operations in the same order, so the answers are bit-identical.
 """
 
 from __future__ import annotations
