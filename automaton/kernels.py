@@ -10,12 +10,12 @@ time on a few dozen floats. These kernels do the same arithmetic compiled:
     ``x'' = (c'' - (c''.x') x') / |c'|^2`` and the wrench map of eqs. (4), (5)
     about the origin: ``w = A (u, b) + c`` with ``A`` (3 x 2) and ``c`` (3),
     returned as the 3 x 3 matrix ``M = [A | c]``;
-``lines_2d``
+``_stance_lines``
     per stance, the rows ``G (u, b) <= g`` of its face description
     (``G = H [A]``, ``g = h - H c``, plus the box ``|u| <= u_box``,
     ``0 <= b <= s_max^2``) sorted into envelope lines ``u <= c_r - s_r b``
     (``a > eps``), ``u >= c_r - s_r b`` (``a < -eps``) and pure ``b`` bounds;
-``b_ranges_2d``
+``_stance_range``
     the exact ``[b_min,S, b_max,S]`` (eq. (7)): the slice at ``b`` is non-empty
     iff every pair of an upper and a lower line has width ``alpha + beta b >= 0``
     and the pure ``b`` rows hold, so the range is an intersection of half-lines
@@ -177,7 +177,7 @@ _N_UP, _N_LW, _N_Z = 0, 1, 2
 def _stance_lines(M, H, h, offsets, counts, k: int, L, C, row: int, eps: float,
                   u_box: float, cap: float) -> None:
     """Stance ``k``'s envelope lines at ``M`` into row ``row`` of the line buffers
-    ``L``, ``C`` (the rules of :func:`lines_2d`), its three counts included."""
+    ``L``, ``C`` (the rules in the module doc), its three counts included."""
     L[_UP_C, row, 0], L[_UP_S, row, 0] = u_box * 1.0, 0.0 * 1.0
     L[_LW_C, row, 0], L[_LW_S, row, 0] = u_box * -1.0, 0.0 * -1.0
     L[_Z_GB, row, 0], L[_Z_G, row, 0] = 1.0, cap
@@ -209,7 +209,7 @@ def _line_buffers(n: int, width: int):
 
 @njit(cache=True)
 def _line_tuple(L, C):
-    """The buffers as :func:`lines_2d`'s ``(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb,
+    """The buffers as the line tuple ``(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb,
     z_g, n_z)`` (views)."""
     return (L[_UP_C], L[_UP_S], C[_N_UP], L[_LW_C], L[_LW_S], C[_N_LW], L[_Z_GB], L[_Z_G],
             C[_N_Z])
@@ -224,30 +224,10 @@ def _line_width(counts) -> int:
     return width
 
 
-@njit(cache=True)
-def lines_2d(M: np.ndarray, H: np.ndarray, h: np.ndarray, offsets: np.ndarray,
-             counts: np.ndarray, active: np.ndarray, eps: float, u_box: float, cap: float):
-    """Envelope lines of every active stance at one ``xi`` (see module doc).
-
-    Returns ``(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z)``: per stance
-    (rows of the ``(n, R + 2)`` arrays) the upper lines ``u <= up_c - up_s b``
-    (the box line ``u <= u_box`` first), the lower lines, and the pure-``b`` rows
-    ``z_gb b <= z_g`` (the box rows ``b <= cap``, ``-b <= 0`` first). Inactive
-    stances have no lines. (The rows ``G (u, b) <= g`` are ``H [A | c]``, rounded as
-    numpy's matrix product.)
-    """
-    n = counts.shape[0]
-    L, C = _line_buffers(n, _line_width(counts))
-    for k in range(n):
-        if active[k]:
-            _stance_lines(M, H, h, offsets, counts, k, L, C, k, eps, u_box, cap)
-    return _line_tuple(L, C)
-
-
 @njit(cache=True, inline="always")
 def _stance_range(L, C, row: int, tol: float, ballistic_b: float):
     """``(b_min, b_max)`` of the (valid) stance whose lines are row ``row`` of ``L``,
-    ``C`` (the rule of :func:`b_ranges_2d`)."""
+    ``C`` (the rule in the module doc)."""
     b_lo, b_hi = EMPTY_LO, EMPTY_HI
     lo, hi, bad = -math.inf, math.inf, False
     for j in range(C[_N_UP, row]):
@@ -297,30 +277,8 @@ def _stance_range(L, C, row: int, tol: float, ballistic_b: float):
 
 
 @njit(cache=True)
-def b_ranges_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb, z_g, n_z, active: np.ndarray,
-                tol: float, ballistic_b: float):
-    """Exact ``(b_min, b_max)`` per stance from :func:`lines_2d` (see module doc).
-
-    ``ballistic_b``: ``b`` of the ballistic point at this ``xi`` (NaN if it is not
-    admissible): an active stance whose range comes out empty, or whose range
-    just misses it, keeps it (rounding of a polygon that is that point).
-    """
-    n = n_up.shape[0]
-    blo = np.full(n, EMPTY_LO)
-    bhi = np.full(n, EMPTY_HI)
-    L, C = _line_buffers(n, up_c.shape[1])
-    L[_UP_C], L[_UP_S], L[_LW_C], L[_LW_S], L[_Z_GB], L[_Z_G] = up_c, up_s, lw_c, lw_s, \
-        z_gb, z_g
-    C[_N_UP], C[_N_LW], C[_N_Z] = n_up, n_lw, n_z
-    for k in range(n):
-        if active[k]:
-            blo[k], bhi[k] = _stance_range(L, C, k, tol, ballistic_b)
-    return blo, bhi
-
-
-@njit(cache=True)
 def slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k: int, b: float):
-    """Stance ``k``'s ``(u_min, u_max)`` at ``b`` from :func:`lines_2d`'s lines."""
+    """Stance ``k``'s ``(u_min, u_max)`` at ``b`` from :func:`_stance_lines`'s lines."""
     v_hi = up_c[k, 0] - up_s[k, 0] * b
     for j in range(1, n_up[k]):
         v = up_c[k, j] - up_s[k, j] * b
@@ -366,7 +324,7 @@ def slices_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, active: np.ndarray, b: float):
 def u_one_2d(M: np.ndarray, H: np.ndarray, h: np.ndarray, offset: int, count: int,
              eps: float, u_box: float, b: float):
     """One stance's ``(u_min, u_max)`` at ``b`` from its own rows (the ODE's right-hand
-    side at a new abscissa): the lines of :func:`lines_2d` for that stance, fused."""
+    side at a new abscissa): the lines of :func:`_stance_lines` for that stance, fused."""
     v_hi = u_box * 1.0 - (0.0 * 1.0) * b
     v_lo = u_box * -1.0 - (0.0 * -1.0) * b
     for i in range(count):
