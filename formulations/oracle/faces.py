@@ -20,6 +20,8 @@ matrix product per ``xi``, vectorised over arrays of ``xi``.
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
@@ -54,13 +56,25 @@ def contact_wrench_vertices(stance: Stance, dim: int) -> np.ndarray:
     """
     wrench_dim = 3 if dim == 2 else 6
     total = np.zeros((1, wrench_dim))
-    for contact in stance.contacts:
-        total = _reduce_to_hull_vertices(total)
-        forces = contact.generators.T  # (n, dim)
-        torques = moment(np.broadcast_to(contact.position, forces.shape), forces)
-        simplex = np.vstack([np.zeros(wrench_dim), np.hstack([forces, torques])])
+    for i, contact in enumerate(stance.contacts):
+        if i:  # the first partial sum is the origin alone: nothing to reduce
+            total = _reduce_to_hull_vertices(total)
+        simplex = _contact_simplex(contact, dim, wrench_dim)
         total = (total[:, None, :] + simplex[None, :, :]).reshape(-1, wrench_dim)
     return unique_rows(np.round(total, 12))
+
+
+def _contact_simplex(contact, dim: int, wrench_dim: int) -> np.ndarray:
+    """The contact's wrench simplex: the origin and ``(b_j, p x b_j)`` per generator."""
+    forces = contact.generators.T  # (n, dim)
+    simplex = np.zeros((len(forces) + 1, wrench_dim))
+    simplex[1:, :dim] = forces
+    if dim == 2:  # the planar moment p_x f_z - p_z f_x (formulations.dynamics.cross2)
+        p = contact.position
+        simplex[1:, 2] = p[0] * forces[:, 1] - p[1] * forces[:, 0]
+    else:
+        simplex[1:, dim:] = moment(np.broadcast_to(contact.position, forces.shape), forces)
+    return simplex
 
 
 def unique_rows(rows: np.ndarray) -> np.ndarray:
@@ -86,7 +100,7 @@ def unique_rows(rows: np.ndarray) -> np.ndarray:
     ordered = rows[np.lexsort(rows.T[::-1])]
     keep = np.empty(len(ordered), dtype=bool)
     keep[0] = True
-    np.any(ordered[1:] != ordered[:-1], axis=1, out=keep[1:])
+    keep[1:] = (ordered[1:] != ordered[:-1]).any(axis=1)
     return ordered[keep]
 
 
@@ -111,7 +125,7 @@ def _reduce_to_hull_vertices(points: np.ndarray) -> np.ndarray:
 
 def _affine_hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(w0, U, N)``: centre, orthonormal basis of the hull's span, complement."""
-    w0 = points.mean(axis=0)
+    w0 = np.add.reduce(points, axis=0) / len(points)  # points.mean(axis=0), bitwise
     centred = points - w0
     if len(points) == 1:
         return w0, np.zeros((points.shape[1], 0)), np.eye(points.shape[1])
@@ -119,7 +133,7 @@ def _affine_hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     # coordinates the reduced SVD has all of them (the same LAPACK values as
     # the full one) without forming the (n, n) left factor.
     _, sing, vt = np.linalg.svd(centred, full_matrices=len(points) < points.shape[1])
-    rank = int(np.sum(sing > _HULL_RANK_TOL * max(sing[0], 1e-300)))
+    rank = int(np.count_nonzero(sing > _HULL_RANK_TOL * max(sing[0], 1e-300)))
     return w0, vt[:rank].T, vt[rank:].T
 
 
@@ -138,13 +152,11 @@ class WrenchFaces:
                 raise SolverError(f"qhull failed on stance {stance.name!r}: {exc}") from exc
             # Keep only the hull's vertices (the last partial sum was not reduced).
             keep = np.sort(hull.vertices)
-            renumber = np.full(len(points), -1)
-            renumber[keep] = np.arange(len(keep))
-            points, local = points[keep], local[keep]
-            simplices = renumber[hull.simplices]
-            normals, offsets = hull.equations[:, :-1], hull.equations[:, -1]
-            # qhull triangulates facets: merge duplicated hyperplanes.
-            eq = unique_rows(np.round(np.column_stack([normals, offsets]), 10))
+            points = points[keep]
+            simplices, n_points = hull.simplices, len(local)
+            # qhull triangulates facets: merge duplicated hyperplanes (rows
+            # (normal, offset) of its equations).
+            eq = unique_rows(np.round(hull.equations, 10))
             normals, offsets = eq[:, :-1], eq[:, -1]
         elif rank == 1:
             normals = np.array([[1.0], [-1.0]])
@@ -162,11 +174,22 @@ class WrenchFaces:
         # the edges of qhull's triangulated facets, for the slice form of b_range
         # (a facet diagonal only adds points inside the slice, never outside).
         self.vertices = points if (points.shape[1] == 3 and rank == 3) else None
-        self.edges = None
-        if self.vertices is not None:
-            tri = np.sort(simplices, axis=1)
-            pairs = np.concatenate([tri[:, [0, 1]], tri[:, [0, 2]], tri[:, [1, 2]]])
-            self.edges = unique_rows(pairs)
+        # qhull's facets and the vertex numbering, for the edges (formed on first use:
+        # the automaton's compiled engine reads only H, h, E, e).
+        self._facets = (simplices, keep, n_points) if self.vertices is not None else None
+
+    @cached_property
+    def edges(self) -> np.ndarray | None:
+        """Vertex index pairs ``(E, 2)`` of the edges of qhull's triangulated facets
+        (2-D scenarios, full-dimensional ``W_S``; else ``None``), in :attr:`vertices`."""
+        if self._facets is None:
+            return None
+        simplices, keep, n_points = self._facets
+        renumber = np.full(n_points, -1)
+        renumber[keep] = np.arange(len(keep))
+        tri = np.sort(renumber[simplices], axis=1)
+        pairs = np.concatenate([tri[:, [0, 1]], tri[:, [0, 2]], tri[:, [1, 2]]])
+        return unique_rows(pairs)
 
 
 class FacesOracle(StanceOracle):
