@@ -82,8 +82,7 @@ class Context:
         # a tenth of the check's force tolerance per unit mass, and the path's largest
         # curvature.
         self.u_tol = 0.1 * check_tolerances(scenario)[0] / scenario.mass
-        xs = np.linspace(0.0, self.L, 513)
-        self.kappa = float(np.max(np.linalg.norm(scenario.path.evaluate(xs)[2], axis=-1)))
+        self.kappa = scenario.path.sampled_max_curvature
         # Plain-float views of the engine's queries where it has them (same values).
         self.b_lists = getattr(engine, "b_lists", engine.b_ranges)
         # The compiled kernels' packed scenario data (automaton.kernels), where the

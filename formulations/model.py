@@ -113,6 +113,17 @@ class Path:
     def curvature(self, xi: np.ndarray | float) -> np.ndarray:
         return np.linalg.norm(self.evaluate(xi)[2], axis=-1)
 
+    @cached_property
+    def sampled_max_curvature(self) -> float:
+        """``max |x''|`` (1/m) at 513 equally spaced ``xi`` on ``[0, L]``, the ends included.
+
+        The automaton's chord rule for its output samples reads it (a bound on the
+        force residual of a chord, :mod:`automaton.integration`); a property of
+        the path like :attr:`length`, computed once per path.
+        """
+        xs = np.linspace(0.0, self.length, 513)
+        return float(np.max(np.linalg.norm(self.evaluate(xs)[2], axis=-1)))
+
 
 def cone_generators(
     normal: np.ndarray, friction: float, max_force: float, count: int | None = None

@@ -225,3 +225,19 @@ def test_scalar_wrench_map_matches_vectorised(name):
         scale = max(1.0, float(np.abs(A[k]).max()), float(np.abs(c[k]).max()))
         np.testing.assert_allclose(A_k, A[k], atol=1e-12 * scale, err_msg=f"A at xi={x}")
         np.testing.assert_allclose(c_k, c[k], atol=1e-12 * scale, err_msg=f"c at xi={x}")
+
+
+def test_sampled_max_curvature():
+    """``Path.sampled_max_curvature``: 0 on a straight path; on a circle of radius R at
+    least the interior curvature 1/R (to the spline's interior error; the natural end
+    condition bends the spline more sharply next to the ends, so the maximum can lie
+    there); the maximum of :meth:`Path.curvature` on its 513 points, computed once."""
+    line = Path(np.array([[0.0, 0.0], [0.5, 0.1], [1.0, 0.2]]))
+    assert line.sampled_max_curvature <= 1e-9
+    _, _, circle = _circle_errors(129)
+    kappa = circle.sampled_max_curvature
+    # interior curvature error at n = 129 is below 1e-4 / R (previous test)
+    assert kappa >= (1.0 - 1e-4) / 0.9
+    xs = np.linspace(0.0, circle.length, 513)
+    assert kappa == float(np.max(circle.curvature(xs)))
+    assert circle.sampled_max_curvature is kappa  # cached on the path
