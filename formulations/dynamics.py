@@ -58,7 +58,10 @@ x x (5)``, so they have the same solutions. They differ in what depends on
   :func:`cvxpy_moment` (the mixed-integer "scaled" form sums them over stances);
 * :func:`sparse_rows` -- the same rows as COO triplets over given variable
   columns (the CasADi SOCP, the residual LP);
-* :func:`residual_lp` -- the residual LP of Plan.check() (chatter-aware).
+* :func:`residual_lp` -- the residual LP of Plan.check() (chatter-aware);
+  :func:`residual_lp_batch` -- the same LP at many points at once, in the row-wise
+  arrays HiGHS reads (what Plan.check() solves; tested entry for entry against
+  :func:`residual_lp`).
 """
 
 from __future__ import annotations
@@ -581,3 +584,128 @@ def residual_lp(dyns: Sequence[StanceRows], u: float, b: float) -> ResidualLP:
                       phi_slices=[slice(s, v) for s, v in zip(starts, v_cols.tolist(),
                                                                  strict=False)],
                       slack0=slack0, n_equalities=n_eq)
+
+
+@dataclass(frozen=True)
+class ResidualBatch:
+    """:func:`residual_lp` of the same stances at ``K`` points, row-wise as HiGHS reads it.
+
+    Point ``k``'s matrix is rows ``0..R-1`` with entries
+    ``index[span[k]:span[k+1]]``, ``value[...]`` and row starts ``starts[k]``
+    (relative to ``span[k]``); bounds ``lower[k], upper[k]``. The columns, their
+    bounds and the cost are those of every point.
+    """
+
+    starts: np.ndarray     # (K, R) int32
+    span: np.ndarray       # (K + 1,) offsets into index/value
+    index: np.ndarray      # (nnz,) int32 column of each entry
+    value: np.ndarray      # (nnz,)
+    lower: np.ndarray      # (K, R)
+    upper: np.ndarray      # (K, R)
+    col_lower: np.ndarray
+    col_upper: np.ndarray
+    cost: np.ndarray
+    phi_slices: list[slice]
+    slack0: int
+    n_equalities: int
+
+    @property
+    def n_points(self) -> int:
+        return len(self.starts)
+
+    def point(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(starts, index, value)`` of point ``k``'s CSR matrix."""
+        lo, hi = int(self.span[k]), int(self.span[k + 1])
+        return self.starts[k], self.index[lo:hi], self.value[lo:hi]
+
+
+_BATCH_CHUNK = 256  # points per dense block: bounds the scratch memory (K x R x C floats)
+
+
+def residual_lp_batch(dyns: Sequence[StanceRows], u: np.ndarray, b: np.ndarray,
+                      ) -> ResidualBatch:
+    """:func:`residual_lp` at each of the ``K`` points of ``dyns`` (all with ``K`` points).
+
+    Point ``k`` is ``residual_lp([dyn.take(k) for dyn in dyns], u[k], b[k])``
+    entry for entry: the same rows, columns and bounds, and the same matrix in
+    canonical CSR form (columns sorted within a row, duplicates summed, zeros
+    dropped). Rather than COO blocks per point stacked by ``scipy.sparse`` (the
+    check's cost: thousands of tiny sparse matrices), each point's matrix is
+    written into a dense ``(R, C)`` slab of a ``(K, R, C)`` array -- a handful
+    of entries per row, so a slab is small -- and the nonzeros of all slabs are
+    read off at once in row-major order, which is the canonical order. The only
+    duplicated entries are the two terms ``b normal_r - rhs_r`` on ``theta`` in
+    the rows of (5); ``0 + x + y`` equals ``y + x`` in floating point, so the
+    sums are those ``sum_duplicates`` forms.
+    """
+    u = np.asarray(u, float)
+    b = np.asarray(b, float)
+    K = len(u)
+    sizes = [dyn.n_generators + 2 for dyn in dyns]
+    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
+    slack0 = starts[-1]
+    d = dyns[0].B.shape[0] if dyns else 0
+    nm = dyns[0].arm.shape[1] if dyns else 0
+    n_cone = [dyn.incidence.shape[0] if dyn.n_generators else 0 for dyn in dyns]
+    n_eq = len(dyns) * (d + nm)
+    n_rows = n_eq + sum(n_cone) + 2
+    n_col = slack0 + 2 * n_eq
+    v_cols = np.array([start + dyn.n_generators for start, dyn in zip(starts, dyns,
+                                                                      strict=False)], int)
+    lower = np.zeros((K, n_rows))
+    upper = np.zeros((K, n_rows))
+    lower[:, -2] = upper[:, -2] = u
+    lower[:, -1] = upper[:, -1] = 1.0
+    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = [
+        (np.zeros(0, int), np.zeros(0, int), np.zeros(0, int), np.zeros(0))]
+    for c0 in range(0, K, _BATCH_CHUNK):
+        pts = slice(c0, min(c0 + _BATCH_CHUNK, K))
+        D = np.zeros((pts.stop - pts.start, n_rows, n_col))
+        row = eq = 0
+        for dyn, start in zip(dyns, starts, strict=False):
+            n = dyn.n_generators
+            iv, it = start + n, start + n + 1
+            phi = slice(start, start + n)
+            for r in range(d):  # (5): tangent v + (b normal - rhs) theta - B phi + s+ - s-
+                D[:, row, iv] += dyn.tangent[pts, r]
+                D[:, row, it] += dyn.normal[pts, r] * b[pts]
+                D[:, row, it] += -dyn.rhs[r]
+                if n:
+                    D[:, row, phi] += -dyn.B[r]
+                D[:, row, slack0 + 2 * eq] = 1.0
+                D[:, row, slack0 + 2 * eq + 1] = -1.0
+                row += 1
+                eq += 1
+            for m in range(nm):  # (4): arm phi + s+ - s- (0 = 0 without generators)
+                if n:
+                    D[:, row, phi] += dyn.arm[pts, m, :]
+                D[:, row, slack0 + 2 * eq] = 1.0
+                D[:, row, slack0 + 2 * eq + 1] = -1.0
+                row += 1
+                eq += 1
+            if n:
+                for i in range(dyn.incidence.shape[0]):  # (2): sum phi_contact - theta <= 0
+                    D[:, row, it] += -1.0
+                    D[:, row, start + np.flatnonzero(dyn.incidence[i] > 0)] += 1.0
+                    lower[pts, row] = -np.inf
+                    row += 1
+        D[:, row, v_cols] = 1.0  # sum v_s = u
+        D[:, row + 1, v_cols + 1] = 1.0  # sum theta_s = 1
+        nz_k, nz_r, nz_c = np.nonzero(D)  # row-major: point, then row, then column
+        parts.append((nz_k + c0, nz_r, nz_c, D[nz_k, nz_r, nz_c]))
+    point = np.concatenate([p[0] for p in parts])
+    row_of = np.concatenate([p[1] for p in parts])
+    counts = np.bincount(point * n_rows + row_of, minlength=K * n_rows).reshape(K, n_rows)
+    within = np.cumsum(counts, axis=1) - counts  # exclusive, per point
+    span = np.concatenate([[0], np.cumsum(counts.sum(axis=1))])
+    col_lower = np.zeros(n_col)
+    col_lower[v_cols] = -np.inf  # v_s free
+    cost = np.zeros(n_col)
+    cost[slack0:] = 1.0
+    return ResidualBatch(
+        starts=within.astype(np.int32), span=span,
+        index=np.concatenate([p[2] for p in parts]).astype(np.int32),
+        value=np.concatenate([p[3] for p in parts]), lower=lower, upper=upper,
+        col_lower=col_lower, col_upper=np.full(n_col, np.inf), cost=cost,
+        phi_slices=[slice(s, v) for s, v in zip(starts, v_cols.tolist(), strict=False)],
+        slack0=slack0, n_equalities=n_eq)

@@ -226,45 +226,61 @@ class Plan:
         """Re-derive forces at interval midpoints and report the worst violations.
 
         One LP per interval (HiGHS, :func:`formulations.oracle.lp.admissible_residual`),
-        independent of the method that made the plan; computed once per plan.
+        independent of the method that made the plan; computed once per plan. The
+        LPs of all intervals of one stance label are built at once
+        (:func:`formulations.dynamics.residual_lp_batch`, the same arrays as
+        :func:`formulations.dynamics.residual_lp` per interval) and solved in
+        interval order on one cleared solver.
         """
         if self._report is None:
             self._report = self._check()
         return self._report
 
     def _check(self) -> FeasibilityReport:
-        from .oracle.lp import admissible_residual, residual_highs
+        from .dynamics import residual_lp_batch
+        from .oracle.lp import batch_residual, residual_highs
 
         sc = self.scenario
         mid = 0.5 * (self.xi[:-1] + self.xi[1:])
         b_mid = 0.5 * (self.b[:-1] + self.b[1:])
         u = self.accelerations()
-        # eqs. (4), (5) of every used stance at all its midpoints in one vectorised
-        # call (a path evaluation per interval was a third of the check's time)
-        rows: dict[str, list[int]] = {}
+        # The intervals of each stance label (one stance, or chattering ones), and
+        # each label's residual LPs at all its midpoints in one vectorised build
+        # (eqs. (4), (5) in one path evaluation, the matrices as one dense block:
+        # assembling a sparse matrix per interval was over half the check's time).
+        groups: dict[str, list[int]] = {}
+        rows: dict[str, list[int]] = {}  # the intervals of each stance, in any label
         for k in range(len(mid)):
-            for name in self.stance[k].split(CHATTER_SEPARATOR) if k < len(self.stance) \
-                    and self.stance[k] else ():
-                rows.setdefault(name, []).append(k)
+            if k < len(self.stance) and self.stance[k]:
+                groups.setdefault(self.stance[k], []).append(k)
+                for name in self.stance[k].split(CHATTER_SEPARATOR):
+                    rows.setdefault(name, []).append(k)
         dyn = {name: (stance_rows(sc, sc.stance(name), mid[ks]), {k: i for i, k in
                                                                    enumerate(ks)})
                for name, ks in rows.items()}
+        where: dict[int, tuple[str, int]] = {}
+        batches: dict[str, tuple[list[Stance], Any, Any, list[np.ndarray]]] = {}
+        for label, ks in groups.items():
+            stances = self.interval_stances(ks[0])
+            dyns = [dyn[s.name][0].take([dyn[s.name][1][k] for k in ks]) for s in stances]
+            batches[label] = (stances, _cone_layout(stances),
+                              residual_lp_batch(dyns, u[ks], b_mid[ks]),
+                              [sc.is_valid(s, mid[ks]) for s in stances])
+            where.update((k, (label, i)) for i, k in enumerate(ks))
         highs = residual_highs()  # one solver, cleared per interval (not rebuilt)
         worst = (0.0, 0.0)
         worst_xi = float("nan")
         invalid = 0
         for k in range(len(mid)):
-            stances = self.interval_stances(k)
-            if not stances:
+            if k not in where:
                 invalid += 1
                 continue
-            if not all(bool(sc.is_valid(s, mid[k])) for s in stances):
+            label, i = where[k]
+            stances, layout, batch, valid = batches[label]
+            if not all(bool(v[i]) for v in valid):
                 invalid += 1
-            residual, phi = admissible_residual(
-                sc, stances, float(mid[k]), float(u[k]), float(b_mid[k]),
-                dynamics=[dyn[s.name][0].take(dyn[s.name][1][k]) for s in stances], highs=highs,
-            )
-            cone = _cone_violation(stances, phi)
+            residual, phi = batch_residual(batch, i, float(mid[k]), highs)
+            cone = _cone_violation(stances, phi, layout)
             if max(residual, cone) > max(worst):
                 worst_xi = float(mid[k])
             worst = (max(worst[0], residual), max(worst[1], cone))
@@ -325,17 +341,29 @@ def _finite_or_none(value: float | None) -> float | None:
     return float(value)
 
 
-def _cone_violation(stances: list, phi: np.ndarray | None) -> float:
-    """Worst violation of (1) and of (2) (summed over chattering stances)."""
+def _cone_layout(stances: list) -> list[tuple[int, list[np.ndarray]]]:
+    """Per stance: its number of generators and each contact's generator mask."""
+    out = []
+    for stance in stances:
+        n = stance.generators.shape[1] if stance.contacts else 0
+        owner = stance.generator_contact
+        out.append((n, [owner == i for i in range(len(stance.contacts))]))
+    return out
+
+
+def _cone_violation(stances: list, phi: np.ndarray | None,
+                    layout: list[tuple[int, list[np.ndarray]]] | None = None) -> float:
+    """Worst violation of (1) and of (2) (summed over chattering stances).
+
+    ``layout``: :func:`_cone_layout` of ``stances`` when the caller has it.
+    """
     if phi is None or phi.size == 0:
         return 0.0
     worst = float(max(0.0, -phi.min()))
     offset = 0
-    for stance in stances:
-        n = stance.generators.shape[1] if stance.contacts else 0
-        owner = stance.generator_contact
-        for i in range(len(stance.contacts)):
-            worst = max(worst, float(phi[offset:offset + n][owner == i].sum() - 1.0))
+    for n, masks in layout if layout is not None else _cone_layout(stances):
+        for mask in masks:
+            worst = max(worst, float(phi[offset:offset + n][mask].sum() - 1.0))
         offset += n
     return worst
 

@@ -15,6 +15,8 @@ Tolerances:
 
 from __future__ import annotations
 
+import dataclasses
+
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -26,6 +28,7 @@ from formulations.dynamics import (
     halfplanes,
     path_dynamics,
     residual_lp,
+    residual_lp_batch,
     sparse_rows,
     stack_sparse,
     stance_rows,
@@ -176,6 +179,39 @@ def test_residual_lp_rows_are_the_homogenised_statement():
     ne = lp.n_equalities
     np.testing.assert_allclose((lp.A @ z)[:ne], (A_plain @ z - lo_plain)[:ne],
                                atol=REL * _force_scale(sc))
+
+
+@pytest.mark.parametrize("name", ["complex", "tripod_3d", "gap_hop", "double_integrator"])
+def test_residual_lp_batch_is_residual_lp_entry_for_entry(name):
+    """residual_lp_batch at K points is residual_lp at each point: the same CSR arrays
+    HiGHS reads (bit for bit, zeros' signs included), bounds, columns and cost; for
+    each stance alone, a chattering pair, and a stance without contacts if any."""
+    sc = load_scenario(name)
+    rng = np.random.default_rng(11)
+    K = 300  # more than one dense chunk
+    xi = rng.uniform(0.0, sc.length, K)
+    u = rng.uniform(-3.0, 3.0, K)
+    b = rng.uniform(0.0, sc.b_cap, K)
+    b[:5] = 0.0  # b normal = -0.0 and exact cancellations
+    u[5:10] = 0.0
+    bare = dataclasses.replace(sc.stances[0], contacts=())  # (4) reads 0 = 0, no (2) rows
+    combos = [[s] for s in sc.stances] + [list(sc.stances[:2])] * (len(sc.stances) > 1) \
+        + [[bare], [bare, sc.stances[-1]]]
+    for stances in combos:
+        dyns = [stance_rows(sc, s, xi) for s in stances]
+        batch = residual_lp_batch(dyns, u, b)
+        for k in range(K):
+            lp = residual_lp([dyn.take(k) for dyn in dyns], float(u[k]), float(b[k]))
+            starts, index, value = batch.point(k)
+            np.testing.assert_array_equal(starts, lp.A.indptr[:-1])
+            np.testing.assert_array_equal(index, lp.A.indices)
+            np.testing.assert_array_equal(value.view(np.int64), lp.A.data.view(np.int64))
+            np.testing.assert_array_equal(batch.lower[k], lp.lower)
+            np.testing.assert_array_equal(batch.upper[k], lp.upper)
+        for field in ("col_lower", "col_upper", "cost"):
+            np.testing.assert_array_equal(getattr(batch, field), getattr(lp, field))
+        assert (batch.phi_slices, batch.slack0, batch.n_equalities) == \
+            (lp.phi_slices, lp.slack0, lp.n_equalities)
 
 
 @pytest.mark.parametrize("name", ["arc_single", "tripod_3d"])

@@ -28,7 +28,7 @@ import time
 import highspy
 import numpy as np
 
-from ..dynamics import StanceRows, residual_lp, stance_rows
+from ..dynamics import ResidualBatch, StanceRows, residual_lp, stance_rows
 from ..errors import SolverError
 from ..model import ScalarWrenchMap, Scenario, Stance, moment
 from .base import EMPTY_HI, EMPTY_LO, StanceOracle, order_ccw
@@ -374,23 +374,46 @@ def admissible_residual(
     """
     dyns = dynamics or [stance_rows(scenario, s, np.array([xi])) for s in stances]
     lp = residual_lp(dyns, u, b)
+    A = lp.A
+    sol = _solve_residual(highs, xi, lp.cost, lp.col_lower, lp.col_upper, lp.lower, lp.upper,
+                          A.indptr[:-1].astype(np.int32), A.indices.astype(np.int32), A.data)
+    return _residual_answer(sol, lp.slack0, lp.n_equalities, lp.phi_slices)
+
+
+def batch_residual(batch: ResidualBatch, k: int, xi: float, highs: highspy.Highs,
+                   ) -> tuple[float, np.ndarray | None]:
+    """:func:`admissible_residual` of point ``k`` of a :func:`~formulations.dynamics.
+    residual_lp_batch` (the same LP, handed to HiGHS as the same arrays)."""
+    starts, index, value = batch.point(k)
+    sol = _solve_residual(highs, xi, batch.cost, batch.col_lower, batch.col_upper,
+                          batch.lower[k], batch.upper[k], starts, index, value)
+    return _residual_answer(sol, batch.slack0, batch.n_equalities, batch.phi_slices)
+
+
+def _solve_residual(highs: highspy.Highs | None, xi: float, cost: np.ndarray,
+                    col_lower: np.ndarray, col_upper: np.ndarray, lower: np.ndarray,
+                    upper: np.ndarray, starts: np.ndarray, index: np.ndarray,
+                    value: np.ndarray) -> np.ndarray:
+    """Load the residual LP row-wise into ``highs`` (cleared; a new one if None), solve."""
     if highs is None:
         h = _new_highs()
     else:
         h = highs
         h.clearModel()
-    n_col = len(lp.cost)
-    h.addVars(n_col, lp.col_lower, lp.col_upper)
-    h.changeColsCost(n_col, np.arange(n_col, dtype=np.int32), lp.cost)
-    A = lp.A
-    h.addRows(A.shape[0], lp.lower, lp.upper, A.nnz, A.indptr[:-1].astype(np.int32),
-              A.indices.astype(np.int32), A.data)
+    n_col = len(cost)
+    h.addVars(n_col, col_lower, col_upper)
+    h.changeColsCost(n_col, np.arange(n_col, dtype=np.int32), cost)
+    h.addRows(len(lower), lower, upper, len(value), starts, index, value)
     h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         raise SolverError(f"residual LP failed at xi={xi:.6g}: "
                           f"{h.modelStatusToString(h.getModelStatus())}")
-    sol = np.asarray(h.getSolution().col_value)
-    slack = sol[lp.slack0:]
-    residual = float(np.max(np.abs(slack[0::2] - slack[1::2]))) if lp.n_equalities else 0.0
-    phis = [sol[cols] for cols in lp.phi_slices]
+    return np.asarray(h.getSolution().col_value)
+
+
+def _residual_answer(sol: np.ndarray, slack0: int, n_equalities: int,
+                     phi_slices: list[slice]) -> tuple[float, np.ndarray | None]:
+    slack = sol[slack0:]
+    residual = float(np.max(np.abs(slack[0::2] - slack[1::2]))) if n_equalities else 0.0
+    phis = [sol[cols] for cols in phi_slices]
     return residual, np.concatenate(phis) if phis else None
