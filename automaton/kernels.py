@@ -90,6 +90,9 @@ def _fma(typingctx, a, b, c):
 # fused multiply-add chain ``fma(x_n, y_n, ... fma(x_1, y_1, x_0 y_0))``), so the
 # compiled path rounds as numpy's ``H @ M`` and scipy's RK45 do, without a BLAS call
 # (and its allocation) per product.
+_C0, _C1, _C2 = np.int64(0), np.int64(1), np.int64(2)  # M's columns, as int64
+
+
 @njit(cache=True)
 def _dot3(H, r: int, M, c: int) -> float:
     """``(H @ M)[r, c]`` of a row of ``H`` (3 columns) and a column of ``M``."""
@@ -184,8 +187,8 @@ def _stance_lines(M, H, h, offsets, counts, k: int, L, C, row: int, eps: float,
     L[_Z_GB, row, 1], L[_Z_G, row, 1] = -1.0, 0.0
     iu, il, iz = 1, 1, 2
     for r in range(offsets[k], offsets[k] + counts[k]):
-        a, gb = _dot3(H, r, M, 0), _dot3(H, r, M, 1)
-        g = h[r] - _dot3(H, r, M, 2)
+        a, gb = _dot3(H, r, M, _C0), _dot3(H, r, M, _C1)
+        g = h[r] - _dot3(H, r, M, _C2)
         if a > eps:
             inv = 1.0 / a
             L[_UP_C, row, iu], L[_UP_S, row, iu] = g * inv, gb * inv
@@ -328,9 +331,9 @@ def u_one_2d(M: np.ndarray, H: np.ndarray, h: np.ndarray, offset: int, count: in
     v_hi = u_box * 1.0 - (0.0 * 1.0) * b
     v_lo = u_box * -1.0 - (0.0 * -1.0) * b
     for i in range(count):
-        a = _dot3(H, offset + i, M, 0)
+        a = _dot3(H, offset + i, M, _C0)
         if a > eps or a < -eps:
-            gb, hc = _dot3(H, offset + i, M, 1), _dot3(H, offset + i, M, 2)
+            gb, hc = _dot3(H, offset + i, M, _C1), _dot3(H, offset + i, M, _C2)
             inv = 1.0 / a
             v = (h[offset + i] - hc) * inv - (gb * inv) * b
             if a > eps:
@@ -399,7 +402,7 @@ def _workspace(data):
     width = _line_width(cnt)
     pt = _point_buffers(n, width)
     sl = (np.empty(n), np.empty(n), np.zeros(n, np.bool_))
-    L1, C1 = _line_buffers(1, width)
+    L1, C1 = _line_buffers(np.int64(1), width)
     sc = (np.empty((3, 3)), L1, C1, np.empty(4))
     return pt, sl, sc
 
@@ -422,7 +425,7 @@ def _equality_status(E, e_off, e_cnt, e_tol, M, n: int) -> int:
     """``_FALLBACK`` where an equality row of any of the ``n`` stances is a real line."""
     for k in range(n):
         for r in range(e_off[k], e_off[k] + e_cnt[k]):
-            if abs(_dot3(E, r, M, 0)) > e_tol[k] or abs(_dot3(E, r, M, 1)) > e_tol[k]:
+            if abs(_dot3(E, r, M, _C0)) > e_tol[k] or abs(_dot3(E, r, M, _C1)) > e_tol[k]:
                 return _FALLBACK
     return _ANSWERED
 
@@ -431,7 +434,7 @@ def _equality_status(E, e_off, e_cnt, e_tol, M, n: int) -> int:
 def _equality_empties(E, e, e_off, e_cnt, e_tol, M, k: int) -> bool:
     """Whether an equality row of stance ``k`` is trivially infeasible."""
     for r in range(e_off[k], e_off[k] + e_cnt[k]):
-        if abs(e[r] - _dot3(E, r, M, 2)) > e_tol[k]:
+        if abs(e[r] - _dot3(E, r, M, _C2)) > e_tol[k]:
             return True
     return False
 
@@ -523,6 +526,13 @@ def _exact_slices(pt, b: float, tol: float, out_mask, lo, hi) -> None:
 CURVE_MVC = 0
 CURVE_MAX = 1
 CURVE_MIN = 2
+# The same and the other integers the compiled callers pass as constants, as int64
+# values: numba compiles a callee once per literal argument (``Literal[int](0)`` is a
+# type of its own), which tripled the compile of the curve helpers.
+_MVC = np.int64(CURVE_MVC)
+_MAX = np.int64(CURVE_MAX)
+_NO_K = np.int64(-1)
+_I0 = np.int64(0)
 
 
 @njit(cache=True)
@@ -551,17 +561,19 @@ def _curve_only(data, x: float, kind: int, k: int, stances, sc):
     if E.shape[0] > 0:
         status = _equality_status(E, e_off, e_cnt, e_tol, M, cnt.shape[0])
     b_b = ballistic_2d(M, mass, cap, tol)[1]
-    if kind == CURVE_MVC:
-        if stances.shape[0] == 0:
-            return status, -math.inf
-        best = _stance_b(data, M, stances[0], x, L1, C1, b_b)[1]
-        for i in range(1, stances.shape[0]):
-            v = _stance_b(data, M, stances[i], x, L1, C1, b_b)[1]
-            if v > best:
-                best = v
-        return status, min(cap, best)
-    lo, hi = _stance_b(data, M, k, x, L1, C1, b_b)
-    return status, (hi if kind == CURVE_MAX else lo)
+    mvc = kind == CURVE_MVC
+    if mvc and stances.shape[0] == 0:
+        return status, -math.inf
+    # one loop over the stances read (the MVC's, or k alone): _stance_b is inlined
+    # once, not once per case (each inlined copy is compiled again)
+    best = -math.inf
+    for i in range(stances.shape[0] if mvc else 1):
+        lo, hi = _stance_b(data, M, stances[i] if mvc else k, x, L1, C1, b_b)
+        if not mvc:
+            return status, (hi if kind == CURVE_MAX else lo)
+        if i == 0 or hi > best:
+            best = hi
+    return status, min(cap, best)
 
 
 # Constants of the planner's curve rules (automaton.planner: _FD_STEP, _B_TOL, _TIE,
@@ -604,7 +616,7 @@ def _slope(data, x: float, bhi, kind: int, k: int, stances, x_lo: float, x_hi: f
     if kind == CURVE_MVC:
         if stances.shape[0] == 0:
             return _ANSWERED, 0.0
-        beta = _curve_value(bhi, bhi, CURVE_MVC, -1, stances, cap)
+        beta = _curve_value(bhi, bhi, _MVC, _NO_K, stances, cap)
         if beta < cap * (1 - b_tol):
             best = bhi[stances[0]]
             for i in range(1, stances.shape[0]):
@@ -615,14 +627,14 @@ def _slope(data, x: float, bhi, kind: int, k: int, stances, x_lo: float, x_hi: f
             for i in range(stances.shape[0]):
                 kk = stances[i]
                 if bhi[kk] >= best - t:
-                    s, v = _own_slope(data, x, CURVE_MAX, kk, stances, x_lo, x_hi, 0, fd,
+                    s, v = _own_slope(data, x, _MAX, kk, stances, x_lo, x_hi, _I0, fd,
                                       kink, sc)
                     status = max(status, s)
                     if v > out:
                         out = v
             return status, out
-        s_a, f_a = _curve_only(data, max(x - fd, x_lo), CURVE_MVC, -1, stances, sc)
-        s_c, f_c = _curve_only(data, min(x + fd, x_hi), CURVE_MVC, -1, stances, sc)
+        s_a, f_a = _curve_only(data, max(x - fd, x_lo), _MVC, _NO_K, stances, sc)
+        s_c, f_c = _curve_only(data, min(x + fd, x_hi), _MVC, _NO_K, stances, sc)
         if f_a >= cap * (1 - b_tol) and f_c >= cap * (1 - b_tol):
             return max(s_a, s_c), 0.0
     return _own_slope(data, x, kind, k, stances, x_lo, x_hi, sigma, fd, kink, sc)
@@ -647,7 +659,7 @@ def _ff_point(data, x: float, stances, out_mask, x_lo: float, x_hi: float, side:
     lo, hi = sl[0], sl[1]
     s = _point(data, x, pt)
     blo, bhi = pt[4], pt[5]
-    beta = _curve_value(blo, bhi, CURVE_MVC, -1, stances, data[22])
+    beta = _curve_value(blo, bhi, _MVC, _NO_K, stances, data[22])
     ms = math.inf
     for q in range(stances.shape[0]):
         kk = stances[q]
@@ -657,21 +669,20 @@ def _ff_point(data, x: float, stances, out_mask, x_lo: float, x_hi: float, side:
         holds[kk] = False
     if not math.isfinite(beta) or beta <= 0:
         return s, -1.0, -1.0, beta, 0.0, LABEL_NONE, -1, -1, ms
-    s2, d_beta = _slope(data, x, bhi, CURVE_MVC, -1, stances, x_lo, x_hi, 0, fd, b_tol, tie,
+    s2, d_beta = _slope(data, x, bhi, _MVC, _NO_K, stances, x_lo, x_hi, _I0, fd, b_tol, tie,
                         kink, sc)
     status = max(s, s2)
-    _exact_slices(pt, beta - side * max(1.0, beta), tol, out_mask, lo, hi)
     n_ok = 0
-    for kk in range(n):
-        if math.isfinite(hi[kk]):
-            n_ok += 1
-    if n_ok == 0:
-        _exact_slices(pt, beta, tol, out_mask, lo, hi)
+    for attempt in range(2):  # just below the curve, else on it (one inlined copy)
+        b_at = beta - side * max(1.0, beta) if attempt == 0 else beta
+        _exact_slices(pt, b_at, tol, out_mask, lo, hi)
         for kk in range(n):
             if math.isfinite(hi[kk]):
                 n_ok += 1
-        if n_ok == 0:
-            return status, -1.0, -1.0, beta, d_beta, LABEL_NONE, -1, -1, ms
+        if n_ok > 0:
+            break
+    if n_ok == 0:
+        return status, -1.0, -1.0, beta, d_beta, LABEL_NONE, -1, -1, ms
     for kk in range(n):
         if lo[kk] != lo[kk] or hi[kk] != hi[kk]:
             return _FALLBACK, -1.0, -1.0, beta, d_beta, LABEL_NONE, -1, -1, ms
@@ -880,7 +891,8 @@ def _sample_curve(data, x: float, kind: int, k: int, stances, x_lo: float, x_hi:
     s = _point(data, x, pt)
     blo, bhi = pt[4], pt[5]
     c = _curve_value(blo, bhi, kind, k, stances, data[22])
-    s2, d = _slope(data, x, bhi, kind, k, stances, x_lo, x_hi, 0, fd, b_tol, tie, kink, sc)
+    s2, d = _slope(data, x, bhi, kind, k, stances, x_lo, x_hi, _I0, fd, b_tol, tie, kink,
+                   sc)
     return max(s, s2), c, d
 
 
@@ -1014,7 +1026,7 @@ def _quartic(seg_t, seg_h, seg_y, seg_q, s: int, t: float, p, fused: bool) -> fl
     p[1] = p[0] * x
     p[2] = p[1] * x
     p[3] = p[2] * x
-    return seg_h[s] * _ddot(seg_q[s], p, 4, fused) + seg_y[s]
+    return seg_h[s] * _ddot(seg_q[s], p, np.int64(4), fused) + seg_y[s]
 
 
 @njit(cache=True)
@@ -1069,7 +1081,7 @@ def composite_many(run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q,
     p = np.empty(4)
     n = run_start.shape[0]
     for i in range(etas.shape[0]):
-        out[i] = _composite_at(0, n, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
+        out[i] = _composite_at(_I0, n, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
                                seg_q, ts_all, etas[i], p, fused)
     return out
 
@@ -1112,10 +1124,10 @@ def _u_extended_one(data, x: float, b: float, k: int, M):
      iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
     _wrench_into(M, x, length, txb, txc, cb, cc, mass, g0, g1)
     for r in range(e_off[k], e_off[k] + e_cnt[k]):
-        if abs(_dot3(E, r, M, 0)) > e_tol[k] or abs(_dot3(E, r, M, 1)) > e_tol[k]:
+        if abs(_dot3(E, r, M, _C0)) > e_tol[k] or abs(_dot3(E, r, M, _C1)) > e_tol[k]:
             return _FALLBACK, EMPTY_LO, EMPTY_HI
     for r in range(e_off[k], e_off[k] + e_cnt[k]):
-        if abs(e[r] - _dot3(E, r, M, 2)) > e_tol[k]:
+        if abs(e[r] - _dot3(E, r, M, _C2)) > e_tol[k]:
             return _ANSWERED, EMPTY_LO, EMPTY_HI
     lo, hi = u_one_2d(M, H, h, off[k], cnt[k], eps, u_box, b)
     return _ANSWERED, lo, hi
@@ -1131,6 +1143,13 @@ def _rhs(data, k: int, sigma: int, x: float, b: float, M):
     if not math.isfinite(v):
         v = 0.0
     return status, 2.0 * v
+
+
+@njit(cache=True)
+def _rhs_once(data, k: int, sigma: int, x: float, b: float, M):
+    """:func:`_rhs`, not inlined: for the calls outside the hot loops (a run's start,
+    one point's query), which so compile once instead of once per call site."""
+    return _rhs(data, k, sigma, x, b, M)
 
 
 @njit(cache=True)
@@ -1195,7 +1214,7 @@ def arc_values(data, arc, ref, eta: float, b: float):
     out = np.empty(N_EVENTS)
     ws = _workspace(data)
     s1 = _events(data, arc, ref, eta, b, out, ws)
-    s2, f = _rhs(data, arc[0], arc[1], arc[2] + arc[1] * eta, b, ws[2][0])
+    s2, f = _rhs_once(data, arc[0], arc[1], arc[2] + arc[1] * eta, b, ws[2][0])
     return max(s1, s2), f, out
 
 
@@ -1306,7 +1325,7 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
     K = np.empty(7)
     ws = _workspace(data)
     M = ws[2][0]  # the right-hand side's wrench map (never nested in an event)
-    s, f = _rhs(data, k, sigma, x0 + sigma * t0, y0, M)
+    s, f = _rhs_once(data, k, sigma, x0 + sigma * t0, y0, M)
     if s != _ANSWERED:
         return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
     interval = abs(t_bound - t0)
@@ -1320,7 +1339,7 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
         d1 = math.sqrt((f / scale) * (f / scale))
         h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
         h0 = min(h0, interval)
-        s, f1 = _rhs(data, k, sigma, x0 + sigma * (t0 + h0), y0 + h0 * f, M)
+        s, f1 = _rhs_once(data, k, sigma, x0 + sigma * (t0 + h0), y0 + h0 * f, M)
         if s != _ANSWERED:
             return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
         d2 = math.sqrt(((f1 - f) / scale) * ((f1 - f) / scale)) / h0
@@ -1361,18 +1380,24 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
             # The stage sums round as the dot products of scipy's rk_step (ddot): a
             # plain loop rounds differently, and the step control turns that into a
             # different step sequence.
-            for st in range(1, 6):
-                dy = _ddot(K, _RK_A[st], st, fused) * h
-                s, K[st] = _rhs(data, k, sigma, x0 + sigma * (t + _RK_C[st] * h), y + dy, M)
+            # Stages 1-5, then (st = 6) the step's end, its value the next step's f:
+            # one call site of the inlined right-hand side.
+            y_new = y
+            for st in range(1, 7):
+                if st < 6:
+                    t_st = t + _RK_C[st] * h
+                    y_st = y + _ddot(K, _RK_A[st], st, fused) * h
+                else:
+                    t_st = t + h
+                    y_new = y + h * _ddot(K, _RK_B, np.int64(6), fused)
+                    y_st = y_new
+                s, K[st] = _rhs(data, k, sigma, x0 + sigma * t_st, y_st, M)
                 bad = bad or s != _ANSWERED
-            y_new = y + h * _ddot(K, _RK_B, 6, fused)
-            s, f_new = _rhs(data, k, sigma, x0 + sigma * (t + h), y_new, M)
-            bad = bad or s != _ANSWERED
             if bad:
                 return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
-            K[6] = f_new
+            f_new = K[6]
             scale = atol + max(abs(y), abs(y_new)) * rtol
-            e_n = _ddot(K, _RK_E, 7, fused) * h / scale
+            e_n = _ddot(K, _RK_E, np.int64(7), fused) * h / scale
             error_norm = math.sqrt(e_n * e_n)  # scipy's RMS norm of one component
             if error_norm < 1:
                 if error_norm == 0:
@@ -1542,7 +1567,7 @@ def _sample_at(packed, eta: float) -> float:
     :func:`_composite_step` and the quartic by Horner (within an ulp of the ddot form;
     no step control or root depends on samples)."""
     run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all = packed
-    s = _composite_step(0, run_start.shape[0], run_start, seg_lo, seg_hi, ts_lo, ts_all, eta)
+    s = _composite_step(_I0, run_start.shape[0], run_start, seg_lo, seg_hi, ts_lo, ts_all, eta)
     x = (eta - seg_t[s]) / seg_h[s]
     q = seg_q[s]
     return seg_h[s] * ((((q[3] * x + q[2]) * x + q[1]) * x + q[0]) * x) + seg_y[s]
