@@ -1218,13 +1218,6 @@ def arc_values(data, arc, ref, eta: float, b: float):
     return max(s1, s2), f, out
 
 
-@njit(cache=True)
-def _event_at(data, arc, ref, i: int, seg_t, seg_h, seg_y, seg_q, ts, t: float, buf, ws):
-    b = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t, buf[N_EVENTS:], arc[16])
-    _events(data, arc, ref, t, b, buf, ws)
-    return buf[i]
-
-
 # Brent's method as scipy's brentq iterates it (its C core, step for step), as a state
 # machine so that every compiled caller evaluates its own function: ``st`` holds
 # (xpre, xcur, xblk, fpre, fcur, fblk, spre, scur, xtol, rtol).
@@ -1287,20 +1280,32 @@ def _brent_next(st):
 def _brent_event(data, arc, ref, i: int, seg_t, seg_h, seg_y, seg_q, ts, xa: float,
                  xb: float, buf, ws):
     """Root of event ``i`` on the dense output in ``[xa, xb]`` (solve_ivp's rule:
-    brentq with xtol = rtol = 4 eps)."""
-    fa = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xa, buf, ws)
-    fb = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, xb, buf, ws)
-    if fa == 0:
-        return xa
-    if fb == 0:
-        return xb
-    st = _brent_start(xa, xb, fa, fb, 4 * _EPS, 4 * _EPS)
-    x = xb
-    for _ in range(BRENT_MAXITER):
+    brentq with xtol = rtol = 4 eps).
+
+    The event is evaluated at one call site (``xa``, ``xb``, then Brent's abscissae),
+    so its compiled code appears once here."""
+    st = _brent_start(xa, xb, 0.0, 0.0, 4 * _EPS, 4 * _EPS)
+    x, fa = xb, 0.0
+    for j in range(BRENT_MAXITER + 2):
+        z = xa if j == 0 else (xb if j == 1 else x)
+        b = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, z, buf[N_EVENTS:], arc[16])
+        _events(data, arc, ref, z, b, buf, ws)
+        if j == 0:
+            fa = buf[i]
+            continue
+        if j == 1:
+            if fa == 0:
+                return xa
+            if buf[i] == 0:
+                return xb
+            st[_BR_FPRE], st[_BR_FCUR] = fa, buf[i]
+        else:
+            st[_BR_FCUR] = buf[i]
+            if j == BRENT_MAXITER + 1:
+                break
         done, x = _brent_next(st)
         if done:
             return x
-        st[_BR_FCUR] = _event_at(data, arc, ref, i, seg_t, seg_h, seg_y, seg_q, ts, x, buf, ws)
     return st[_BR_XCUR]
 
 
