@@ -59,6 +59,14 @@ their curve reads (:func:`_curve_only`), and the small per-stance helpers are
 inlined: a dozen small arrays per point, and numba's reference counting of every
 array a call passes, cost more than the point's arithmetic. The arithmetic is the
 same operations in the same order, so the answers are bit-identical.
+
+What keeps the cold compile short: numba types and compiles an inlined helper
+again at every call site, and compiles a callee once per distinct argument type (a
+literal ``0`` or ``-1`` is a type of its own). So each inlined helper has one call
+site per caller (the RK45 stages and the step end in one loop, an event root's
+evaluations in one loop of :func:`_brent_event`, a run's first right-hand sides
+through the non-inlined :func:`_rhs_once`), and constant integer arguments pass as
+int64 values (``_MVC``, ``_NO_K``, ``_I0``, ...).
 """
 
 from __future__ import annotations
