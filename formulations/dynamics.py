@@ -619,9 +619,6 @@ class ResidualBatch:
         return self.starts[k], self.index[lo:hi], self.value[lo:hi]
 
 
-_BATCH_CHUNK = 256  # points per dense block: bounds the scratch memory (K x R x C floats)
-
-
 def residual_lp_batch(dyns: Sequence[StanceRows], u: np.ndarray, b: np.ndarray,
                       ) -> ResidualBatch:
     """:func:`residual_lp` at each of the ``K`` points of ``dyns`` (all with ``K`` points).
@@ -629,73 +626,84 @@ def residual_lp_batch(dyns: Sequence[StanceRows], u: np.ndarray, b: np.ndarray,
     Point ``k`` is ``residual_lp([dyn.take(k) for dyn in dyns], u[k], b[k])``
     entry for entry: the same rows, columns and bounds, and the same matrix in
     canonical CSR form (columns sorted within a row, duplicates summed, zeros
-    dropped). Rather than COO blocks per point stacked by ``scipy.sparse`` (the
-    check's cost: thousands of tiny sparse matrices), each point's matrix is
-    written into a dense ``(R, C)`` slab of a ``(K, R, C)`` array -- a handful
-    of entries per row, so a slab is small -- and the nonzeros of all slabs are
-    read off at once in row-major order, which is the canonical order. The only
-    duplicated entries are the two terms ``b normal_r - rhs_r`` on ``theta`` in
-    the rows of (5); ``0 + x + y`` equals ``y + x`` in floating point, so the
-    sums are those ``sum_duplicates`` forms.
+    dropped). The rows are :func:`sparse_rows` of each stance at all ``K``
+    points at once (every point on the same columns; its rows come block by
+    block, point by point: global row ``r K + k`` is row ``r`` of point ``k``),
+    with the slacks and the two coupling rows of :func:`residual_lp`; the
+    triplets of all points are sorted once (point, row, column) instead of a
+    ``scipy.sparse`` matrix per point (thousands of tiny matrices were the
+    check's cost). The only duplicated entries are the two terms
+    ``b normal_r`` and ``- rhs_r`` on ``theta`` in the rows of (5), and a sum of
+    two does not depend on their order, so the sums are those of
+    ``sum_duplicates``.
     """
     u = np.asarray(u, float)
     b = np.asarray(b, float)
     K = len(u)
+    if K == 0:  # the row counts below are read off the K-point blocks
+        raise ValueError("residual_lp_batch needs at least one point")
     sizes = [dyn.n_generators + 2 for dyn in dyns]
     starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
     slack0 = starts[-1]
-    d = dyns[0].B.shape[0] if dyns else 0
-    nm = dyns[0].arm.shape[1] if dyns else 0
-    n_cone = [dyn.incidence.shape[0] if dyn.n_generators else 0 for dyn in dyns]
-    n_eq = len(dyns) * (d + nm)
-    n_rows = n_eq + sum(n_cone) + 2
-    n_col = slack0 + 2 * n_eq
     v_cols = np.array([start + dyn.n_generators for start, dyn in zip(starts, dyns,
                                                                       strict=False)], int)
-    lower = np.zeros((K, n_rows))
-    upper = np.zeros((K, n_rows))
-    lower[:, -2] = upper[:, -2] = u
-    lower[:, -1] = upper[:, -1] = 1.0
-    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = [
-        (np.zeros(0, int), np.zeros(0, int), np.zeros(0, int), np.zeros(0))]
-    for c0 in range(0, K, _BATCH_CHUNK):
-        pts = slice(c0, min(c0 + _BATCH_CHUNK, K))
-        D = np.zeros((pts.stop - pts.start, n_rows, n_col))
-        row = eq = 0
-        for dyn, start in zip(dyns, starts, strict=False):
-            n = dyn.n_generators
-            iv, it = start + n, start + n + 1
-            phi = slice(start, start + n)
-            for r in range(d):  # (5): tangent v + (b normal - rhs) theta - B phi + s+ - s-
-                D[:, row, iv] += dyn.tangent[pts, r]
-                D[:, row, it] += dyn.normal[pts, r] * b[pts]
-                D[:, row, it] += -dyn.rhs[r]
-                if n:
-                    D[:, row, phi] += -dyn.B[r]
-                D[:, row, slack0 + 2 * eq] = 1.0
-                D[:, row, slack0 + 2 * eq + 1] = -1.0
-                row += 1
-                eq += 1
-            for m in range(nm):  # (4): arm phi + s+ - s- (0 = 0 without generators)
-                if n:
-                    D[:, row, phi] += dyn.arm[pts, m, :]
-                D[:, row, slack0 + 2 * eq] = 1.0
-                D[:, row, slack0 + 2 * eq + 1] = -1.0
-                row += 1
-                eq += 1
-            if n:
-                for i in range(dyn.incidence.shape[0]):  # (2): sum phi_contact - theta <= 0
-                    D[:, row, it] += -1.0
-                    D[:, row, start + np.flatnonzero(dyn.incidence[i] > 0)] += 1.0
-                    lower[pts, row] = -np.inf
-                    row += 1
-        D[:, row, v_cols] = 1.0  # sum v_s = u
-        D[:, row + 1, v_cols + 1] = 1.0  # sum theta_s = 1
-        nz_k, nz_r, nz_c = np.nonzero(D)  # row-major: point, then row, then column
-        parts.append((nz_k + c0, nz_r, nz_c, D[nz_k, nz_r, nz_c]))
-    point = np.concatenate([p[0] for p in parts])
-    row_of = np.concatenate([p[1] for p in parts])
-    counts = np.bincount(point * n_rows + row_of, minlength=K * n_rows).reshape(K, n_rows)
+    pts = np.arange(K)
+    point: list[np.ndarray] = []  # triplets (point, row of the point's LP, column, value)
+    row_of: list[np.ndarray] = []
+    col_of: list[np.ndarray] = []
+    val_of: list[np.ndarray] = []
+    lower: list[np.ndarray] = []  # (rows, K) per block
+    upper: list[np.ndarray] = []
+    row0 = eq = 0
+    for dyn, start in zip(dyns, starts, strict=False):
+        n = dyn.n_generators
+        iv, it = np.full(K, start + n), np.full(K, start + n + 1)
+        blk = sparse_rows(dyn, u=[(iv, 1.0)], b=[(it, b)],
+                          phi_cols=np.broadcast_to(np.arange(start, start + n), (K, n)),
+                          z=[(it, 1.0)])
+        n_rows, n_eq_blk = blk.n_rows // K, blk.n_equalities // K
+        point.append(blk.rows % K)
+        row_of.append(row0 + blk.rows // K)
+        col_of.append(blk.cols)
+        val_of.append(blk.vals)
+        lower.append(blk.lower.reshape(n_rows, K))
+        upper.append(blk.upper.reshape(n_rows, K))
+        if not n:  # no generators: (4) reads 0 = 0, kept (with its slacks) as a row
+            nm = dyn.arm.shape[1]
+            lower.append(np.zeros((nm, K)))
+            upper.append(np.zeros((nm, K)))
+            n_rows += nm
+            n_eq_blk += nm
+        er = np.repeat(np.arange(n_eq_blk), K)  # slacks +s+ - s- on every equality row
+        for sign, off in ((1.0, 0), (-1.0, 1)):
+            point.append(np.tile(pts, n_eq_blk))
+            row_of.append(row0 + er)
+            col_of.append(slack0 + 2 * (eq + er) + off)
+            val_of.append(np.full(len(er), sign))
+        row0 += n_rows
+        eq += n_eq_blk
+    for r, cols in ((row0, v_cols), (row0 + 1, v_cols + 1)):  # sum v_s = u, sum theta_s = 1
+        point.append(np.repeat(pts, len(cols)))
+        row_of.append(np.full(K * len(cols), r))
+        col_of.append(np.tile(cols, K))
+        val_of.append(np.ones(K * len(cols)))
+    lower += [u[None, :], np.ones((1, K))]
+    upper += [u[None, :], np.ones((1, K))]
+    n_rows = row0 + 2
+    n_col = slack0 + 2 * eq
+    pk, rk, ck = (np.concatenate(a).astype(np.int64) for a in (point, row_of, col_of))
+    vk = np.concatenate(val_of).astype(float)
+    key = (pk * n_rows + rk) * n_col + ck
+    order = np.argsort(key, kind="stable")
+    key, vk = key[order], vk[order]
+    first = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]])) if len(key) \
+        else np.zeros(0, int)
+    value = np.add.reduceat(vk, first) if len(first) else np.zeros(0)
+    key = key[first]
+    keep = value != 0.0  # scipy's eliminate_zeros
+    key, value = key[keep], value[keep]
+    cell = key // n_col  # point * n_rows + row
+    counts = np.bincount(cell, minlength=K * n_rows).reshape(K, n_rows)
     within = np.cumsum(counts, axis=1) - counts  # exclusive, per point
     span = np.concatenate([[0], np.cumsum(counts.sum(axis=1))])
     col_lower = np.zeros(n_col)
@@ -703,9 +711,8 @@ def residual_lp_batch(dyns: Sequence[StanceRows], u: np.ndarray, b: np.ndarray,
     cost = np.zeros(n_col)
     cost[slack0:] = 1.0
     return ResidualBatch(
-        starts=within.astype(np.int32), span=span,
-        index=np.concatenate([p[2] for p in parts]).astype(np.int32),
-        value=np.concatenate([p[3] for p in parts]), lower=lower, upper=upper,
+        starts=within.astype(np.int32), span=span, index=(key % n_col).astype(np.int32),
+        value=value, lower=np.concatenate(lower).T.copy(), upper=np.concatenate(upper).T.copy(),
         col_lower=col_lower, col_upper=np.full(n_col, np.inf), cost=cost,
         phi_slices=[slice(s, v) for s, v in zip(starts, v_cols.tolist(), strict=False)],
-        slack0=slack0, n_equalities=n_eq)
+        slack0=slack0, n_equalities=eq)
