@@ -27,7 +27,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from ..dynamics import halfplanes, moment
 from ..errors import SolverError
-from ..model import Scenario, Stance
+from ..model import Contact, Scenario, Stance
 from .base import EMPTY_HI, EMPTY_LO, StanceOracle, order_ccw
 
 # Relative rank tolerance of the wrench polytope's affine hull (singular values
@@ -64,7 +64,7 @@ def contact_wrench_vertices(stance: Stance, dim: int) -> np.ndarray:
     return unique_rows(np.round(total, 12))
 
 
-def _contact_simplex(contact, dim: int, wrench_dim: int) -> np.ndarray:
+def _contact_simplex(contact: Contact, dim: int, wrench_dim: int) -> np.ndarray:
     """The contact's wrench simplex: the origin and ``(b_j, p x b_j)`` per generator."""
     forces = contact.generators.T  # (n, dim)
     simplex = np.zeros((len(forces) + 1, wrench_dim))
