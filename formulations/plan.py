@@ -225,7 +225,7 @@ class Plan:
     def check(self) -> FeasibilityReport:
         """Re-derive forces at interval midpoints and report the worst violations.
 
-        One LP per interval (HiGHS, :func:`formulations.oracle.lp.admissible_residual`),
+        One LP per interval (HiGHS, :func:`formulations.oracle.lp.batch_residual`),
         independent of the method that made the plan; computed once per plan. The
         LPs of all intervals of one stance label are built at once
         (:func:`formulations.dynamics.residual_lp_batch`, the same arrays as
@@ -259,11 +259,11 @@ class Plan:
                                                                    enumerate(ks)})
                for name, ks in rows.items()}
         where: dict[int, tuple[str, int]] = {}
-        batches: dict[str, tuple[list[Stance], Any, Any, list[np.ndarray]]] = {}
+        batches: dict[str, tuple[Any, Any, list[np.ndarray]]] = {}
         for label, ks in groups.items():
             stances = self.interval_stances(ks[0])
             dyns = [dyn[s.name][0].take([dyn[s.name][1][k] for k in ks]) for s in stances]
-            batches[label] = (stances, _cone_layout(stances),
+            batches[label] = (_cone_layout(stances),
                               residual_lp_batch(dyns, u[ks], b_mid[ks]),
                               [sc.is_valid(s, mid[ks]) for s in stances])
             where.update((k, (label, i)) for i, k in enumerate(ks))
@@ -276,11 +276,11 @@ class Plan:
                 invalid += 1
                 continue
             label, i = where[k]
-            stances, layout, batch, valid = batches[label]
+            layout, batch, valid = batches[label]
             if not all(bool(v[i]) for v in valid):
                 invalid += 1
             residual, phi = batch_residual(batch, i, float(mid[k]), highs)
-            cone = _cone_violation(stances, phi, layout)
+            cone = _cone_violation(phi, layout)
             if max(residual, cone) > max(worst):
                 worst_xi = float(mid[k])
             worst = (max(worst[0], residual), max(worst[1], cone))
@@ -351,17 +351,15 @@ def _cone_layout(stances: list) -> list[tuple[int, list[np.ndarray]]]:
     return out
 
 
-def _cone_violation(stances: list, phi: np.ndarray | None,
-                    layout: list[tuple[int, list[np.ndarray]]] | None = None) -> float:
-    """Worst violation of (1) and of (2) (summed over chattering stances).
-
-    ``layout``: :func:`_cone_layout` of ``stances`` when the caller has it.
-    """
+def _cone_violation(phi: np.ndarray | None,
+                    layout: list[tuple[int, list[np.ndarray]]]) -> float:
+    """Worst violation of (1) and of (2) (summed over chattering stances) of the forces
+    ``phi`` of the stances whose :func:`_cone_layout` is ``layout``."""
     if phi is None or phi.size == 0:
         return 0.0
     worst = float(max(0.0, -phi.min()))
     offset = 0
-    for n, masks in layout if layout is not None else _cone_layout(stances):
+    for n, masks in layout:
         for mask in masks:
             worst = max(worst, float(phi[offset:offset + n][mask].sum() - 1.0))
         offset += n
