@@ -69,11 +69,7 @@ def _contact_simplex(contact: Contact, dim: int, wrench_dim: int) -> np.ndarray:
     forces = contact.generators.T  # (n, dim)
     simplex = np.zeros((len(forces) + 1, wrench_dim))
     simplex[1:, :dim] = forces
-    if dim == 2:  # the planar moment p_x f_z - p_z f_x (formulations.dynamics.cross2)
-        p = contact.position
-        simplex[1:, 2] = p[0] * forces[:, 1] - p[1] * forces[:, 0]
-    else:
-        simplex[1:, dim:] = moment(np.broadcast_to(contact.position, forces.shape), forces)
+    simplex[1:, dim:] = moment(contact.position, forces)  # the position broadcasts
     return simplex
 
 
