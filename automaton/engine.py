@@ -182,12 +182,24 @@ class FacesEngine(Engine):
 
     def __init__(self, oracle: Oracle):
         super().__init__(oracle)
-        faces = [so.faces for so in oracle.stances]
+        self._scalars()
+        self._stack()
+
+    def _scalars(self) -> None:
+        """What every faces engine needs: stance scales, the wrench map, ``u_box``."""
         sc = self.scenario
-        u_box = sc.u_bound()
+        self.scale = np.array([so.faces.scale for so in self.oracle.stances])
+        self.wmap = ScalarWrenchMap(sc)
+        self.a_eps = 1e-12 * sc.mass * (1.0 + float(np.abs(sc.path.points).max()))
+        self.u_box = float(sc.u_bound())
+
+    def _stack(self) -> None:
+        """The numpy path's data: every stance's faces padded to ``kmax`` rows."""
+        faces = [so.faces for so in self.oracle.stances]
+        sc = self.scenario
         # Box rows appended to every stance, as the faces backend does.
         box_H = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-        box_g = np.array([u_box, u_box, sc.b_cap, 0.0])
+        box_g = np.array([self.u_box, self.u_box, sc.b_cap, 0.0])
         self.kmax = max(f.H.shape[0] for f in faces) + 4 if faces else 4
         w = faces[0].H.shape[1] if faces and faces[0].H.size else (3 if sc.dim == 2 else 6)
         n, K = self.n, self.kmax
@@ -197,7 +209,6 @@ class FacesEngine(Engine):
         self.pad = np.ones((n, K - 4), bool)
         self.E: list[np.ndarray] = []
         self.e: list[np.ndarray] = []
-        self.scale = np.array([f.scale for f in faces])
         for k, f in enumerate(faces):
             m = f.H.shape[0]
             if m:
@@ -211,7 +222,6 @@ class FacesEngine(Engine):
         self.has_eq = np.array([f.E.shape[0] > 0 for f in faces], bool)
         self._data = _Cache()
         self._bdata = _Cache()
-        self.wmap = ScalarWrenchMap(self.scenario)
         self.G_buf = np.zeros((n, K, 2))
         self.g_buf = np.ones((n, K))
         self.G_buf[:, -4:] = box_H
@@ -220,10 +230,8 @@ class FacesEngine(Engine):
         self.eq_idx = [k for k in range(n) if self.has_eq[k]]
         self.kind0 = np.zeros(n, int)
         self.pair_i, self.pair_j = np.triu_indices(K, 1)
-        self.a_eps = 1e-12 * sc.mass * (1.0 + float(np.abs(sc.path.points).max()))
         self.H_c = [np.ascontiguousarray(f.H) for f in faces]
         self.h_c = [np.asarray(f.h, float) for f in faces]
-        self.u_box = float(u_box)
         self._one = _Cache()
 
     # ------------------------------------------------------------------
@@ -582,9 +590,12 @@ class FacesEngine2D(FacesEngine):
     """
 
     def __init__(self, oracle: Oracle):
-        super().__init__(oracle)
+        # The numpy path's padded stacks are built on first use (_numpy): only a
+        # point with a non-trivial equality row goes there.
+        Engine.__init__(self, oracle)
+        self._scalars()
+        self._stacked = False
         sc = self.scenario
-        self.u_box = float(sc.u_bound())
         self.cap = float(sc.b_cap)
         self.eps = float(self.a_eps)
         # All stances' rows stacked, with each stance's offset and count; the
@@ -615,6 +626,13 @@ class FacesEngine2D(FacesEngine):
             np.array([v[0] for v in iv], float), np.array([v[1] for v in iv], float),
             np.array([v[2] for v in iv], np.int64),
             self.eps, self.u_box, self.cap, _TOL)
+
+    def _numpy(self) -> FacesEngine2D:
+        """This engine with the numpy path's data built (once), for its fallbacks."""
+        if not self._stacked:
+            self._stack()
+            self._stacked = True
+        return self
 
     @staticmethod
     def eligible(oracle: Oracle) -> bool:
@@ -658,11 +676,11 @@ class FacesEngine2D(FacesEngine):
             self.evaluations += 1
             status, lo, hi = kernels.u_extended_one_2d(self.kernel_data, xi, b, k)
             if status:
-                lo_a, hi_a = FacesEngine.u_extended(self, xi, b)
+                lo_a, hi_a = FacesEngine.u_extended(self._numpy(), xi, b)
                 return float(lo_a[k]), float(hi_a[k])
             return lo, hi
         if hit is False:
-            lo, hi = FacesEngine.u_extended(self, xi, b)
+            lo, hi = FacesEngine.u_extended(self._numpy(), xi, b)
             return float(lo[k]), float(hi[k])
         lines, active, _ = hit
         if not active[k]:
@@ -675,7 +693,7 @@ class FacesEngine2D(FacesEngine):
         if hit is not None:
             return hit
         if self._lines(xi) is False:
-            a, c = FacesEngine._b_data(self, xi)
+            a, c = FacesEngine._b_data(self._numpy(), xi)
             hit = (a, c, a.tolist(), c.tolist())
             self._pyb.put(xi, hit)
             return hit
@@ -717,8 +735,8 @@ class FacesEngine2D(FacesEngine):
     def u_extended(self, xi, b):
         res = self._slices_py(xi, b)
         if res is None:
-            return FacesEngine.u_extended(self, xi, b)
-        return np.array(res[0]), np.array(res[1])
+            return FacesEngine.u_extended(self._numpy(), xi, b)
+        return np.array(res[0], dtype=float), np.array(res[1], dtype=float)
 
     # The scans' batched queries on this engine are the compiled kernels
     # (automaton.kernels.ff_2d, curve_fill_2d); without them (``compiled=False``)
@@ -727,7 +745,7 @@ class FacesEngine2D(FacesEngine):
 
     def u_ranges(self, xi, b):
         lo, hi = self.u_lists(xi, b)
-        return np.array(lo), np.array(hi)
+        return np.array(lo, dtype=float), np.array(hi, dtype=float)
 
     def b_lists(self, xi: float) -> tuple[list, list]:
         """:meth:`b_ranges` as lists of floats (the planner's scalar paths)."""
@@ -737,7 +755,7 @@ class FacesEngine2D(FacesEngine):
         """:meth:`u_ranges` as lists of floats (the planner's scalar paths)."""
         res = self._slices_py(xi, b)
         if res is None:
-            lo, hi = FacesEngine.u_ranges(self, xi, b)
+            lo, hi = FacesEngine.u_ranges(self._numpy(), xi, b)
             return lo.tolist(), hi.tolist()
         lo, hi = res
         _, _, blo, bhi = self._b_py(xi)
