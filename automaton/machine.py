@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline
+from scipy.interpolate import CubicHermiteSpline, PPoly
 
 from formulations.model import Scenario
 from formulations.plan import Event, PlanStatus
@@ -52,6 +52,26 @@ from .follow import FollowSearch
 from .scans import Scans
 from .states import KEEP_TOP, Abort, Outcome, Piece, State, TraceRun
 from .tolerances import CP_OFFSET, MAX_TRANSITIONS, SAME_XI
+
+
+def curve_hermite(x: np.ndarray, b: np.ndarray, db: np.ndarray) -> PPoly:
+    """scipy's ``CubicHermiteSpline(x, b, db)`` of a curve piece's samples, built by
+    ``PPoly.construct_fast``: on each interval ``[x_i, x_i+1]`` the cubic with values
+    ``b_i, b_i+1`` and slopes ``db_i, db_i+1`` (m^2/s^2, m/s^2).
+
+    The coefficients are scipy's, operation for operation (so the interpolant is
+    bitwise the same, ``tests/test_automaton.py``); what is skipped is its input
+    validation (array-API dispatch, finiteness, ordering: 0.2 of 0.25 ms a call, nine
+    calls in a biped_rough plan). The samples are known good here (``x`` strictly
+    increasing); anything else goes through scipy, which raises as before.
+    """
+    if len(x) < 2 or not (np.isfinite(b).all() and np.isfinite(db).all()):
+        return CubicHermiteSpline(x, b, db)
+    dx = np.diff(x)
+    slope = np.diff(b) / dx
+    t = (db[:-1] + db[1:] - 2 * slope) / dx
+    return PPoly.construct_fast(np.stack((t / dx, (slope - db[:-1]) / dx - t, db[:-1], b[:-1])),
+                                x)
 
 
 class Automaton:
@@ -245,15 +265,17 @@ class Automaton:
         for p in forward:
             if len(p.xi) < 2:
                 continue
-            xs = np.array(p.xi)
-            if parts and xs[-1] <= parts[-1][1]:
+            x_lo, x_hi = float(p.xi[0]), float(p.xi[-1])
+            if parts and x_hi <= parts[-1][1]:
                 continue
             if p.fn is not None:
                 f = p.fn
             else:
+                xs = np.array(p.xi, dtype=float)
                 keep = np.concatenate([[True], np.diff(xs) > 0])
-                f = CubicHermiteSpline(xs[keep], np.array(p.b)[keep], np.array(p.db)[keep])
-            parts.append((float(xs[0]), float(xs[-1]), f))
+                f = curve_hermite(xs[keep], np.array(p.b, dtype=float)[keep],
+                                  np.array(p.db, dtype=float)[keep])
+            parts.append((x_lo, x_hi, f))
         if not parts:
             return None
         starts = np.array([a for a, _, _ in parts])

@@ -454,3 +454,24 @@ def test_chatter_labels_only_where_no_single_stance_holds(name, plans):
                 lo, hi = so.u_range(plan.xi[node], plan.b[node] * (1 - 1e-9))
                 admits.append(lo[0] - 1e-6 <= u[k] <= hi[0] + 1e-6)
             assert not all(admits), (k, plan.stance[k], name_s, plan.xi[k], plan.xi[k + 1])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_curve_hermite_is_scipys_cubic_hermite_bitwise(seed):
+    """The reference's curve interpolant (built without scipy's input checks) has
+    scipy's coefficients and values to the bit, on random samples."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    from automaton.machine import curve_hermite
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 300))
+    x = np.cumsum(rng.uniform(1e-6, 0.05, n)) + rng.uniform(-1, 1)
+    b = rng.uniform(0, 9, n)
+    db = rng.normal(0, 20, n)
+    ours, theirs = curve_hermite(x, b, db), CubicHermiteSpline(x, b, db)
+    assert ours.c.tobytes() == theirs.c.tobytes() and ours.x.tobytes() == theirs.x.tobytes()
+    z = np.linspace(x[0] - 0.1, x[-1] + 0.1, 997)
+    assert ours(z).tobytes() == theirs(z).tobytes()
+    with pytest.raises(ValueError):  # bad samples still meet scipy's checks
+        curve_hermite(x, np.where(np.arange(n) == n // 2, np.nan, b), db)
