@@ -167,7 +167,7 @@ class Piece:
         n = len(xs)
         if n == 0:
             return
-        arr = np.asarray(xs)
+        arr = np.asarray(xs, dtype=float)
         # close[i]: point i + 1 lies within the merge distance of point i
         close = np.flatnonzero(np.abs(arr[1:] - arr[:-1])
                                <= 1e-15 * np.maximum(1.0, np.abs(arr[1:]))).tolist()
