@@ -19,9 +19,9 @@ from . import kernels
 from .states import Piece
 
 
-def increasing(xs: list[float], tol: float) -> bool:
+def increasing(xs, tol: float) -> bool:
     """Every ``xs[i + 1] > xs[i] + tol`` (the merge test of the sample loops, all at once)."""
-    a = np.array(xs)
+    a = np.asarray(xs, dtype=float)
     return bool(np.all(a[1:] > a[:-1] + tol))
 
 
@@ -36,12 +36,21 @@ def assemble(pieces: list[Piece], L: float):
     of the piece's exact ``b(xi)`` in ``fn_list``; pieces sharing one ``b(xi)``
     share the index). Returns arrays ``xi, b, d_left, d_right, fid``, then
     ``fn_list, labels, states``.
+
+    Each piece's samples are taken as arrays and the kept runs concatenated once
+    (a piece is usually kept whole from its first or second sample on).
     """
     tol = 1e-14 * max(1.0, L)
-    xi, b, labels, states, fid = [], [], [], [], []
-    d_left, d_right = [], []
+    xi: list[np.ndarray] = []  # chunks of kept samples and of intervals, in order
+    b: list[np.ndarray] = []
+    d_left: list[np.ndarray] = []
+    d_right: list[np.ndarray] = []
+    fid: list[np.ndarray] = []
+    labels: list[str] = []
+    states: list = []
     fn_list: list = []
     fn_index: dict[int, int] = {}
+    last = None  # the last kept abscissa
     for p in pieces:
         if p.fn is None:
             f = -2
@@ -52,57 +61,67 @@ def assemble(pieces: list[Piece], L: float):
                 fn_list.append(p.fn)
         px = p.xi
         m = len(px)
+        if m == 0:
+            continue
         i0 = 0
-        if xi:
-            last = xi[-1] + tol
-            while i0 < m and px[i0] <= last:
+        if last is not None:
+            while i0 < m and px[i0] <= last + tol:
                 i0 += 1
             if i0 > 0:  # piece junction: the lower of the two (a splice point)
-                b[-1] = min(b[-1], p.b[0])
-        if i0 < m and (m - i0 < 2 or increasing(px[i0:], tol)):
+                b[-1][-1] = min(b[-1][-1], p.b[0])
+        if i0 == m:
+            continue
+        pxa = np.array(px, dtype=float)
+        pba = np.array(p.b, dtype=float)
+        pda = np.array(p.db, dtype=float)
+        if m - i0 < 2 or increasing(pxa[i0:], tol):
             # Bulk: every sample from i0 on is kept (xi increases by more than tol).
-            if xi:
-                # Intervals ending at samples i0..m-1 (i = 0: a gap between pieces).
-                if i0 == 0:
-                    fid.append(-1)
-                    d_left.append(0.0)
-                    d_right.append(p.db[0])
-                    labels.append(p.labels[0] if p.labels else (labels[-1] if labels else ""))
-                    states.append(p.state)
-                    start = 1
-                else:
-                    start = i0
-            else:
-                start = 1
+            if last is not None and i0 == 0:
+                # The interval ending at sample 0 is a gap between pieces.
+                fid.append(np.array([-1]))
+                d_left.append(np.zeros(1))
+                d_right.append(pda[:1])
+                labels.append(p.labels[0] if p.labels else (labels[-1] if labels else ""))
+                states.append(p.state)
+            start = i0 if last is not None and i0 > 0 else 1
             n = m - start
             if n > 0:
-                fid.extend([f] * n)
-                d_left.extend(p.db[start - 1:m - 1])
-                d_right.extend(p.db[start:m])
+                fid.append(np.full(n, f))
+                d_left.append(pda[start - 1:m - 1])
+                d_right.append(pda[start:m])
                 labels.extend(p.labels[start - 1:m - 1])
                 states.extend([p.state] * n)
-            xi.extend(px[i0:])
-            b.extend(p.b[i0:])
+            xi.append(pxa[i0:])
+            b.append(pba[i0:])
+            last = px[-1]
             continue
+        keep = []
         for i in range(i0, m):
-            if xi and px[i] <= xi[-1] + tol:
+            if last is not None and px[i] <= last + tol:
                 continue
-            if xi:
+            if last is not None:
                 # An interval inside one piece (its left sample may have been merged
                 # with the previous piece's last one) uses that piece's exact b(xi);
                 # a gap between pieces (a splice) keeps the chord rule.
-                fid.append(f if i > 0 else -1)
-                d_left.append(p.db[i - 1] if i > 0 else 0.0)
-                d_right.append(p.db[i])
+                fid.append(np.array([f if i > 0 else -1]))
+                d_left.append(pda[i - 1:i] if i > 0 else np.zeros(1))
+                d_right.append(pda[i:i + 1])
                 if i > 0:
                     labels.append(p.labels[i - 1])
                 else:
                     labels.append(p.labels[0] if p.labels else (labels[-1] if labels else ""))
                 states.append(p.state)
-            xi.append(px[i])
-            b.append(p.b[i])
-    return (np.array(xi), np.array(b), np.array(d_left), np.array(d_right),
-            np.array(fid, dtype=int), fn_list, labels, states)
+            keep.append(i)
+            last = px[i]
+        if keep:
+            xi.append(pxa[keep])
+            b.append(pba[keep])
+
+    def joined(chunks: list[np.ndarray], dtype=float) -> np.ndarray:
+        return np.concatenate(chunks) if chunks else np.zeros(0, dtype)
+
+    return (joined(xi), joined(b), joined(d_left), joined(d_right),
+            joined(fid, int).astype(int, copy=False), fn_list, labels, states)
 
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
