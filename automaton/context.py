@@ -216,9 +216,8 @@ class Context:
         """Append pieces to the exploration trace (for the algorithm figures)."""
         for p in pieces:
             if len(p.xi) > 1:
-                self.trace.append(TraceRun(str(p.state), np.array(p.xi, dtype=float),
-                                           np.sqrt(np.maximum(np.array(p.b, dtype=float), 0.0)),
-                                           tuple(p.labels)))
+                # copies: a piece's lists can still grow or be cut after this
+                self.trace.append(TraceRun(str(p.state), p.xi[:], p.b[:], tuple(p.labels)))
 
     # -- best stance, polygons ending, curves coinciding -------------------------
     def push(self, lo: np.ndarray, hi: np.ndarray, sigma: int) -> np.ndarray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from enum import StrEnum
 
 import numpy as np
@@ -129,9 +130,20 @@ class TraceRun:
     """
 
     state: str  # a State's value
-    xi: np.ndarray
-    speed: np.ndarray
+    samples_xi: list[float]  # as recorded (m)
+    samples_b: list[float]  # b = speed^2 as recorded (m^2/s^2)
     stance: tuple[str, ...]
+
+    # Formed on first read: a plan records every run, a figure reads a few.
+    @cached_property
+    def xi(self) -> np.ndarray:
+        """The run's abscissae (m)."""
+        return np.array(self.samples_xi, dtype=float)
+
+    @cached_property
+    def speed(self) -> np.ndarray:
+        """The run's speeds ``sqrt(max(b, 0))`` (m/s)."""
+        return np.sqrt(np.maximum(np.array(self.samples_b, dtype=float), 0.0))
 
 
 @dataclass

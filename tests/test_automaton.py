@@ -46,6 +46,15 @@ def test_double_integrator_known_answer():
     reasons = [(e.source, e.target, e.reason) for e in plan.events]
     assert reasons[-1] == ("DB", "S", "final intersection")
     assert plan.events[-1].xi == pytest.approx(0.5, rel=1e-9)  # the switching point
+    # The trace: AF from rest, s = sqrt(2 a xi), and DB back from the end,
+    # s = sqrt(2 a (L - xi)), each over the whole path (rtol: the RK45's 1e-8;
+    # atol: DB's xi = L - eta rounds by an ulp of L next to the end, where
+    # sqrt(2 a eps) = 2.1e-8 m/s).
+    (af, db) = plan.extras["trace"]
+    assert (af.state, db.state) == ("AF", "DB")
+    for run, dist in ((af, af.xi), (db, 1.0 - db.xi)):
+        assert run.xi.dtype == float and len(run.stance) == len(run.xi) - 1
+        np.testing.assert_allclose(run.speed, np.sqrt(2.0 * 2.0 * dist), rtol=1e-7, atol=3e-8)
 
 
 def test_double_integrator_capped_trapezoid():
