@@ -550,11 +550,43 @@ class FacesEngine(Engine):
             self._one.put(key, hit)
         return hit
 
+    def _equality_line(self, xi: float, k: int) -> tuple[float, float, float] | None:
+        """Stance ``k``'s equality row at ``xi`` as the line ``mu u + mb b = r`` its
+        polygon lies on (kind 1 of :meth:`_xi_data`: the same products and tests, for
+        this stance alone), or ``None`` for the other kinds (no equality rows, a
+        trivial or infeasible one, several)."""
+        if not self.has_eq[k]:
+            return None
+        hit = self._data.get(xi)
+        if hit is not None:
+            kind, line = hit[5], hit[6]
+            return line[k] if kind[k] == 1 else None
+        A, c = self.wmap(xi)
+        M = self.E[k] @ A
+        r = self.e[k] - self.E[k] @ c
+        tol = _TOL * self.scale[k]
+        if np.all(np.abs(M) <= tol) or not (M.shape[0] == 1 and abs(M[0, 0]) > tol):
+            return None
+        return float(M[0, 0]), float(M[0, 1]), float(r[0])
+
+    def _on_line(self, xi: float, b: float, k: int) -> tuple[float, float] | None:
+        """:meth:`u_extended`'s entry for a stance on its equality line at ``xi``
+        (``u = (r - mb b) / mu``, as :meth:`_slices` sets it), else ``None``."""
+        line = self._equality_line(xi, k)
+        if line is None:
+            return None
+        mu, mb, r = line
+        u = float((r - mb * b) / mu)
+        return u, u
+
     def u_extended_one(self, xi, b, k):
         """Stance ``k``'s entry of :meth:`u_extended` from its own rows (new abscissae)."""
         hit = self._data.get(xi)
         one = self._stance_data(xi, k) if hit is None else None
         if one is None:
+            on_line = self._on_line(xi, b, k)  # a point foot's polygon: one row, no stack
+            if on_line is not None:
+                return on_line
             lo, hi = self.u_extended(xi, b)
             return float(lo[k]), float(hi[k])
         up_c, up_s, lw_c, lw_s = one
@@ -676,6 +708,11 @@ class FacesEngine2D(FacesEngine):
             self.evaluations += 1
             status, lo, hi = kernels.u_extended_one_2d(self.kernel_data, xi, b, k)
             if status:
+                # a non-trivial equality row: usually a line (a point foot), formed
+                # for this stance alone; otherwise the numpy path for all of them
+                on_line = self._numpy()._on_line(xi, b, k)
+                if on_line is not None:
+                    return on_line
                 lo_a, hi_a = FacesEngine.u_extended(self._numpy(), xi, b)
                 return float(lo_a[k]), float(hi_a[k])
             return lo, hi

@@ -484,3 +484,20 @@ def test_curve_hermite_is_scipys_cubic_hermite_bitwise(seed):
     assert ours(z).tobytes() == theirs(z).tobytes()
     with pytest.raises(ValueError):  # bad samples still meet scipy's checks
         curve_hermite(x, np.where(np.arange(n) == n // 2, np.nan, b), db)
+
+
+def test_point_foot_line_answers_as_the_numpy_path():
+    """A point foot's polygon is a line ``mu u + mb b = r`` (a rank-1 equality row): the
+    one-stance answer formed for that row alone is the numpy path's, bitwise."""
+    from automaton.engine import FacesEngine, make_engine
+
+    sc = load_scenario("lipm")
+    oracle = Oracle(sc, "faces")
+    fast = make_engine(oracle)
+    for x in np.linspace(0.0, sc.length, 41).tolist():
+        reference = FacesEngine(oracle)  # a fresh engine: nothing cached
+        for b in (0.0, 0.3, 1.7, 5.0):
+            lo, hi = reference.u_extended(x, b)
+            for eng in (fast, FacesEngine(oracle)):
+                assert eng.u_extended_one(x, b, 0) == (float(lo[0]), float(hi[0]))
+        assert reference._equality_line(x, 0) is not None  # the line case was taken
