@@ -97,8 +97,9 @@ BREAKDOWN = {
             "(kernels.curve_fill_2d)",
     "duration": "time integral T = int dxi / sqrt(b) over the samples (dense output at "
                 "Gauss nodes)",
+    "assembly": "the profile pieces into one sample sequence (automaton.assembly.assemble)",
     "other": "the rest: automaton logic and handlers (Python), sliding modes, splicing, "
-             "reference packing, plan assembly",
+             "reference packing, segments and the Plan",
 }
 
 
@@ -117,7 +118,8 @@ class _Breakdown:
     TARGETS = (("planner", "Oracle", "build"), ("planner", "make_engine", "build"),
                ("compiled", "solve", "arcs"), ("extremal", "solve", "arcs scipy"),
                ("extremal", "arc_samples", "sampling"), ("kernels", "scan_mvc_2d", "scans"),
-               ("scans.Scans", "_fill", "fill"), ("planner", "duration", "duration"))
+               ("scans.Scans", "_fill", "fill"), ("planner", "duration", "duration"),
+               ("planner", "assemble", "assembly"))
 
     @classmethod
     def _owner(cls, path: str):
