@@ -41,6 +41,11 @@ _TOL = 1e-9
 _CACHE_SIZE = 4096
 # Up to this many rows per stance the b-range enumerates vertices over row pairs.
 _PAIR_ROWS = 24
+# 3-D stances up to this many rows run on the compiled kernels: their pairwise b-range
+# costs ~2 ns per (upper, lower) row pair and point, rows^2 / 4 pairs per stance, which
+# at ~600 rows is the numpy path's ~230 us per stance and point (tripod_3d, 117 rows:
+# 7.5 us against 227 us).
+_COMPILED_ROWS_3D = 600
 
 
 class _Cache:
@@ -597,7 +602,7 @@ class FacesEngine(Engine):
 
 
 class FacesEngine2D(FacesEngine):
-    """The planar ``faces`` engine on compiled kernels (:mod:`automaton.kernels`).
+    """The ``faces`` engine on compiled kernels (:mod:`automaton.kernels`), planar and 3-D.
 
     Same maths and the same tolerances as :class:`FacesEngine`, row for row: per
     ``xi`` the wrench map ``M = [A | c]`` of eq. (5) (the spline's pieces by
@@ -617,8 +622,14 @@ class FacesEngine2D(FacesEngine):
     stance with a non-trivial equality row at some ``xi`` (a lower-dimensional
     wrench set, e.g. the LIPM's point foot) is answered there by the numpy path.
 
-    Used when the scenario is planar and every stance has at most
-    ``_PAIR_ROWS`` rows; otherwise :class:`FacesEngine`.
+    Used when every stance has at most ``_PAIR_ROWS`` rows (planar; the numpy path
+    enumerates pairs up to there too, so the two agree bit for bit) or
+    ``_COMPILED_ROWS_3D`` rows (3-D: the wrench map is 6 x 3 and the face rows have
+    6 columns, passed as (rows, 2, 3) so the kernels compile a 3-D case of their own;
+    the numpy path's b-range is Newton's iteration there, which stops within ~1e-9
+    of the pairs' exact range); otherwise
+    :class:`FacesEngine`. In 3-D there is no ballistic point (``x'`` and ``x''``
+    span a plane that need not contain ``g``).
     """
 
     def __init__(self, oracle: Oracle):
@@ -636,12 +647,17 @@ class FacesEngine2D(FacesEngine):
         e_counts = [so.faces.E.shape[0] for so in oracle.stances]
         self.counts = counts
         self.h_off = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
-        self.E_all = np.vstack([so.faces.E.reshape(-1, 3) for so in oracle.stances])
+        # Face rows as the kernels take them: (rows, 3) planar, (rows, 2, 3) in 3-D
+        # (force, moment coefficients; the array's ndim tells the kernels which).
+        shape = (-1, 3) if sc.dim == 2 else (-1, 2, 3)
+        self.E_all = np.vstack([so.faces.E.reshape(-1, 3 * (sc.dim - 1))
+                                for so in oracle.stances]).reshape(shape)
         self.e_counts = e_counts
         self.e_off = np.concatenate([[0], np.cumsum(e_counts)[:-1]]).astype(np.int64)
         self.tols = [_TOL * float(v) for v in self.scale]
-        self.k_H = np.ascontiguousarray(np.vstack([so.faces.H for so in oracle.stances]),
-                                        dtype=float)
+        self.k_H = np.ascontiguousarray(
+            np.vstack([so.faces.H.reshape(-1, 3 * (sc.dim - 1)) for so in oracle.stances]),
+            dtype=float).reshape(shape)
         self.h_arr = np.concatenate([so.faces.h for so in oracle.stances]).astype(float)
         self._py = _Cache()
         self._pyb = _Cache()
@@ -649,6 +665,7 @@ class FacesEngine2D(FacesEngine):
         self.k_path = (float(wm.L), wm.tx_breaks, wm.tx_coef_array, wm.c_breaks,
                        wm.c_coef_array,
                        float(sc.mass), float(sc.gravity[0]), float(sc.gravity[1]))
+        self.g2 = float(sc.gravity[2]) if sc.dim == 3 else 0.0
         iv = [(lo, hi, k) for k, ivs in enumerate(self.valid_iv) for lo, hi in ivs]
         self.kernel_data = self.k_path + (
             self.k_H, self.h_arr, self.h_off, np.array(counts, np.int64),
@@ -657,7 +674,7 @@ class FacesEngine2D(FacesEngine):
             self.e_off, np.array(e_counts, np.int64), np.array(self.tols, float),
             np.array([v[0] for v in iv], float), np.array([v[1] for v in iv], float),
             np.array([v[2] for v in iv], np.int64),
-            self.eps, self.u_box, self.cap, _TOL)
+            self.eps, self.u_box, self.cap, _TOL, self.g2)
 
     def _numpy(self) -> FacesEngine2D:
         """This engine with the numpy path's data built (once), for its fallbacks."""
@@ -669,12 +686,15 @@ class FacesEngine2D(FacesEngine):
     @staticmethod
     def eligible(oracle: Oracle) -> bool:
         faces = [so.faces for so in oracle.stances]
-        return (oracle.scenario.dim == 2 and bool(faces)
-                and max(f.H.shape[0] for f in faces) + 4 <= _PAIR_ROWS)
+        if not faces:
+            return False
+        rows = max(f.H.shape[0] for f in faces) + 4
+        return rows <= (_PAIR_ROWS if oracle.scenario.dim == 2 else _COMPILED_ROWS_3D)
 
     def _M(self, xi: float) -> np.ndarray:
-        """``[A | c]`` (3 x 3) of eq. (5) at ``xi`` (:func:`automaton.kernels.wrench_2d`)."""
-        return kernels.wrench_2d(xi, *self.k_path)
+        """``[A | c]`` (3 x 3, 6 x 3 in 3-D) of eq. (5) at ``xi``
+        (:func:`automaton.kernels.wrench_2d`)."""
+        return kernels.wrench_2d(xi, *self.k_path, self.g2)
 
     def _lines(self, xi: float):
         """Envelope lines of every stance at ``xi``, the mask of stances that have

@@ -1,4 +1,4 @@
-"""Compiled kernels of the automaton's planar ``faces`` engine (numba, ``cache=True``).
+"""Compiled kernels of the automaton's ``faces`` engine (numba, ``cache=True``).
 
 The automaton asks for stance polygons one ``xi`` at a time, thousands of times
 per plan; in plain Python each query costs tens of microseconds of interpreter
@@ -9,7 +9,10 @@ time on a few dozen floats. These kernels do the same arithmetic compiled:
     then the natural cubic ``c(t)``, ``c'``, ``c''`` by Horner), ``x' = c'/|c'|``,
     ``x'' = (c'' - (c''.x') x') / |c'|^2`` and the wrench map of eqs. (4), (5)
     about the origin: ``w = A (u, b) + c`` with ``A`` (3 x 2) and ``c`` (3),
-    returned as the 3 x 3 matrix ``M = [A | c]``;
+    returned as the 3 x 3 matrix ``M = [A | c]``; for a 3-D path ``A`` is 6 x 2
+    (force and moment rows) and ``M`` 6 x 3, and every kernel below reads the
+    face rows' width (3 or 6) off the data (the ``_2d`` names are the planar
+    engine's, which came first);
 ``_stance_lines``
     per stance, the rows ``G (u, b) <= g`` of its face description
     (``G = H [A]``, ``g = h - H c``, plus the box ``|u| <= u_box``,
@@ -103,8 +106,18 @@ _C0, _C1, _C2 = np.int64(0), np.int64(1), np.int64(2)  # M's columns, as int64
 
 @njit(cache=True)
 def _dot3(H, r: int, M, c: int) -> float:
-    """``(H @ M)[r, c]`` of a row of ``H`` (3 columns) and a column of ``M``."""
-    return _fma(H[r, 2], M[2, c], _fma(H[r, 1], M[1, c], H[r, 0] * M[0, c]))
+    """``(H @ M)[r, c]`` of a row of ``H`` and a column of ``M``: 3 terms planar, 6 in
+    3-D, as one sequential fused multiply-add chain. The layout of ``H`` tells which
+    (an array's ``ndim`` is part of its type: numba compiles one case per layout)."""
+    if H.ndim == 2:  # planar: H (rows, 3)
+        return _fma(H[r, 2], M[2, c], _fma(H[r, 1], M[1, c], H[r, 0] * M[0, c]))
+    # 3-D: H (rows, 2, 3), the force then the moment coefficients of each row
+    acc = H[r, 0, 0] * M[0, c]
+    acc = _fma(H[r, 0, 1], M[1, c], acc)
+    acc = _fma(H[r, 0, 2], M[2, c], acc)
+    acc = _fma(H[r, 1, 0], M[3, c], acc)
+    acc = _fma(H[r, 1, 1], M[4, c], acc)
+    return _fma(H[r, 1, 2], M[5, c], acc)
 
 
 @njit(cache=True)
@@ -132,21 +145,83 @@ def _piece_index(breaks: np.ndarray, x: float) -> int:
 @njit(cache=True)
 def wrench_2d(xi: float, length: float, tx_breaks: np.ndarray, tx_coef: np.ndarray,
               c_breaks: np.ndarray, c_coef: np.ndarray, mass: float, g0: float,
-              g1: float) -> np.ndarray:
-    """``M = [A | c]`` (3 x 3) of eq. (5) about the origin at ``xi`` (see module doc).
+              g1: float, g2: float) -> np.ndarray:
+    """``M = [A | c]`` of eq. (5) about the origin at ``xi`` (see module doc): 3 x 3 for
+    a planar path, 6 x 3 in 3-D (gravity ``(g0, g1)``, or ``(g0, g1, g2)``).
 
     ``tx_coef`` (pieces, 4): cubic coefficients of ``t(xi)``, highest first;
-    ``c_coef`` (pieces, 4, 2): those of the planar curve ``c(t)``.
+    ``c_coef`` (pieces, 4, d): those of the curve ``c(t)`` (``d`` = 2 or 3).
     """
-    out = np.empty((3, 3))
-    _wrench_into(out, xi, length, tx_breaks, tx_coef, c_breaks, c_coef, mass, g0, g1)
+    if c_coef.shape[2] == 2:
+        out = np.empty((3, 3))
+        _wrench_into(out, xi, length, tx_breaks, tx_coef, c_breaks, c_coef, mass, g0, g1, g2)
+    else:
+        out = np.empty((6, 3))
+        _wrench_3d_into(out, min(max(xi, 0.0), length), tx_breaks, tx_coef, c_breaks,
+                        c_coef, mass, g0, g1, g2)
     return out
+
+
+@njit(cache=True)
+def _wrench_3d_into(out, x: float, tx_breaks, tx_coef, c_breaks, c_coef, mass: float,
+                    g0: float, g1: float, g2: float) -> None:
+    """:func:`wrench_2d` of a 3-D path into ``out`` (6 x 3): rows force, moment ``x x f``
+    about the origin; the operations of :class:`formulations.dynamics.ScalarWrenchMap`
+    (in scalars: no allocation, nothing that costs the planar path a register)."""
+    i = _piece_index(tx_breaks, x)
+    d = x - tx_breaks[i]
+    t = ((tx_coef[i, 0] * d + tx_coef[i, 1]) * d + tx_coef[i, 2]) * d + tx_coef[i, 3]
+    p = _piece_index(c_breaks, t)
+    s = t - c_breaks[p]
+    a0x, a0y, a0z = c_coef[p, 0, 0], c_coef[p, 0, 1], c_coef[p, 0, 2]
+    a1x, a1y, a1z = c_coef[p, 1, 0], c_coef[p, 1, 1], c_coef[p, 1, 2]
+    a2x, a2y, a2z = c_coef[p, 2, 0], c_coef[p, 2, 1], c_coef[p, 2, 2]
+    a3x, a3y, a3z = c_coef[p, 3, 0], c_coef[p, 3, 1], c_coef[p, 3, 2]
+    px = ((a0x * s + a1x) * s + a2x) * s + a3x
+    py = ((a0y * s + a1y) * s + a2y) * s + a3y
+    pz = ((a0z * s + a1z) * s + a2z) * s + a3z
+    d1x = (3.0 * a0x * s + 2.0 * a1x) * s + a2x
+    d1y = (3.0 * a0y * s + 2.0 * a1y) * s + a2y
+    d1z = (3.0 * a0z * s + 2.0 * a1z) * s + a2z
+    d2x = 6.0 * a0x * s + 2.0 * a1x
+    d2y = 6.0 * a0y * s + 2.0 * a1y
+    d2z = 6.0 * a0z * s + 2.0 * a1z
+    sp2 = d1x * d1x + d1y * d1y + d1z * d1z
+    inv = 1.0 / math.sqrt(sp2)
+    tx, ty, tz = d1x * inv, d1y * inv, d1z * inv
+    dot = d2x * tx + d2y * ty + d2z * tz
+    out[0, 0], out[1, 0], out[2, 0] = mass * tx, mass * ty, mass * tz
+    out[0, 1] = mass * ((d2x - dot * tx) / sp2)
+    out[1, 1] = mass * ((d2y - dot * ty) / sp2)
+    out[2, 1] = mass * ((d2z - dot * tz) / sp2)
+    out[0, 2], out[1, 2], out[2, 2] = -mass * g0, -mass * g1, -mass * g2
+    for col in range(3):  # the moments x x f of the three force columns
+        f0, f1, f2 = out[0, col], out[1, col], out[2, col]
+        out[3, col] = py * f2 - pz * f1
+        out[4, col] = pz * f0 - px * f2
+        out[5, col] = px * f1 - py * f0
+
+
+@njit(cache=True, inline="always")
+def _wrench_of(out, H, xi: float, length: float, tx_breaks, tx_coef, c_breaks, c_coef,
+               mass: float, g0: float, g1: float, g2: float) -> None:
+    """:func:`wrench_2d` into ``out``, planar or 3-D by the faces' layout: ``H`` is
+    (rows, 3) planar, (rows, 2, 3) in 3-D. ``H.ndim`` is a constant of the compiled
+    code, so each case compiles to its own wrench alone (neither branch indexes
+    ``H``, so both type-check for either layout)."""
+    if H.ndim == 2:
+        _wrench_into(out, xi, length, tx_breaks, tx_coef, c_breaks, c_coef, mass, g0, g1,
+                     g2)
+    else:
+        _wrench_3d_into(out, min(max(xi, 0.0), length), tx_breaks, tx_coef, c_breaks,
+                        c_coef, mass, g0, g1, g2)
 
 
 @njit(cache=True, inline="always")
 def _wrench_into(out, xi: float, length: float, tx_breaks, tx_coef, c_breaks, c_coef,
-                 mass: float, g0: float, g1: float) -> None:
-    """:func:`wrench_2d` into ``out`` (3 x 3): the compiled loops reuse one buffer."""
+                 mass: float, g0: float, g1: float, g2: float) -> None:
+    """:func:`wrench_2d` of a planar path into ``out`` (3 x 3): the compiled loops reuse
+    one buffer (``g2`` unused)."""
     x = min(max(xi, 0.0), length)
     i = _piece_index(tx_breaks, x)
     d = x - tx_breaks[i]
@@ -357,6 +432,8 @@ def ballistic_2d(M: np.ndarray, mass: float, cap: float, tol: float):
     """The ballistic point ``(u, b) = (x'.g, x''.g / |x''|^2)`` from ``M`` (zero contact
     force in eq. (5)), ``(nan, nan)`` where ``x''`` vanishes or ``b`` is outside
     ``[0, cap]`` (to ``tol``); ``b`` clipped into ``[0, cap]``."""
+    if M.shape[0] != 3:  # 3-D: x' and x'' span a plane that need not hold g
+        return math.nan, math.nan
     a00, a01, a10, a11 = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
     c0, c1 = M[0, 2], M[1, 2]
     m = mass
@@ -376,7 +453,7 @@ def ballistic_2d(M: np.ndarray, mass: float, cap: float, tol: float):
 #  H, h, offsets, counts,                                              -- face rows
 #  E, e, e_offsets, e_counts, e_tols,                                  -- equality rows
 #  iv_lo, iv_hi, iv_stance,                                            -- validity
-#  eps, u_box, cap, tol)
+#  eps, u_box, cap, tol, g2)                                           -- g2: 3-D gravity
 # Every function below returns a status first: 0 answered, 1 the one-xi Python
 # path must answer (a non-trivial equality row: a lower-dimensional wrench set).
 
@@ -395,11 +472,18 @@ _FALLBACK = 1
 
 
 @njit(cache=True)
-def _point_buffers(n: int, width: int):
-    """``(M, L, C, active, blo, bhi)`` for ``n`` stances of up to ``width`` lines."""
+def _point_buffers(n: int, width: int, rows: int):
+    """``(M, L, C, active, blo, bhi)`` for ``n`` stances of up to ``width`` lines and a
+    wrench map of ``rows`` rows."""
     L, C = _line_buffers(n, width)
-    return (np.empty((3, 3)), L, C, np.zeros(n, np.bool_), np.full(n, EMPTY_LO),
+    return (np.empty((rows, 3)), L, C, np.zeros(n, np.bool_), np.full(n, EMPTY_LO),
             np.full(n, EMPTY_HI))
+
+
+@njit(cache=True)
+def _wrench_rows(data) -> int:
+    """Rows of the wrench map ``M``: 3 planar, 6 in 3-D (the faces' columns)."""
+    return 3 if data[8].ndim == 2 else 6
 
 
 @njit(cache=True)
@@ -408,10 +492,10 @@ def _workspace(data):
     cnt = data[11]
     n = cnt.shape[0]
     width = _line_width(cnt)
-    pt = _point_buffers(n, width)
+    pt = _point_buffers(n, width, _wrench_rows(data))
     sl = (np.empty(n), np.empty(n), np.zeros(n, np.bool_))
     L1, C1 = _line_buffers(np.int64(1), width)
-    sc = (np.empty((3, 3)), L1, C1, np.empty(4))
+    sc = (np.empty((_wrench_rows(data), 3)), L1, C1, np.empty(4))
     return pt, sl, sc
 
 
@@ -452,10 +536,10 @@ def _point(data, xi: float, pt) -> int:
     """:func:`point_2d` into the buffers ``pt`` = (M, L, C, active, blo, bhi); returns
     the status."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
-     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2) = data
     M, L, C, active, blo, bhi = pt
     n = cnt.shape[0]
-    _wrench_into(M, xi, length, txb, txc, cb, cc, mass, g0, g1)
+    _wrench_of(M, H, xi, length, txb, txc, cb, cc, mass, g0, g1, g2)
     _active_into(active, xi, iv_lo, iv_hi, iv_k)
     status = _ANSWERED
     if E.shape[0] > 0:
@@ -483,7 +567,7 @@ def point_2d(data, xi: float):
     stance's envelope lines and exact b-range (the ballistic point kept), in new
     arrays (the Python path keeps them)."""
     cnt = data[11]
-    pt = _point_buffers(cnt.shape[0], _line_width(cnt))
+    pt = _point_buffers(cnt.shape[0], _line_width(cnt), _wrench_rows(data))
     status = _point(data, xi, pt)
     return status, pt[0], _line_tuple(pt[1], pt[2]), pt[3], pt[4], pt[5]
 
@@ -494,7 +578,7 @@ def _stance_b(data, M, k: int, xi: float, L1, C1, b_b: float):
     the ballistic ``b``), its lines formed in the one-stance buffers ``L1``, ``C1``: what
     :func:`_point` gives that stance, without the others."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
-     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2) = data
     valid = False
     for i in range(iv_lo.shape[0]):
         if iv_k[i] == k and iv_lo[i] <= xi <= iv_hi[i]:
@@ -562,9 +646,9 @@ def _curve_only(data, x: float, kind: int, k: int, stances, sc):
     """``(status, curve at x)`` (the rule of :func:`_curve_value` on :func:`_point`'s
     b-ranges): only the stances the curve reads are formed, in the scratch ``sc``."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
-     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2) = data
     M, L1, C1 = sc[0], sc[1], sc[2]
-    _wrench_into(M, x, length, txb, txc, cb, cc, mass, g0, g1)
+    _wrench_of(M, H, x, length, txb, txc, cb, cc, mass, g0, g1, g2)
     status = _ANSWERED
     if E.shape[0] > 0:
         status = _equality_status(E, e_off, e_cnt, e_tol, M, cnt.shape[0])
@@ -1122,15 +1206,15 @@ def u_extended_one_2d(data, x: float, b: float, k: int):
     """``(status, u_min, u_max)`` of stance ``k`` at ``(x, b)`` from its own rows, the
     continuous extension of :func:`u_one_2d` (empty where an equality row is
     trivially infeasible; status 1 where one is a real line)."""
-    return _u_extended_one(data, x, b, k, np.empty((3, 3)))
+    return _u_extended_one(data, x, b, k, np.empty((_wrench_rows(data), 3)))
 
 
 @njit(cache=True, inline="always")
 def _u_extended_one(data, x: float, b: float, k: int, M):
     """:func:`u_extended_one_2d` with ``M`` (3 x 3) the buffer of the wrench map."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
-     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol) = data
-    _wrench_into(M, x, length, txb, txc, cb, cc, mass, g0, g1)
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2) = data
+    _wrench_of(M, H, x, length, txb, txc, cb, cc, mass, g0, g1, g2)
     for r in range(e_off[k], e_off[k] + e_cnt[k]):
         if abs(_dot3(E, r, M, _C0)) > e_tol[k] or abs(_dot3(E, r, M, _C1)) > e_tol[k]:
             return _FALLBACK, EMPTY_LO, EMPTY_HI
@@ -1494,7 +1578,7 @@ def defect_2d(data, arc, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float
     d = 1e-7 * max(1.0, ts[n - 1])
     k, sigma, x0, fused = arc[0], arc[1], arc[2], arc[16]
     p = np.empty(4)
-    M = np.empty((3, 3))
+    M = np.empty((_wrench_rows(data), 3))
     for i in range(n - 1):
         h = ts[i + 1] - ts[i]
         worst = 0.0

@@ -211,7 +211,7 @@ def _compiled_sweep(sc, xs: np.ndarray) -> float | None:
     """CPU seconds of the same queries inside compiled code
     (:func:`automaton.kernels.query_sweep_2d`, what the compiled scans and arcs pay per
     point), best of 5 sweeps after an untimed one; ``None`` where the scenario has no
-    compiled engine (3-D)."""
+    compiled engine (stances with more rows than it takes)."""
     from automaton import kernels
     from automaton.engine import make_engine
     from formulations.oracle import Oracle
@@ -341,9 +341,8 @@ def markdown(scale: Sequence[dict], three: Sequence[dict], query: Sequence[dict]
             "and `u_ranges(xi, b)` of every valid stance at distinct xi along the path (one "
             "automaton step's questions), fresh engine per sweep (its per-xi cache never "
             "hits), called from Python. Compiled: the same questions asked inside compiled "
-            "code (`automaton.kernels.query_sweep_2d`: what the planar engine's compiled "
-            "scans and arcs pay per point; 3-D has no compiled engine). Process CPU, us per "
-            "query.", "",
+            "code (`automaton.kernels.query_sweep_2d`: what the compiled engine's scans "
+            "and arcs pay per point, planar and 3-D alike). Process CPU, us per query.", "",
             "| scenario | oracle u_range faces | lp-warm | lp-warm / faces | oracle b_range "
             "faces | lp-warm | lp-warm / faces | engine faces | engine lp-warm "
             "| lp-warm / faces | compiled faces | lp-warm engine / compiled |",

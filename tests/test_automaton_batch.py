@@ -1,8 +1,9 @@
 """The numpy faces engine's many-xi (batched) queries agree with its one-xi queries.
 
-The FF / SA scans evaluate their grid points in batches (on the planar compiled
-engine by its kernels, see tests/test_kernels.py; on the numpy ``FacesEngine``, the
-3-D engine, here on 2-D and 3-D scenarios, by ``FacesEngine.many_b_ranges`` /
+The FF / SA scans evaluate their grid points in batches (on the compiled engine by
+its kernels, see tests/test_kernels.py; on the numpy ``FacesEngine``, the engine of
+stances with more rows than the compiled one takes, here on 2-D and 3-D scenarios,
+by ``FacesEngine.many_b_ranges`` /
 ``many_u_ranges`` and
 ``FollowSearch._ff_many`` of :mod:`automaton.follow`) and root-find one point at a time
 (``b_ranges`` / ``u_ranges`` / ``ff_margins``); both must give the same answer
@@ -45,9 +46,9 @@ def setup(request):
 def test_engine_kind(setup):
     sc, _ = setup
     eng = make_engine(Oracle(sc, "faces"))
-    assert isinstance(eng, FacesEngine2D if sc.dim == 2 else FacesEngine)
-    # the planar engine batches through its compiled kernels, not these queries
-    assert (eng.many_b_ranges is None) == (sc.dim == 2)
+    # planar and 3-D alike: the compiled engine, which batches through its kernels,
+    # not these queries
+    assert isinstance(eng, FacesEngine2D) and eng.many_b_ranges is None
 
 
 def test_many_b_and_u_ranges_match_one_xi(setup):

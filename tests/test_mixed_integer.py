@@ -345,9 +345,8 @@ def test_relaxation_labels(three_step):
 
 
 # -- against the automaton (the continuous-time answer) ---------------------------------------
-# tripod_3d is left out: the automaton currently returns solver_error there ("too
-# many automaton transitions"), so there is no continuous-time answer to compare with.
-AUTOMATON_SCENARIOS = [n for n in builtin_names() if n != "tripod_3d"]
+# Every built-in, tripod_3d included (its MI at N = 48 / 96 takes ~10 s / ~30 s here).
+AUTOMATON_SCENARIOS = builtin_names()
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,64 @@
+"""The compiled faces engine on 3-D scenarios against the numpy engine it replaced there.
+
+In 3-D the wrench map is 6 x 3 and the face rows have 6 columns; the kernels read the
+width off the data. The numpy :class:`~automaton.engine.FacesEngine` takes its b-range
+by Newton's iteration on the concave width (it stops where the width is within
+``1e-9 max(1, |u|)`` of zero), the kernels by the exact pairwise rule, so b-ranges agree
+to ~1e-9 and slices (the same rows, summed in another order) to rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from automaton import plan_automaton
+from automaton.engine import FacesEngine, FacesEngine2D, make_engine
+from formulations import load_scenario
+from formulations.oracle import Oracle
+
+THREE_D = ["tripod_3d", "tripod_terrain_3d"]
+
+
+@pytest.mark.parametrize("name", THREE_D)
+def test_compiled_3d_queries_match_the_numpy_engine(name):
+    sc = load_scenario(name)
+    oracle = Oracle(sc, "faces")
+    fast, ref = make_engine(oracle), FacesEngine(oracle)
+    assert isinstance(fast, FacesEngine2D) and fast.kernel_data is not None
+    compared = 0
+    for x in np.linspace(0.0, sc.length, 61).tolist():
+        # the wrench map: the same operations as the scalar one (rounding only)
+        np.testing.assert_allclose(fast._M(x), np.column_stack(ref.wmap(x)), rtol=1e-14,
+                                   atol=1e-12)
+        (lo_f, hi_f), (lo_r, hi_r) = fast.b_ranges(x), ref.b_ranges(x)
+        np.testing.assert_array_equal(lo_f <= hi_f, lo_r <= hi_r)  # the same stances
+        held = lo_r <= hi_r
+        # 1e-8: Newton's stopping rule (measured 1.0e-9)
+        np.testing.assert_allclose(lo_f[held], lo_r[held], rtol=1e-8, atol=1e-8)
+        np.testing.assert_allclose(hi_f[held], hi_r[held], rtol=1e-8, atol=1e-8)
+        for b in (0.25, 1.0, 3.0):
+            (ul_f, uh_f), (ul_r, uh_r) = fast.u_ranges(x, b), ref.u_ranges(x, b)
+            np.testing.assert_array_equal(np.isfinite(ul_f), np.isfinite(ul_r))
+            inside = np.isfinite(ul_r)
+            # 1e-12: rounding of the same rows (measured 2e-15)
+            np.testing.assert_allclose(ul_f[inside], ul_r[inside], rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(uh_f[inside], uh_r[inside], rtol=1e-12, atol=1e-12)
+            compared += int(inside.sum())
+    assert compared > 100
+
+
+@pytest.mark.parametrize("name", THREE_D)
+def test_compiled_3d_plan_matches_the_numpy_engine(name):
+    """The same transitions, event points to the b-ranges' 1e-9 and durations to
+    1e-9 relative (measured: identical events, 7.8e-13 in T on tripod_3d)."""
+    sc = load_scenario(name)
+    fast = plan_automaton(sc, verify=False)
+    ref = plan_automaton(sc, verify=False, engine=FacesEngine(Oracle(sc, "faces")))
+    assert fast.status == ref.status
+    assert [(e.source, e.target, e.reason) for e in fast.events] == \
+        [(e.source, e.target, e.reason) for e in ref.events]
+    for a, b in zip(fast.events, ref.events, strict=True):
+        assert abs(a.xi - b.xi) <= 1e-8 * max(1.0, sc.length)
+    assert fast.duration == pytest.approx(ref.duration, rel=1e-9)
+    assert fast.check().passes(sc)
