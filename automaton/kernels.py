@@ -60,6 +60,16 @@ inlined: a dozen small arrays per point, and numba's reference counting of every
 array a call passes, cost more than the point's arithmetic. The arithmetic is the
 same operations in the same order, so the answers are bit-identical.
 
+The helpers the loops call per point, which allocate nothing and return no array,
+compile without numba's reference counting (``_nrt=False``): every array they
+unpack from ``data`` or a buffer tuple, and every array they pass on, otherwise
+costs an atomic increment and decrement (an out-of-line ``NRT_incref`` /
+``NRT_decref`` call), and these were more than half of a densified curve's time
+(:func:`curve_fill_2d` on a flat MVC: 2.7 ms, 0.7 ms without). Their callers own
+every array they see, so no count is needed; an allocation in such a helper does
+not compile (it needs the runtime), and one must not return an array (its caller
+would release a reference it was never given).
+
 What keeps the cold compile short: numba types and compiles an inlined helper
 again at every call site, and compiles a callee once per distinct argument type (a
 literal ``0`` or ``-1`` is a type of its own). So each inlined helper has one call
@@ -101,13 +111,13 @@ def _fma(typingctx, a, b, c):
 _C0, _C1, _C2 = np.int64(0), np.int64(1), np.int64(2)  # M's columns, as int64
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _dot3(H, r: int, M, c: int) -> float:
     """``(H @ M)[r, c]`` of a row of ``H`` (3 columns) and a column of ``M``."""
     return _fma(H[r, 2], M[2, c], _fma(H[r, 1], M[1, c], H[r, 0] * M[0, c]))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _ddot(x, y, n: int, fused: bool) -> float:
     """``np.dot(x[:n], y[:n])`` of 1-D arrays, rounded as numpy's BLAS rounds the small
     dot products of scipy's RK45: a fused multiply-add chain (``fused``) or a plain
@@ -122,7 +132,7 @@ def _ddot(x, y, n: int, fused: bool) -> float:
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _piece_index(breaks: np.ndarray, x: float) -> int:
     """``bisect_right(breaks, x) - 1`` clipped to a valid piece."""
     i = np.searchsorted(breaks, x, side="right") - 1
@@ -287,7 +297,7 @@ def _stance_range(L, C, row: int, tol: float, ballistic_b: float):
     return b_lo, b_hi
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k: int, b: float):
     """Stance ``k``'s ``(u_min, u_max)`` at ``b`` from :func:`_stance_lines`'s lines."""
     v_hi = up_c[k, 0] - up_s[k, 0] * b
@@ -331,7 +341,7 @@ def slices_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, active: np.ndarray, b: float):
     return lo, hi
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def u_one_2d(M: np.ndarray, H: np.ndarray, h: np.ndarray, offset: int, count: int,
              eps: float, u_box: float, b: float):
     """One stance's ``(u_min, u_max)`` at ``b`` from its own rows (the ODE's right-hand
@@ -352,7 +362,7 @@ def u_one_2d(M: np.ndarray, H: np.ndarray, h: np.ndarray, offset: int, count: in
     return v_lo, v_hi
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def ballistic_2d(M: np.ndarray, mass: float, cap: float, tol: float):
     """The ballistic point ``(u, b) = (x'.g, x''.g / |x''|^2)`` from ``M`` (zero contact
     force in eq. (5)), ``(nan, nan)`` where ``x''`` vanishes or ``b`` is outside
@@ -428,7 +438,7 @@ def _active_into(active, xi: float, iv_lo, iv_hi, iv_stance) -> None:
 
 # Equalities (M_u, M_b) z = e - E c: a trivially infeasible one empties its stance, a
 # real line (any stance's) hands this xi to the Python path.
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _equality_status(E, e_off, e_cnt, e_tol, M, n: int) -> int:
     """``_FALLBACK`` where an equality row of any of the ``n`` stances is a real line."""
     for k in range(n):
@@ -438,7 +448,7 @@ def _equality_status(E, e_off, e_cnt, e_tol, M, n: int) -> int:
     return _ANSWERED
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _equality_empties(E, e, e_off, e_cnt, e_tol, M, k: int) -> bool:
     """Whether an equality row of stance ``k`` is trivially infeasible."""
     for r in range(e_off[k], e_off[k] + e_cnt[k]):
@@ -447,7 +457,7 @@ def _equality_empties(E, e, e_off, e_cnt, e_tol, M, k: int) -> bool:
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _point(data, xi: float, pt) -> int:
     """:func:`point_2d` into the buffers ``pt`` = (M, L, C, active, blo, bhi); returns
     the status."""
@@ -543,7 +553,7 @@ _NO_K = np.int64(-1)
 _I0 = np.int64(0)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _curve_value(blo, bhi, kind: int, k: int, stances, cap: float) -> float:
     if kind == CURVE_MVC:
         if stances.shape[0] == 0:
@@ -557,7 +567,7 @@ def _curve_value(blo, bhi, kind: int, k: int, stances, cap: float) -> float:
     return bhi[k] if kind == CURVE_MAX else blo[k]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _curve_only(data, x: float, kind: int, k: int, stances, sc):
     """``(status, curve at x)`` (the rule of :func:`_curve_value` on :func:`_point`'s
     b-ranges): only the stances the curve reads are formed, in the scratch ``sc``."""
@@ -586,7 +596,7 @@ def _curve_only(data, x: float, kind: int, k: int, stances, sc):
 
 # Constants of the planner's curve rules (automaton.planner: _FD_STEP, _B_TOL, _TIE,
 # _KINK), passed in so they stay defined in one place.
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _own_slope(data, x: float, kind: int, k: int, stances, x_lo: float, x_hi: float,
                sigma: int, fd: float, kink: float, sc):
     """Central difference of a curve inside ``[x_lo, x_hi]`` with the planner's rules
@@ -614,7 +624,7 @@ def _own_slope(data, x: float, kind: int, k: int, stances, x_lo: float, x_hi: fl
     return status, (f_c - f_a) / (c - a)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _slope(data, x: float, bhi, kind: int, k: int, stances, x_lo: float, x_hi: float,
            sigma: int, fd: float, b_tol: float, tie: float, kink: float, sc):
     """``d beta / d xi`` of a curve at ``x`` (``bhi``: the b-range tops at ``x``), the
@@ -655,7 +665,7 @@ LABEL_ONE = 1
 LABEL_PAIR = 2
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _ff_point(data, x: float, stances, out_mask, x_lo: float, x_hi: float, side: float,
               m_tol: float, fd: float, b_tol: float, tie: float, kink: float, holds, ws):
     """FF at one ``x`` (see :func:`ff_2d`): ``(status, m0, m1, beta, d_beta, label_kind,
@@ -765,7 +775,7 @@ SCAN_FF = 0
 SCAN_SA = 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _scan_margin(data, mode: int, x: float, stances, out_mask, x_lo, x_hi, rules, holds,
                  ws):
     """The scan's two margins at ``x`` (FF: not forced to decelerate / accelerate; SA:
@@ -892,7 +902,7 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
             np.array(sk[1:]), np.array(sa[1:]), np.array(sl[1:]))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _sample_curve(data, x: float, kind: int, k: int, stances, x_lo: float, x_hi: float,
                   fd: float, b_tol: float, tie: float, kink: float, ws):
     pt, sc = ws[0], ws[2]
@@ -1016,7 +1026,7 @@ RUN_STIFF = 3
 RUN_FAILED = -1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _hermite_eval(xk, ck, x: float) -> float:
     """A piecewise cubic (scipy PPoly layout: ``ck`` (4, m), highest power first) at x."""
     i = np.searchsorted(xk, x, side="right") - 1
@@ -1025,7 +1035,7 @@ def _hermite_eval(xk, ck, x: float) -> float:
     return ((ck[0, i] * d + ck[1, i]) * d + ck[2, i]) * d + ck[3, i]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _quartic(seg_t, seg_h, seg_y, seg_q, s: int, t: float, p, fused: bool) -> float:
     """Step ``s``'s dense output at ``t``, rounded as scipy's ``h Q . p + y_old`` (the
     ``Q . p`` a ddot); ``p``: scratch of 4 floats (no allocation per point)."""
@@ -1037,7 +1047,7 @@ def _quartic(seg_t, seg_h, seg_y, seg_q, s: int, t: float, p, fused: bool) -> fl
     return seg_h[s] * _ddot(seg_q[s], p, np.int64(4), fused) + seg_y[s]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t: float, p, fused: bool) -> float:
     """One RK45 run's dense output at ``t`` (scipy's OdeSolution segment rule)."""
     nseg = seg_t.shape[0]
@@ -1045,7 +1055,7 @@ def _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, t: float, p, fused: bool) -> flo
     return _quartic(seg_t, seg_h, seg_y, seg_q, min(max(s, 0), nseg - 1), t, p, fused)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _composite_step(r0: int, r1: int, run_start, seg_lo, seg_hi, ts_lo, ts_all,
                     eta: float) -> int:
     """The step (global segment index) of runs ``r0 .. r1 - 1`` of consecutive RK45 runs
@@ -1072,7 +1082,7 @@ def _composite_step(r0: int, r1: int, run_start, seg_lo, seg_hi, ts_lo, ts_all,
     return a + min(max(lo - 1, 0), nseg - 1)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _composite_at(r0: int, r1: int, run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y,
                   seg_q, ts_all, eta: float, p, fused: bool) -> float:
     """Runs ``r0 .. r1 - 1`` of consecutive RK45 runs at ``eta`` (:func:`_composite_step`,
@@ -1094,7 +1104,7 @@ def composite_many(run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q,
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _reference(ref, x: float, p) -> float:
     """The forward trajectory ``b(xi)`` of DB's intersection event, capped at ``cap``.
 
@@ -1153,14 +1163,14 @@ def _rhs(data, k: int, sigma: int, x: float, b: float, M):
     return status, 2.0 * v
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _rhs_once(data, k: int, sigma: int, x: float, b: float, M):
     """:func:`_rhs`, not inlined: for the calls outside the hot loops (a run's start,
     one point's query), which so compile once instead of once per call site."""
     return _rhs(data, k, sigma, x, b, M)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _events(data, arc, ref, eta: float, b: float, out, ws):
     """The arc's event values at ``(eta, b)`` into ``out`` (armed: ``-1`` before
     ``arm[i]``, less ``offset[i]`` after; slots not in use ``-1``); returns the status.
@@ -1242,7 +1252,7 @@ def _brent_start(xa: float, xb: float, fa: float, fb: float, xtol: float, rtol: 
     return st
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _brent_next(st):
     """One iteration: ``(True, root)`` when converged, else ``(False, x)`` with the
     next abscissa, whose value the caller stores in ``st[_BR_FCUR]``."""
@@ -1574,7 +1584,7 @@ def query_sweep_2d(data, xs, frac: float) -> float:
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _sample_at(packed, eta: float) -> float:
     """The runs' dense output at ``eta`` for the output samples: the step of
     :func:`_composite_step` and the quartic by Horner (within an ulp of the ddot form;
@@ -1602,7 +1612,7 @@ def _arc_sample(packed, etas, span: float, h: float):
     return bs, ds
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _h_acc(b: float, rtol: float, u_tol: float, floor: float) -> float:
     return max(4.0 * rtol * abs(b) / u_tol, floor)
 
