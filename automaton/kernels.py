@@ -74,8 +74,8 @@ What keeps the cold compile short: numba types and compiles an inlined helper
 again at every call site, and compiles a callee once per distinct argument type (a
 literal ``0`` or ``-1`` is a type of its own). So each inlined helper has one call
 site per caller (the RK45 stages and the step end in one loop, an event root's
-evaluations in one loop of :func:`_brent_event`, a run's first right-hand sides
-through the non-inlined :func:`_rhs_once`), and constant integer arguments pass as
+evaluations in one loop of :func:`_brent_event`, every right-hand side through the
+non-inlined :func:`_rhs_once`), and constant integer arguments pass as
 int64 values (``_MVC``, ``_NO_K``, ``_I0``, ...).
 """
 
@@ -1165,8 +1165,9 @@ def _rhs(data, k: int, sigma: int, x: float, b: float, M):
 
 @njit(cache=True, _nrt=False)
 def _rhs_once(data, k: int, sigma: int, x: float, b: float, M):
-    """:func:`_rhs`, not inlined: for the calls outside the hot loops (a run's start,
-    one point's query), which so compile once instead of once per call site."""
+    """:func:`_rhs`, not inlined (and without reference counting): every caller's
+    right-hand side, compiled once; in the RK45 stage loop this call costs less than
+    the inlined copy's counting of the arrays it unpacks from ``data``."""
     return _rhs(data, k, sigma, x, b, M)
 
 
@@ -1404,7 +1405,7 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
             # plain loop rounds differently, and the step control turns that into a
             # different step sequence.
             # Stages 1-5, then (st = 6) the step's end, its value the next step's f:
-            # one call site of the inlined right-hand side.
+            # one call site of the right-hand side.
             y_new = y
             for st in range(1, 7):
                 if st < 6:
@@ -1414,7 +1415,7 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
                     t_st = t + h
                     y_new = y + h * _ddot(K, _RK_B, np.int64(6), fused)
                     y_st = y_new
-                s, K[st] = _rhs(data, k, sigma, x0 + sigma * t_st, y_st, M)
+                s, K[st] = _rhs_once(data, k, sigma, x0 + sigma * t_st, y_st, M)
                 bad = bad or s != _ANSWERED
             if bad:
                 return RUN_FALLBACK, -1, empty, empty, empty, empty, empty, np.zeros((0, 4))
@@ -1513,7 +1514,7 @@ def defect_2d(data, arc, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float
             v = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e, p, fused)
             slope = (_dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e + d, p, fused)
                      - _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e - d, p, fused)) / (2 * d)
-            s, f = _rhs(data, k, sigma, x0 + sigma * e, v, M)
+            s, f = _rhs_once(data, k, sigma, x0 + sigma * e, v, M)
             if s != _ANSWERED:
                 return -2
             dev = abs(0.5 * slope - 0.5 * f)
