@@ -551,6 +551,7 @@ _MVC = np.int64(CURVE_MVC)
 _MAX = np.int64(CURVE_MAX)
 _NO_K = np.int64(-1)
 _I0 = np.int64(0)
+_YES, _NO = np.bool_(True), np.bool_(False)
 
 
 @njit(cache=True, _nrt=False)
@@ -1598,19 +1599,46 @@ def _sample_at(packed, eta: float) -> float:
 
 
 @njit(cache=True)
+def _arc_into(packed, etas, span: float, h: float, bs, ds, need_b, with_d: bool) -> None:
+    """``b`` (where ``need_b``) and, ``with_d``, its central difference (step ``h``,
+    clipped to ``[0, span]``) of an arc's runs at every ``eta`` into ``bs``, ``ds`` (the
+    rule of the planner's ``arc_samples``)."""
+    for i in range(etas.shape[0]):
+        e = etas[i]
+        if need_b[i]:
+            bs[i] = _sample_at(packed, e)
+        if with_d:
+            e_hi = min(max(e + h, 0.0), span)
+            e_lo = min(max(e - h, 0.0), span)
+            ds[i] = (_sample_at(packed, e_hi) - _sample_at(packed, e_lo)) / (e_hi - e_lo)
+
+
+@njit(cache=True)
 def _arc_sample(packed, etas, span: float, h: float):
-    """``b`` and its central difference (step ``h``, clipped to ``[0, span]``) of an arc's
-    runs at every ``eta`` (the rule of the planner's ``arc_samples``)."""
+    """``(b, db/deta)`` of :func:`_arc_into` at every ``eta``, in new arrays."""
     m = etas.shape[0]
     bs = np.empty(m)
     ds = np.empty(m)
-    for i in range(m):
-        e = etas[i]
-        e_hi = min(max(e + h, 0.0), span)
-        e_lo = min(max(e - h, 0.0), span)
-        bs[i] = _sample_at(packed, e)
-        ds[i] = (_sample_at(packed, e_hi) - _sample_at(packed, e_lo)) / (e_hi - e_lo)
+    _arc_into(packed, etas, span, h, bs, ds, np.ones(m, np.bool_), _YES)
     return bs, ds
+
+
+@njit(cache=True)
+def _kept_values(old, b_old, etas, bs):
+    """Into ``bs``, the values ``b_old`` at the sorted ``old`` for the points of the
+    sorted ``etas`` that are among them (the same float point gives the same value);
+    returns where ``etas`` needs a value evaluated."""
+    need = np.ones(etas.shape[0], np.bool_)
+    p = 0
+    for i in range(etas.shape[0]):
+        e = etas[i]
+        while p < old.shape[0] and old[p] < e:
+            p += 1
+        if p < old.shape[0] and old[p] == e \
+                and math.copysign(1.0, old[p]) == math.copysign(1.0, e):
+            bs[i] = b_old[p]
+            need[i] = False
+    return need
 
 
 @njit(cache=True, _nrt=False)
@@ -1636,8 +1664,15 @@ def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
         for r in range(1, count):
             pts.append(steps[i] + r * (width / count))
         pts.append(steps[i + 1])
-    etas = np.sort(np.array(pts))
-    bs, ds = _arc_sample(packed, etas, span, h)
+    etas = np.array(pts)
+    for i in range(etas.shape[0] - 1):
+        if not etas[i] < etas[i + 1]:  # sorted already, but for rounding: the same array
+            etas = np.sort(etas)
+            break
+    # b first (the grading reads b only), the slopes once the samples are final
+    bs = np.empty(etas.shape[0])
+    ds = np.empty(etas.shape[0])
+    _arc_into(packed, etas, span, h, bs, ds, np.ones(etas.shape[0], np.bool_), _NO)
     ratio = 1.05
     extra = [0.0]
     coarse = False
@@ -1656,8 +1691,12 @@ def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
         both = np.concatenate((etas, np.array(extra[1:])))
         for i in range(both.shape[0]):
             both[i] = min(max(both[i], 0.0), span)
-        etas = np.unique(both)
-        bs, ds = _arc_sample(packed, etas, span, h)
+        graded = np.unique(both)
+        b_graded = np.empty(graded.shape[0])
+        need = _kept_values(etas, bs, graded, b_graded)
+        _arc_into(packed, graded, span, h, b_graded, b_graded, need, _NO)
+        etas, bs, ds = graded, b_graded, np.empty(graded.shape[0])
+    _arc_into(packed, etas, span, h, bs, ds, np.zeros(etas.shape[0], np.bool_), _YES)
     for _ in range(8):
         n = etas.shape[0]
         mids = np.empty(n - 1)
