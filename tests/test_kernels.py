@@ -170,3 +170,34 @@ def test_dot_rounding_matches_numpy(shape):
                 Q, p = rng.normal(size=(1, n)), rng.normal(size=n)
                 ref, x, y = float(np.dot(Q, p)[0]), Q[0].copy(), p
             assert kernels._ddot(x, y, n, fused) == ref
+
+
+def test_kept_values_only_at_the_same_points():
+    """arc_samples_2d's grading keeps a value only where the graded sample is the same
+    float (zero's sign included) as an evaluated one."""
+    old = np.array([-0.0, 0.25, 0.5, 1.0])
+    b_old = np.array([10.0, 11.0, 12.0, 13.0])
+    etas = np.array([0.0, 0.125, 0.25, 0.5, 0.75, 1.0, 2.0])
+    bs = np.full(etas.shape[0], -1.0)
+    need = kernels._kept_values(old, b_old, etas, bs)
+    assert need.tolist() == [True, True, False, False, True, False, True]
+    assert bs.tolist() == [-1.0, -1.0, 11.0, 12.0, -1.0, 13.0, -1.0]
+
+
+@pytest.mark.parametrize("name", ["hill_single", "double_integrator"])
+def test_arc_samples_are_the_dense_output_at_them(name):
+    """Whatever arc_samples_2d keeps or evaluates, its samples are the dense output and
+    its central difference at its abscissae, bit for bit."""
+    sc, eng, data, span, rhs, arc = _rhs_and_run(name)
+    cap = sc.b_cap
+    out = kernels._rk45_run(data, arc, compiled.empty_reference(cap), 0.0, span, 0.0, 0.0,
+                            math.inf, 1e-8, 1e-15 * cap, 10**9)
+    run = compiled.Run(*out[2:])
+    packed = compiled.ArcSolution([(run, len(run.ts))], int(out[0]), int(out[1])).packed
+    end = float(run.ts[-1])
+    etas, bs, ds = kernels.arc_samples_2d(packed, run.ts, end, span / 512, 1e-8, 1e-3,
+                                          span, 1.0)
+    assert etas[0] == 0.0 and etas[-1] == end and np.all(np.diff(etas) > 0)
+    b_ref, d_ref = kernels._arc_sample(packed, etas, end, 1e-7 * max(1.0, end))
+    assert bs.tobytes() == b_ref.tobytes()
+    assert ds.tobytes() == d_ref.tobytes()
