@@ -172,7 +172,7 @@ def wrench_2d(xi: float, length: float, tx_breaks: np.ndarray, tx_coef: np.ndarr
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _wrench_3d_into(out, x: float, tx_breaks, tx_coef, c_breaks, c_coef, mass: float,
                     g0: float, g1: float, g2: float) -> None:
     """:func:`wrench_2d` of a 3-D path into ``out`` (6 x 3): rows force, moment ``x x f``
