@@ -112,10 +112,11 @@ def test_scaling_3d_and_queries(report):
     assert _value(three, "tripod_terrain_3d", "same_duration") == 1
     query = _section(df, "queries")
     # per scenario and backend: the oracle's two queries and the engine's; and the compiled
-    # query where there is a compiled engine (the planar scenario, faces only)
+    # query where there is a compiled engine (planar and 3-D alike, faces only)
     compiled = query[query.metric == "compiled_query_us"]
-    assert list(compiled.scenario) == ["gap_hop"] and list(compiled["size"]) == ["faces"]
-    assert len(query) == 2 * 2 * 3 + 1 and np.isfinite(query.value).all() \
+    assert list(compiled.scenario) == ["gap_hop", "tripod_terrain_3d"]
+    assert list(compiled["size"]) == ["faces", "faces"]
+    assert len(query) == 2 * 2 * 3 + 2 and np.isfinite(query.value).all() \
         and (query.value > 0).all()
     for heading in ("## Scaling", "ms per m", "ms per stance", "## 3-D", "prebuilt oracle",
                     "## Per-query time", "engine lp-warm", "compiled faces"):
