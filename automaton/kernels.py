@@ -167,17 +167,18 @@ def wrench_2d(xi: float, length: float, tx_breaks: np.ndarray, tx_coef: np.ndarr
         _wrench_into(out, xi, length, tx_breaks, tx_coef, c_breaks, c_coef, mass, g0, g1, g2)
     else:
         out = np.empty((6, 3))
-        _wrench_3d_into(out, min(max(xi, 0.0), length), tx_breaks, tx_coef, c_breaks,
-                        c_coef, mass, g0, g1, g2)
+        _wrench_3d_into(out, xi, length, tx_breaks, tx_coef, c_breaks, c_coef, mass, g0, g1,
+                        g2)
     return out
 
 
 @njit(cache=True, _nrt=False)
-def _wrench_3d_into(out, x: float, tx_breaks, tx_coef, c_breaks, c_coef, mass: float,
-                    g0: float, g1: float, g2: float) -> None:
+def _wrench_3d_into(out, xi: float, length: float, tx_breaks, tx_coef, c_breaks, c_coef,
+                    mass: float, g0: float, g1: float, g2: float) -> None:
     """:func:`wrench_2d` of a 3-D path into ``out`` (6 x 3): rows force, moment ``x x f``
     about the origin; the operations of :class:`formulations.dynamics.ScalarWrenchMap`
     (in scalars: no allocation, nothing that costs the planar path a register)."""
+    x = min(max(xi, 0.0), length)
     i = _piece_index(tx_breaks, x)
     d = x - tx_breaks[i]
     t = ((tx_coef[i, 0] * d + tx_coef[i, 1]) * d + tx_coef[i, 2]) * d + tx_coef[i, 3]
@@ -223,8 +224,8 @@ def _wrench_of(out, H, xi: float, length: float, tx_breaks, tx_coef, c_breaks, c
         _wrench_into(out, xi, length, tx_breaks, tx_coef, c_breaks, c_coef, mass, g0, g1,
                      g2)
     else:
-        _wrench_3d_into(out, min(max(xi, 0.0), length), tx_breaks, tx_coef, c_breaks,
-                        c_coef, mass, g0, g1, g2)
+        _wrench_3d_into(out, xi, length, tx_breaks, tx_coef, c_breaks, c_coef, mass, g0, g1,
+                        g2)
 
 
 @njit(cache=True, inline="always")
