@@ -491,9 +491,10 @@ def _point_buffers(n: int, width: int, rows: int):
             np.full(n, EMPTY_HI))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _wrench_rows(data) -> int:
-    """Rows of the wrench map ``M``: 3 planar, 6 in 3-D (the faces' columns)."""
+    """Rows of the wrench map ``M``: 3 planar, 6 in 3-D (the faces' columns). Inlined:
+    as a function of its own it was one more cache entry every process loads."""
     return 3 if data[8].ndim == 2 else 6
 
 
@@ -503,10 +504,11 @@ def _workspace(data):
     cnt = data[11]
     n = cnt.shape[0]
     width = _line_width(cnt)
-    pt = _point_buffers(n, width, _wrench_rows(data))
+    rows = _wrench_rows(data)
+    pt = _point_buffers(n, width, rows)
     sl = (np.empty(n), np.empty(n), np.zeros(n, np.bool_))
     L1, C1 = _line_buffers(np.int64(1), width)
-    sc = (np.empty((_wrench_rows(data), 3)), L1, C1, np.empty(4))
+    sc = (np.empty((rows, 3)), L1, C1, np.empty(4))
     return pt, sl, sc
 
 
