@@ -41,11 +41,11 @@ _TOL = 1e-9
 _CACHE_SIZE = 4096
 # Up to this many rows per stance the b-range enumerates vertices over row pairs.
 _PAIR_ROWS = 24
-# 3-D stances up to this many rows run on the compiled kernels: their pairwise b-range
+# Stances up to this many rows run on the compiled kernels: their pairwise b-range
 # costs ~2 ns per (upper, lower) row pair and point, rows^2 / 4 pairs per stance, which
 # at ~600 rows is the numpy path's ~230 us per stance and point (tripod_3d, 117 rows:
 # 7.5 us against 227 us).
-_COMPILED_ROWS_3D = 600
+_COMPILED_ROWS = 600
 
 
 class _Cache:
@@ -622,14 +622,15 @@ class FacesEngine2D(FacesEngine):
     stance with a non-trivial equality row at some ``xi`` (a lower-dimensional
     wrench set, e.g. the LIPM's point foot) is answered there by the numpy path.
 
-    Used when every stance has at most ``_PAIR_ROWS`` rows (planar; the numpy path
-    enumerates pairs up to there too, so the two agree bit for bit) or
-    ``_COMPILED_ROWS_3D`` rows (3-D: the wrench map is 6 x 3 and the face rows have
-    6 columns, passed as (rows, 2, 3) so the kernels compile a 3-D case of their own;
-    the numpy path's b-range is Newton's iteration there, which stops within ~1e-9
-    of the pairs' exact range); otherwise
-    :class:`FacesEngine`. In 3-D there is no ballistic point (``x'`` and ``x''``
-    span a plane that need not contain ``g``).
+    Used when every stance has at most ``_COMPILED_ROWS`` rows, planar and 3-D
+    (in 3-D the wrench map is 6 x 3 and the face rows have 6 columns, passed as
+    (rows, 2, 3) so the kernels compile a 3-D case of their own); otherwise
+    :class:`FacesEngine`. Up to ``_PAIR_ROWS`` rows the numpy path enumerates
+    pairs too, and the two agree bit for bit; above it the numpy path's b-range is
+    Newton's iteration, which stops within ~1e-9 of the pairs' exact range (planar
+    fuzz scenarios with 21-27-row stances: the same events, T within 4e-12
+    relative). In 3-D there is no ballistic point (``x'`` and ``x''`` span a plane
+    that need not contain ``g``).
     """
 
     def __init__(self, oracle: Oracle):
@@ -689,7 +690,7 @@ class FacesEngine2D(FacesEngine):
         if not faces:
             return False
         rows = max(f.H.shape[0] for f in faces) + 4
-        return rows <= (_PAIR_ROWS if oracle.scenario.dim == 2 else _COMPILED_ROWS_3D)
+        return rows <= _COMPILED_ROWS
 
     def _M(self, xi: float) -> np.ndarray:
         """``[A | c]`` (3 x 3, 6 x 3 in 3-D) of eq. (5) at ``xi``

@@ -1,10 +1,13 @@
-"""The compiled faces engine on 3-D scenarios against the numpy engine it replaced there.
+"""The compiled faces engine against the numpy engine it replaced where their rules differ.
 
-In 3-D the wrench map is 6 x 3 and the face rows have 6 columns; the kernels read the
-width off the data. The numpy :class:`~automaton.engine.FacesEngine` takes its b-range
-by Newton's iteration on the concave width (it stops where the width is within
-``1e-9 max(1, |u|)`` of zero), the kernels by the exact pairwise rule, so b-ranges agree
-to ~1e-9 and slices (the same rows, summed in another order) to rounding.
+Those are the scenarios with wide stances: every 3-D one, and planar ones with a
+stance of more than 20 face rows (the terrain and gait fuzz corpora have such
+scenarios: two long contact segments, each face edge a row). There the numpy
+:class:`~automaton.engine.FacesEngine` takes its b-range by Newton's iteration on the
+concave width (it stops where the width is within ``1e-9 max(1, |u|)`` of zero), the
+kernels by the exact pairwise rule, so b-ranges agree to ~1e-9 and slices (the same
+rows, summed in another order in 3-D, where the wrench map is 6 x 3 and the face rows
+have 6 columns) to rounding.
 """
 
 from __future__ import annotations
@@ -14,18 +17,33 @@ import pytest
 
 from automaton import plan_automaton
 from automaton.engine import FacesEngine, FacesEngine2D, make_engine
+from comparisons.random_terrain import corpus_dicts
 from formulations import load_scenario
 from formulations.oracle import Oracle
+from formulations.scenario_io import scenario_from_dict
 
 THREE_D = ["tripod_3d", "tripod_terrain_3d"]
+# Planar fuzz scenarios whose widest stance has 21 rows (gait 65) and 27 rows
+# (terrain 51; both plans have 9 events): the two the numpy engine's Newton stopping
+# rule moves most of the 22 such scenarios among 100 of each corpus.
+PLANAR_WIDE = [("gait", 65), ("terrain", 51)]
+WIDE = THREE_D + [f"{corpus}_{i}" for corpus, i in PLANAR_WIDE]
 
 
-@pytest.mark.parametrize("name", THREE_D)
-def test_compiled_3d_queries_match_the_numpy_engine(name):
-    sc = load_scenario(name)
+def _scenario(name: str):
+    if name in THREE_D:
+        return load_scenario(name)
+    corpus, i = name.rsplit("_", 1)
+    return scenario_from_dict(corpus_dicts(1, 0, int(i), corpus)[0])
+
+
+@pytest.mark.parametrize("name", WIDE)
+def test_compiled_wide_queries_match_the_numpy_engine(name):
+    sc = _scenario(name)
     oracle = Oracle(sc, "faces")
     fast, ref = make_engine(oracle), FacesEngine(oracle)
     assert isinstance(fast, FacesEngine2D) and fast.kernel_data is not None
+    assert ref.kmax > 24  # the numpy engine's Newton iteration
     compared = 0
     for x in np.linspace(0.0, sc.length, 61).tolist():
         # the wrench map: the same operations as the scalar one (rounding only)
@@ -37,7 +55,9 @@ def test_compiled_3d_queries_match_the_numpy_engine(name):
         # 1e-8: Newton's stopping rule (measured 1.0e-9)
         np.testing.assert_allclose(lo_f[held], lo_r[held], rtol=1e-8, atol=1e-8)
         np.testing.assert_allclose(hi_f[held], hi_r[held], rtol=1e-8, atol=1e-8)
-        for b in (0.25, 1.0, 3.0):
+        # three fixed speeds and the middle of every stance's range
+        middles = (0.5 * (lo_r[held] + np.minimum(hi_r[held], sc.b_cap))).tolist()
+        for b in [0.25, 1.0, 3.0, *middles]:
             (ul_f, uh_f), (ul_r, uh_r) = fast.u_ranges(x, b), ref.u_ranges(x, b)
             np.testing.assert_array_equal(np.isfinite(ul_f), np.isfinite(ul_r))
             inside = np.isfinite(ul_r)
@@ -48,11 +68,12 @@ def test_compiled_3d_queries_match_the_numpy_engine(name):
     assert compared > 100
 
 
-@pytest.mark.parametrize("name", THREE_D)
-def test_compiled_3d_plan_matches_the_numpy_engine(name):
+@pytest.mark.parametrize("name", WIDE)
+def test_compiled_wide_plan_matches_the_numpy_engine(name):
     """The same transitions, event points to the b-ranges' 1e-9 and durations to
-    1e-9 relative (measured: identical events, 7.8e-13 in T on tripod_3d)."""
-    sc = load_scenario(name)
+    1e-9 relative (measured: identical events, 7.8e-13 in T on tripod_3d, 3.8e-12 on
+    gait 65, events within 2e-11 m)."""
+    sc = _scenario(name)
     fast = plan_automaton(sc, verify=False)
     ref = plan_automaton(sc, verify=False, engine=FacesEngine(Oracle(sc, "faces")))
     assert fast.status == ref.status
