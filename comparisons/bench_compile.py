@@ -96,6 +96,25 @@ for _ in range(int(sys.argv[2])):
 print(json.dumps({"again": again}))
 """
 
+# The floor of any process on this stack: the interpreter, numpy, scipy.interpolate (the
+# model's splines) and numba, and one call of a trivial function numba loads from its
+# cache (numba initialises its typing and lowering registries at a process's first
+# compiled call, cached or not). argv[1]: a folder holding the trivial module.
+_FLOOR_MODULE = """from numba import njit
+
+
+@njit(cache=True)
+def one_more(x):
+    return x + 1.0
+"""
+_FLOOR_CHILD = """
+import sys
+import numpy, scipy.interpolate, numba
+sys.path.insert(0, sys.argv[1])
+import mctopp_floor_probe
+mctopp_floor_probe.one_more(1.0)
+"""
+
 _IMPORT_CHILD = """
 import json, sys, time, importlib
 t0, c0 = time.perf_counter(), time.process_time()
@@ -205,6 +224,14 @@ def run(scenarios: Sequence[str] = ("double_integrator", "gap_hop"), runs: int =
         env = child_env(scratch)
         start = [_timed_process([sys.executable, "-c", "pass"], env)[0] for _ in range(runs)]
         add("", "python_start_s", start)
+        probe = FilePath(scratch) / "floor"
+        probe.mkdir()
+        (probe / "mctopp_floor_probe.py").write_text(_FLOOR_MODULE)
+        floor = [_timed_process([sys.executable, "-c", _FLOOR_CHILD, str(probe)], env)
+                 for _ in range(runs + 1)][1:]  # the first one fills the cache
+        add("", "library_floor_s", [f[0] for f in floor])
+        add("", "library_floor_cpu_s", [f[1] for f in floor])
+        log(f"library floor {_median([f[0] for f in floor]) * 1e3:8.1f} ms")
         for module in ("automaton", "mctopp"):
             got = [_json_child(_IMPORT_CHILD, [module], env) for _ in range(runs)]
             add("", f"import_{module}_s", [g["s"] for g in got])
@@ -407,6 +434,15 @@ def markdown(rows: Sequence[dict], workers: Sequence[dict], runs: int) -> list[s
                     f"above), the rest {ms(rest)} ms (the command's other imports, e.g. "
                     "`comparisons.methods` and the LP solver of `Plan.check`, and its first "
                     "check)."]
+        floor = _get(rows, "", "library_floor_s")
+        if floor is not None:
+            out += ["", f"The libraries' own floor on this machine: {ms(floor)} "
+                    f"({ms(_get(rows, '', 'library_floor_cpu_s'))}) ms, a fresh process that "
+                    "imports numpy, `scipy.interpolate` (the model's splines) and numba and "
+                    "calls one trivial function numba loads from its cache (numba sets up its "
+                    "typing and lowering registries at a process's first compiled call, "
+                    "cached or not). The command's overhead above that floor: "
+                    f"{ms(_get(rows, sc, 'cli_overhead_s') - floor)} ms wall."]
     if workers:
         names = list(dict.fromkeys(r["scenario"] for r in workers
                                    if r["metric"] == "worker_cold_solve_s"))

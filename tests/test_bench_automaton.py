@@ -55,8 +55,11 @@ def _value(df, scenario, metric):
 def test_compile_cost(report):
     df, md = report
     df = _section(df, "compile")
-    for metric in ("python_start_s", "import_automaton_s", "import_mctopp_s"):
+    for metric in ("python_start_s", "import_automaton_s", "import_mctopp_s",
+                   "library_floor_s"):
         assert _value(df, "", metric) > 0
+    # the floor process starts an interpreter and imports numpy among other things
+    assert _value(df, "", "library_floor_s") > _value(df, "", "python_start_s")
     assert set(df[df.metric == "import_package_s"].scenario) >= {"numpy", "numba"}
     name = "double_integrator"  # --quick's scenario (the full run adds gap_hop)
     for metric in ("cold_first_s", "warm_cache_first_s", "warm_inprocess_s"):
@@ -71,7 +74,7 @@ def test_compile_cost(report):
     assert _value(df, name, "cli_overhead_s") == pytest.approx(
         _value(df, name, "cli_wall_s") - _value(df, name, "cli_work_inprocess_s"), rel=1e-12)
     for heading in ("## Compile cost", "`import automaton`", f"| {name} |",
-                    f"`mctopp plan {name}`", "well under 1000 ms"):
+                    f"`mctopp plan {name}`", "well under 1000 ms", "floor on this machine"):
         assert heading in md
 
 
