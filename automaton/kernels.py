@@ -23,7 +23,11 @@ time on a few dozen floats. These kernels do the same arithmetic compiled:
     iff every pair of an upper and a lower line has width ``alpha + beta b >= 0``
     and the pure ``b`` rows hold, so the range is an intersection of half-lines
     in ``b``; a range lost to rounding at the ballistic point (zero contact
-    force, see :meth:`automaton.engine.FacesEngine2D.ballistic`) is restored;
+    force, see :meth:`automaton.engine.FacesEngine2D.ballistic`) is restored.
+    Above ``_WALK_PAIRS`` pairs (a 3-D stance has ~60 x 60) the ends are found
+    by walking the concave width's linear pieces inward from the pure ``b``
+    bounds (:func:`_range_walk`: O(lines) per step, a few steps), which stops on
+    the binding pair's root, the rule's own value for it;
 ``slices_2d`` / ``u_one_2d``
     ``u_min,S(b)``, ``u_max,S(b)`` from the lines (continued beyond the b-range:
     the ODE's right-hand side), for all stances or one stance's rows only.
@@ -321,29 +325,93 @@ def _line_width(counts) -> int:
     return width
 
 
-@njit(cache=True, inline="always")
-def _stance_range(L, C, row: int, tol: float, ballistic_b: float):
-    """``(b_min, b_max)`` of the (valid) stance whose lines are row ``row`` of ``L``,
-    ``C`` (the rule in the module doc)."""
-    b_lo, b_hi = EMPTY_LO, EMPTY_HI
-    lo, hi, bad = -math.inf, math.inf, False
-    for j in range(C[_N_UP, row]):
-        cj, sj = L[_UP_C, row, j], L[_UP_S, row, j]
-        for i in range(C[_N_LW, row]):
-            alpha = cj - L[_LW_C, row, i]
-            beta = L[_LW_S, row, i] - sj
+# Above this many (upper, lower) line pairs a stance's b-range is found by walking the
+# width's linear pieces (_range_walk, O(lines) per step) instead of visiting every pair.
+_WALK_PAIRS = 256
+
+
+@njit(cache=True, _nrt=False)
+def _width_at(L, C, row: int, b: float):
+    """The slice width ``w(b) = min_up (c - s b) - max_lw (c - s b)`` of row ``row``'s
+    lines and the lines attaining the min and the max (first ones on ties)."""
+    j_min = 0
+    v_up = L[_UP_C, row, 0] - L[_UP_S, row, 0] * b
+    for j in range(1, C[_N_UP, row]):
+        v = L[_UP_C, row, j] - L[_UP_S, row, j] * b
+        if v < v_up:
+            v_up, j_min = v, j
+    i_max = 0
+    v_lw = L[_LW_C, row, 0] - L[_LW_S, row, 0] * b
+    for i in range(1, C[_N_LW, row]):
+        v = L[_LW_C, row, i] - L[_LW_S, row, i] * b
+        if v > v_lw:
+            v_lw, i_max = v, i
+    return v_up - v_lw, j_min, i_max
+
+
+@njit(cache=True, _nrt=False)
+def _range_walk(L, C, row: int, z_lo: float, z_hi: float):
+    """``(found, lo, hi)``: the pairwise rule's range of row ``row``'s lines within
+    ``[z_lo, z_hi]`` (its pure ``b`` bounds, finite: the box rows), by walking the
+    width's linear pieces.
+
+    ``w(b)`` is concave and piecewise linear, each piece one (upper, lower) pair's
+    width ``alpha + beta b`` (``alpha = c_j - c_i``, ``beta = s_i - s_j``). From
+    ``z_hi`` down: where ``w < 0`` the attaining pair must have ``beta < 0`` (else
+    ``w`` only falls below there and the slice is empty), and the next abscissa is
+    its root ``-alpha / beta``, a point on the range's side of every pair that bound
+    so far; where ``w >= 0``, or where that root is not below ``b`` (``w(b) < 0`` by
+    rounding at a vertex where the last pair's lines cross), the abscissa is the
+    range's end. The root is the pair rule's own formula for that pair, so the end
+    equals the rule's minimum over all pairs (to rounding where several pairs meet
+    there). Likewise up from ``z_lo``. Each step enters a new linear piece, so a
+    walk takes at most as many steps as there are lines. ``found`` is False where a
+    walk meets a flat or wrong-signed piece or takes more steps (an empty or
+    degenerate polygon): the caller applies the pair rule itself there, tolerances
+    and all.
+    """
+    steps = C[_N_UP, row] + C[_N_LW, row] + 2
+    ends = (z_hi, z_lo)
+    out_lo, out_hi = z_lo, z_hi
+    for side in range(2):
+        b = ends[side]
+        found = False
+        for _ in range(steps):
+            w, j, i = _width_at(L, C, row, b)
+            if w >= 0.0:
+                found = True
+                break
+            alpha = L[_UP_C, row, j] - L[_LW_C, row, i]
+            beta = L[_LW_S, row, i] - L[_UP_S, row, j]
             scale = alpha if alpha > 1.0 else (-alpha if alpha < -1.0 else 1.0)
             if (beta if beta >= 0.0 else -beta) <= 1e-15 * scale:
-                if alpha < -tol * scale:
-                    bad = True
-            elif beta < 0.0:
-                r = -alpha / beta
-                if r < hi:
-                    hi = r
-            else:
-                r = -alpha / beta
-                if r > lo:
-                    lo = r
+                break
+            # from the top the piece must rise as b falls (beta < 0), from the
+            # bottom as b rises (beta > 0); else the slice is empty below / above
+            if (side == 0 and beta >= 0.0) or (side == 1 and beta <= 0.0):
+                break
+            r = -alpha / beta
+            # A root that is not inward of b: b is on the pair's feasible side, and
+            # w(b) < 0 came from rounding (b is the last pair's root, a vertex where
+            # two lines cross): b is the end, as the pairs' minimum (maximum) is.
+            if (side == 0 and r >= b) or (side == 1 and r <= b):
+                found = True
+                break
+            b = r
+        if not found:
+            return False, z_lo, z_hi
+        if side == 0:
+            out_hi = b
+        else:
+            out_lo = b
+    return True, out_lo, out_hi
+
+
+@njit(cache=True, inline="always")
+def _z_range(L, C, row: int, tol: float):
+    """``(lo, hi, bad)`` of row ``row``'s pure ``b`` rows alone (the pair rule's
+    treatment of them in :func:`_stance_range`)."""
+    lo, hi, bad = -math.inf, math.inf, False
     for i in range(C[_N_Z, row]):
         gb, g = L[_Z_GB, row, i], L[_Z_G, row, i]
         if gb > 0.0:
@@ -356,6 +424,42 @@ def _stance_range(L, C, row: int, tol: float, ballistic_b: float):
                 lo = r
         elif g < -tol * max(1.0, abs(g)):
             bad = True
+    return lo, hi, bad
+
+
+@njit(cache=True, inline="always")
+def _stance_range(L, C, row: int, tol: float, ballistic_b: float):
+    """``(b_min, b_max)`` of the (valid) stance whose lines are row ``row`` of ``L``,
+    ``C`` (the rule in the module doc; :func:`_range_walk` for a wide stance)."""
+    b_lo, b_hi = EMPTY_LO, EMPTY_HI
+    z_lo, z_hi, bad = _z_range(L, C, row, tol)
+    walked = False
+    if not bad and C[_N_UP, row] * C[_N_LW, row] > _WALK_PAIRS:
+        walked, lo, hi = _range_walk(L, C, row, z_lo, z_hi)
+    if not walked:
+        lo, hi = -math.inf, math.inf
+        for j in range(C[_N_UP, row]):
+            cj, sj = L[_UP_C, row, j], L[_UP_S, row, j]
+            for i in range(C[_N_LW, row]):
+                alpha = cj - L[_LW_C, row, i]
+                beta = L[_LW_S, row, i] - sj
+                scale = alpha if alpha > 1.0 else (-alpha if alpha < -1.0 else 1.0)
+                if (beta if beta >= 0.0 else -beta) <= 1e-15 * scale:
+                    if alpha < -tol * scale:
+                        bad = True
+                elif beta < 0.0:
+                    r = -alpha / beta
+                    if r < hi:
+                        hi = r
+                else:
+                    r = -alpha / beta
+                    if r > lo:
+                        lo = r
+        # the pure b rows' bounds after the pairs' (a tie keeps the pairs' value)
+        if z_hi < hi:
+            hi = z_hi
+        if z_lo > lo:
+            lo = z_lo
     if lo > hi + tol * max(1.0, abs(hi) if math.isfinite(hi) else 0.0):
         bad = True
     hi = max(hi, lo)

@@ -83,3 +83,69 @@ def test_compiled_wide_plan_matches_the_numpy_engine(name):
         assert abs(a.xi - b.xi) <= 1e-8 * max(1.0, sc.length)
     assert fast.duration == pytest.approx(ref.duration, rel=1e-9)
     assert fast.check().passes(sc)
+
+
+def _polygon_lines(points: np.ndarray, cap: float):
+    """The line buffers (one stance) of the convex hull of ``points`` in the (u, b) plane
+    with the box ``|u| <= 100``, ``0 <= b <= cap``: each facet ``a u + c b <= g`` as an
+    upper (``a > 0``) or lower (``a < 0``) line ``u <= / >= g / a - (c / a) b``, or a pure
+    ``b`` row; the layout of :func:`automaton.kernels._stance_lines`."""
+    from scipy.spatial import ConvexHull
+
+    eq = ConvexHull(points).equations  # rows (a, c, -g): a u + c b - g <= 0
+    up = [(100.0, 0.0)] + [(-e[2] / e[0], e[1] / e[0]) for e in eq if e[0] > 1e-12]
+    lw = [(-100.0, 0.0)] + [(-e[2] / e[0], e[1] / e[0]) for e in eq if e[0] < -1e-12]
+    z = [(1.0, cap), (-1.0, 0.0)] + [(e[1], -e[2]) for e in eq if abs(e[0]) <= 1e-12]
+    width = max(len(up), len(lw), len(z))
+    L = np.zeros((6, 1, width))
+    C = np.zeros((3, 1), np.int64)
+    for plane, rows in ((0, up), (2, lw), (4, z)):
+        for i, (a, b) in enumerate(rows):
+            L[plane, 0, i], L[plane + 1, 0, i] = a, b
+        C[plane // 2, 0] = len(rows)
+    return L, C
+
+
+def test_walked_b_range_is_the_hull_range():
+    """A wide stance's b-range by walking the width's pieces (:func:`_range_walk`, used
+    above ``_WALK_PAIRS`` line pairs) is the polygon's: the extreme ``b`` of its
+    vertices (scipy's qhull), on random polygons of 40-100 vertices (random points of an
+    ellipse, every one a vertex). 1e-12 relative: the
+    walk's last step is one pair's intersection, rounded once, qhull's vertices are the
+    input points themselves."""
+    from automaton.kernels import _WALK_PAIRS, _range_walk, _stance_range
+
+    rng = np.random.default_rng(7)
+    walked = 0
+    for _ in range(40):
+        m = int(rng.integers(40, 100))
+        angle = np.sort(rng.uniform(0.0, 2.0 * np.pi, m))
+        points = np.column_stack((rng.normal(0.0, 3.0) + 4.0 * np.cos(angle),
+                                  5.0 + 3.0 * np.sin(angle)))
+        L, C = _polygon_lines(points, cap=100.0)
+        if C[0, 0] * C[1, 0] <= _WALK_PAIRS:
+            continue
+        walked += 1
+        found, lo, hi = _range_walk(L, C, 0, 0.0, 100.0)
+        assert found
+        assert lo == pytest.approx(points[:, 1].min(), rel=1e-12)
+        assert hi == pytest.approx(points[:, 1].max(), rel=1e-12)
+        assert _stance_range(L, C, 0, 1e-9, np.nan) == (lo, hi)
+    assert walked >= 20
+
+
+def test_walk_hands_an_empty_wide_polygon_to_the_pair_rule():
+    """Every upper line below every lower one (an empty slice at every b): the walk
+    reports no range, and the pair rule then empties the stance."""
+    from automaton.kernels import _WALK_PAIRS, EMPTY_HI, EMPTY_LO, _range_walk, _stance_range
+
+    n = 20
+    L = np.zeros((6, 1, n))
+    C = np.array([[n], [n], [2]], np.int64)
+    s = np.linspace(-1.0, 1.0, n)
+    L[0, 0], L[1, 0] = -1.0 - s ** 2, s  # u <= -1 - s^2 - s b
+    L[2, 0], L[3, 0] = 1.0 + s ** 2, s  # u >= 1 + s^2 - s b
+    L[4, 0, :2], L[5, 0, :2] = (1.0, -1.0), (10.0, 0.0)  # 0 <= b <= 10
+    assert n * n > _WALK_PAIRS
+    assert not _range_walk(L, C, 0, 0.0, 10.0)[0]
+    assert _stance_range(L, C, 0, 1e-9, np.nan) == (EMPTY_LO, EMPTY_HI)
