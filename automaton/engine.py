@@ -11,14 +11,16 @@ the current validity window:
   ODE right-hand side stays finite while a Runge-Kutta stage overshoots an
   event by rounding.
 
-:class:`FacesEngine` is the fast path for the exact ``faces`` backend: one
-wrench-map evaluation per ``xi`` for all stances at once, the stacked
-half-planes ``G (u, b) <= g`` of every stance sliced with a handful of numpy
-operations. Stances whose wrench set is lower-dimensional with a non-trivial
-equality at that ``xi`` (one point foot, e.g. the LIPM) use the line form
-``m_u u + m_b b = r`` when it has one equality row and fall back to the
-backend's own queries otherwise. :class:`OracleEngine` answers through any
-backend's :class:`~formulations.oracle.StanceOracle` (``lp-cold``,
+:class:`FacesEngine2D` is the engine of the exact ``faces`` backend, planar
+and 3-D: the compiled kernels of :mod:`automaton.kernels`. :class:`FacesEngine`
+is its numpy reference (the tests' oracle, and the compiled engine's answer at
+the points the kernels hand back): one wrench-map evaluation per ``xi`` for all
+stances at once, the stacked half-planes ``G (u, b) <= g`` of every stance
+sliced with a handful of numpy operations. Stances whose wrench set is
+lower-dimensional with a non-trivial equality at that ``xi`` (one point foot,
+e.g. the LIPM) use the line form ``m_u u + m_b b = r`` when it has one equality
+row and fall back to the backend's own queries otherwise. :class:`OracleEngine`
+answers through any backend's :class:`~formulations.oracle.StanceOracle` (``lp-cold``,
 ``lp-warm``, ...) with one query per stance.
 
 Both cache the per-``xi`` data (root finding revisits the same abscissae).
@@ -41,11 +43,6 @@ _TOL = 1e-9
 _CACHE_SIZE = 4096
 # Up to this many rows per stance the b-range enumerates vertices over row pairs.
 _PAIR_ROWS = 24
-# Stances up to this many rows run on the compiled kernels: their pairwise b-range
-# costs ~2 ns per (upper, lower) row pair and point, rows^2 / 4 pairs per stance, which
-# at ~600 rows is the numpy path's ~230 us per stance and point (tripod_3d, 117 rows:
-# 7.5 us against 227 us).
-_COMPILED_ROWS = 600
 
 
 class _Cache:
@@ -183,7 +180,8 @@ class OracleEngine(Engine):
 
 
 class FacesEngine(Engine):
-    """Fast exact path for the ``faces`` backend (stacked half-planes of all stances)."""
+    """The ``faces`` backend in numpy (stacked half-planes of all stances): the compiled
+    engine's reference and fallback."""
 
     def __init__(self, oracle: Oracle):
         super().__init__(oracle)
@@ -622,11 +620,11 @@ class FacesEngine2D(FacesEngine):
     stance with a non-trivial equality row at some ``xi`` (a lower-dimensional
     wrench set, e.g. the LIPM's point foot) is answered there by the numpy path.
 
-    Used when every stance has at most ``_COMPILED_ROWS`` rows, planar and 3-D
-    (in 3-D the wrench map is 6 x 3 and the face rows have 6 columns, passed as
-    (rows, 2, 3) so the kernels compile a 3-D case of their own); otherwise
-    :class:`FacesEngine`. Up to ``_PAIR_ROWS`` rows the numpy path enumerates
-    pairs too, and the two agree bit for bit; above it the numpy path's b-range is
+    Used for every ``faces`` oracle, planar and 3-D (in 3-D the wrench map is 6 x 3
+    and the face rows have 6 columns, passed as (rows, 2, 3) so the kernels compile
+    a 3-D case of their own); a wide stance's b-range costs the kernels O(rows) per
+    point (:func:`automaton.kernels._range_walk`). Up to ``_PAIR_ROWS`` rows the numpy
+    path enumerates pairs too, and the two agree bit for bit; above it the numpy path's b-range is
     Newton's iteration, which stops within ~1e-9 of the pairs' exact range (planar
     fuzz scenarios with 21-27-row stances: the same events, T within 4e-12
     relative). In 3-D there is no ballistic point (``x'`` and ``x''`` span a plane
@@ -686,11 +684,8 @@ class FacesEngine2D(FacesEngine):
 
     @staticmethod
     def eligible(oracle: Oracle) -> bool:
-        faces = [so.faces for so in oracle.stances]
-        if not faces:
-            return False
-        rows = max(f.H.shape[0] for f in faces) + 4
-        return rows <= _COMPILED_ROWS
+        """Whether this engine serves ``oracle``: any ``faces`` oracle with stances."""
+        return len(oracle.stances) > 0
 
     def _M(self, xi: float) -> np.ndarray:
         """``[A | c]`` (3 x 3, 6 x 3 in 3-D) of eq. (5) at ``xi``
