@@ -17,7 +17,8 @@ half-planes ``G (u, b) <= g`` of every stance sliced with a handful of numpy
 operations. Stances whose wrench set is lower-dimensional with a non-trivial
 equality at that ``xi`` (one point foot, e.g. the LIPM) use the line form
 ``m_u u + m_b b = r`` when it has one equality row and fall back to the
-backend's own queries otherwise. :class:`OracleEngine` answers through any
+backend's own queries otherwise; :class:`FacesEngine2D` answers the line form
+in its compiled kernels too. :class:`OracleEngine` answers through any
 backend's :class:`~formulations.oracle.StanceOracle` (``lp-cold``,
 ``lp-warm``, ...) with one query per stance.
 
@@ -26,6 +27,7 @@ Both cache the per-``xi`` data (root finding revisits the same abscissae).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -601,6 +603,37 @@ class FacesEngine(Engine):
         return max(float(lo), -self.u_box), min(float(hi), self.u_box)
 
 
+@functools.cache
+def equality_rounding(width: int, trials: int = 64) -> bool:
+    """Whether numpy rounds the numpy path's one-row equality products ``E[k] @ A``
+    (``1 x w`` by ``w x 2``, ``A`` laid out as :class:`ScalarWrenchMap` returns it) and
+    ``E[k] @ c`` as a plain sequence of products and sums (``True``) or not.
+
+    The compiled kernels form a point foot's line ``(m_u, m_b) = E A``,
+    ``r = e - E c`` (:func:`automaton.kernels._equality_kind`) with this rounding, else
+    with :func:`automaton.kernels._dot3`'s fused chain, so that the line and the slices
+    on it are the numpy path's to the bit (an ulp in ``m_u`` would move an ODE's steps on
+    that stance). One row makes these BLAS's matrix-vector products, not the
+    matrix products of ``H @ A`` (a fused chain); measured a plain sequence on an
+    AMD EPYC (OpenBLAS). Decided on seeded random probes in those shapes (``w`` = 3
+    planar, 6 in 3-D).
+    """
+    rng = np.random.default_rng(20261220)
+    for _ in range(trials):
+        E = rng.normal(size=(1, width))
+        A = (rng.normal(size=(width, 2)) if width == 3
+             else np.array(rng.normal(size=(2, width))).T)  # 3-D: the map's transposed rows
+        c = rng.normal(size=width)
+        got = [float((E @ A)[0, 0]), float((E @ A)[0, 1]), float((E @ c)[0])]
+        for col, ref in zip((A[:, 0], A[:, 1], c), got, strict=True):
+            acc = float(E[0, 0]) * float(col[0])
+            for i in range(1, width):
+                acc = acc + float(E[0, i]) * float(col[i])
+            if acc != ref:
+                return False
+    return True
+
+
 class FacesEngine2D(FacesEngine):
     """The ``faces`` engine on compiled kernels (:mod:`automaton.kernels`), planar and 3-D.
 
@@ -618,9 +651,25 @@ class FacesEngine2D(FacesEngine):
 
     The scenario travels to the kernels as one tuple, :attr:`kernel_data`
     (numba freezes globals at compile time): the planner's compiled scans and
-    arcs take it, the one-``xi`` Python queries below call the same kernels. A
-    stance with a non-trivial equality row at some ``xi`` (a lower-dimensional
-    wrench set, e.g. the LIPM's point foot) is answered there by the numpy path.
+    arcs take it, the one-``xi`` Python queries below call the same kernels.
+
+    Equality rows ``E w = e`` (a lower-dimensional wrench set) are sorted per ``xi``
+    into the kinds of :meth:`FacesEngine._xi_data` by the same products and tests
+    (:func:`automaton.kernels._equality_kind`). A point foot (the LIPM's, the terrain
+    corpus's one-contact stances) is kind 1, one row ``m_u u + m_b b = r`` with
+    ``m_u != 0``: its polygon is a segment of that line, which the kernels answer
+    as the numpy path does -- the b-range is the interval of
+    :func:`~formulations.oracle.faces._interval_on_line` along
+    ``(u, b) = (r / m_u, 0) + b (-m_b / m_u, 1)`` through its face rows and the box
+    (then ``b >= 0``), the slice at any ``b`` the point ``(r - m_b b) / m_u``
+    (continued beyond the b-range, the ODE's extension) -- so the planner's scans
+    and arcs on such stances stay compiled. ``E A`` and ``E c`` are rounded as the
+    numpy path's one-row products (:func:`equality_rounding`), so lines and slices
+    are its floats; the face rows' ``g = h - H c`` are the kernels' (a fused chain,
+    where numpy's stacked ``H @ c`` may differ in the last bit), so b-range ends
+    may differ from the numpy path's by an ulp. Only where a stance valid at ``xi``
+    is kind 2 (several independent rows) do the numpy path and the oracle's own
+    queries answer that ``xi``.
 
     Used when every stance has at most ``_PAIR_ROWS`` rows (planar; the numpy path
     enumerates pairs up to there too, so the two agree bit for bit) or
@@ -634,7 +683,8 @@ class FacesEngine2D(FacesEngine):
 
     def __init__(self, oracle: Oracle):
         # The numpy path's padded stacks are built on first use (_numpy): only a
-        # point with a non-trivial equality row goes there.
+        # point where a valid stance's equality rows are neither trivial nor one line
+        # (kind 2 of _xi_data) goes there.
         Engine.__init__(self, oracle)
         self._scalars()
         self._stacked = False
@@ -674,7 +724,8 @@ class FacesEngine2D(FacesEngine):
             self.e_off, np.array(e_counts, np.int64), np.array(self.tols, float),
             np.array([v[0] for v in iv], float), np.array([v[1] for v in iv], float),
             np.array([v[2] for v in iv], np.int64),
-            self.eps, self.u_box, self.cap, _TOL, self.g2)
+            self.eps, self.u_box, self.cap, _TOL, self.g2,
+            equality_rounding(3 * (sc.dim - 1)))
 
     def _numpy(self) -> FacesEngine2D:
         """This engine with the numpy path's data built (once), for its fallbacks."""
@@ -699,8 +750,9 @@ class FacesEngine2D(FacesEngine):
     def _lines(self, xi: float):
         """Envelope lines of every stance at ``xi``, the mask of stances that have
         them and ``M`` (:func:`automaton.kernels.point_2d`, which also gives the
-        b-ranges, cached for :meth:`_b_py`), or ``False`` where an equality row is
-        non-trivial (the numpy path then answers this ``xi``)."""
+        b-ranges, cached for :meth:`_b_py`), or ``False`` where the equality rows of a
+        stance valid at ``xi`` are neither trivial nor one line (kind 2 of
+        :meth:`FacesEngine._xi_data`: the numpy path then answers this ``xi``)."""
         hit = self._py.get(xi)
         if hit is not None:
             return hit
@@ -728,11 +780,9 @@ class FacesEngine2D(FacesEngine):
             self.evaluations += 1
             status, lo, hi = kernels.u_extended_one_2d(self.kernel_data, xi, b, k)
             if status:
-                # a non-trivial equality row: usually a line (a point foot), formed
-                # for this stance alone; otherwise the numpy path for all of them
-                on_line = self._numpy()._on_line(xi, b, k)
-                if on_line is not None:
-                    return on_line
+                # equality rows neither trivial nor one line (kind 2 of _xi_data; a
+                # point foot's line is the kernel's): the numpy path, which asks the
+                # oracle's own stance queries
                 lo_a, hi_a = FacesEngine.u_extended(self._numpy(), xi, b)
                 return float(lo_a[k]), float(hi_a[k])
             return lo, hi

@@ -26,7 +26,16 @@ time on a few dozen floats. These kernels do the same arithmetic compiled:
     force, see :meth:`automaton.engine.FacesEngine2D.ballistic`) is restored;
 ``slices_2d`` / ``u_one_2d``
     ``u_min,S(b)``, ``u_max,S(b)`` from the lines (continued beyond the b-range:
-    the ODE's right-hand side), for all stances or one stance's rows only.
+    the ODE's right-hand side), for all stances or one stance's rows only;
+``_equality_kind`` / ``_line_range``
+    a stance whose wrench set is lower-dimensional (equality rows ``E w = e``)
+    sorted at ``xi`` as the numpy path sorts it: trivial rows (its face rows
+    alone), trivially infeasible ones (empty), or one row ``m_u u + m_b b = r``
+    with ``m_u != 0`` -- a point foot, whose polygon is a segment of that line:
+    its b-range the interval of ``b`` on ``(u, b) = (r / m_u, 0) + b (-m_b / m_u,
+    1)`` where its face rows and the box hold (then ``b >= 0``), its slice at any
+    ``b`` the single point ``(r - m_b b) / m_u`` (the lines' buffers carry it with
+    the marker ``n_up = -1``: :func:`_line_into`).
 
 On these the planner's inner loops run compiled, one call each, no Python per
 point or step:
@@ -50,9 +59,12 @@ the compiled path repeats the Python path's floats and scipy's step sequences
 terms of RK45 and its dense output as that chain or as a plain multiply-add
 sequence (:func:`_ddot`'s ``fused``), whichever this machine's BLAS kernel does
 (measured once per process by :func:`automaton.compiled.dot_rounding`: fused on
-an Intel Xeon, plain on an AMD EPYC). A point
-the kernels cannot answer (a non-trivial equality row, a NaN slice) returns
-status 1 and the Python path answers it. Scenario data travel as arguments
+an Intel Xeon, plain on an AMD EPYC), and a point foot's one-row products ``E A``,
+``E c`` as numpy's matrix-vector products round them
+(:func:`automaton.engine.equality_rounding`, the data's ``eq_plain``). A point
+the kernels cannot answer (a stance valid there with equality rows neither trivial
+nor one line, a NaN slice) returns status 1 and the Python path answers it; a
+stance not valid at the point cannot force that. Scenario data travel as arguments
 (numba freezes globals at compile time) and all kernels live in this one module
 (numba's cache does not see a changed callee in another file).
 
@@ -297,6 +309,17 @@ def _stance_lines(M, H, h, offsets, counts, k: int, L, C, row: int, eps: float,
     C[_N_UP, row], C[_N_LW, row], C[_N_Z, row] = iu, il, iz
 
 
+@njit(cache=True, inline="always")
+def _line_into(L, C, row: int, mu: float, mb: float, r: float) -> None:
+    """A stance on the line ``mu u + mb b = r`` (``_EQ_LINE``) into row ``row`` of the
+    line buffers: the marker ``n_up = -1`` and ``(r, mb, mu)`` in the first up and low
+    entries, so that the slice helpers answer ``u_min = u_max = (r - mb b) / mu``
+    (:meth:`automaton.engine.FacesEngine._slices`' arithmetic, continued beyond the
+    b-range as the envelope lines are)."""
+    L[_UP_C, row, 0], L[_UP_S, row, 0], L[_LW_C, row, 0] = r, mb, mu
+    C[_N_UP, row], C[_N_LW, row], C[_N_Z, row] = -1, 0, 0
+
+
 @njit(cache=True)
 def _line_buffers(n: int, width: int):
     """Empty line buffers ``(L, C)`` of ``n`` stances of up to ``width`` lines each
@@ -375,7 +398,11 @@ def _stance_range(L, C, row: int, tol: float, ballistic_b: float):
 
 @njit(cache=True, _nrt=False)
 def slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k: int, b: float):
-    """Stance ``k``'s ``(u_min, u_max)`` at ``b`` from :func:`_stance_lines`'s lines."""
+    """Stance ``k``'s ``(u_min, u_max)`` at ``b`` from :func:`_stance_lines`'s lines (or
+    :func:`_line_into`'s line)."""
+    if n_up[k] < 0:
+        v = (up_c[k, 0] - up_s[k, 0] * b) / lw_c[k, 0]
+        return v, v
     v_hi = up_c[k, 0] - up_s[k, 0] * b
     for j in range(1, n_up[k]):
         v = up_c[k, j] - up_s[k, j] * b
@@ -392,6 +419,9 @@ def slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k: int, b: float):
 @njit(cache=True, inline="always")
 def _slice_one(L, C, k: int, b: float):
     """:func:`slice_one_2d` on the line buffers ``L``, ``C``."""
+    if C[_N_UP, k] < 0:
+        v = (L[_UP_C, k, 0] - L[_UP_S, k, 0] * b) / L[_LW_C, k, 0]
+        return v, v
     v_hi = L[_UP_C, k, 0] - L[_UP_S, k, 0] * b
     for j in range(1, C[_N_UP, k]):
         v = L[_UP_C, k, j] - L[_UP_S, k, j] * b
@@ -464,9 +494,11 @@ def ballistic_2d(M: np.ndarray, mass: float, cap: float, tol: float):
 #  H, h, offsets, counts,                                              -- face rows
 #  E, e, e_offsets, e_counts, e_tols,                                  -- equality rows
 #  iv_lo, iv_hi, iv_stance,                                            -- validity
-#  eps, u_box, cap, tol, g2)                                           -- g2: 3-D gravity
+#  eps, u_box, cap, tol, g2,                                           -- g2: 3-D gravity
+#  eq_plain)                                      -- equality products' rounding
 # Every function below returns a status first: 0 answered, 1 the one-xi Python
-# path must answer (a non-trivial equality row: a lower-dimensional wrench set).
+# path must answer (a stance valid there whose equality rows are neither trivial nor
+# one line: ``_EQ_OTHER`` below).
 
 _ANSWERED = 0
 _FALLBACK = 1
@@ -523,25 +555,99 @@ def _active_into(active, xi: float, iv_lo, iv_hi, iv_stance) -> None:
             active[iv_stance[i]] = True
 
 
-# Equalities (M_u, M_b) z = e - E c: a trivially infeasible one empties its stance, a
-# real line (any stance's) hands this xi to the Python path.
-@njit(cache=True, _nrt=False)
-def _equality_status(E, e_off, e_cnt, e_tol, M, n: int) -> int:
-    """``_FALLBACK`` where an equality row of any of the ``n`` stances is a real line."""
-    for k in range(n):
-        for r in range(e_off[k], e_off[k] + e_cnt[k]):
-            if abs(_dot3(E, r, M, _C0)) > e_tol[k] or abs(_dot3(E, r, M, _C1)) > e_tol[k]:
-                return _FALLBACK
-    return _ANSWERED
+# Equality rows E w = e of a lower-dimensional wrench set (a point foot): at ``M`` they
+# read ``(m_u, m_b) . (u, b) = r`` with ``(m_u, m_b) = E A``, ``r = e - E c``, sorted as
+# :meth:`automaton.engine.FacesEngine._xi_data` sorts them (``tol = 1e-9 scale``):
+_EQ_NONE = 0   # no row, or every row trivial (|m| <= tol, |r| <= tol): the face rows
+_EQ_LINE = 1   # one row with |m_u| > tol: the polygon is the line m_u u + m_b b = r
+_EQ_OTHER = 2  # anything else: the Python path answers (the oracle's own queries)
+_EQ_EMPTY = 3  # every |m| <= tol but some |r| > tol: the stance is empty
 
 
 @njit(cache=True, _nrt=False)
-def _equality_empties(E, e, e_off, e_cnt, e_tol, M, k: int) -> bool:
-    """Whether an equality row of stance ``k`` is trivially infeasible."""
-    for r in range(e_off[k], e_off[k] + e_cnt[k]):
-        if abs(e[r] - _dot3(E, r, M, _C2)) > e_tol[k]:
-            return True
-    return False
+def _equality_kind(E, e, e_off, e_cnt, e_tol, M, k: int, plain: bool):
+    """``(kind, m_u, m_b, r)`` of stance ``k``'s equality rows at ``M`` (the kinds
+    above; the coefficients are the first row's, the line's where ``kind`` is
+    ``_EQ_LINE``).
+
+    ``E A`` and ``E c`` are rounded as numpy rounds the numpy path's ``E[k] @ A`` and
+    ``E[k] @ c`` (one row: BLAS's matrix-vector product, measured a plain sequence of
+    products and sums on an AMD EPYC; ``plain`` is
+    :func:`automaton.engine.equality_rounding`, else :func:`_dot3`'s fused chain), so
+    that the line, its slices ``(r - m_b b) / m_u`` and an ODE's steps on it are the
+    numpy path's to the bit."""
+    tol = e_tol[k]
+    r0, r1 = e_off[k], e_off[k] + e_cnt[k]
+    trivial, r_off = True, False
+    mu, mb, r = 0.0, 0.0, 0.0
+    for row in range(r0, r1):
+        if not plain:
+            cu, cb, cc = _dot3(E, row, M, _C0), _dot3(E, row, M, _C1), _dot3(E, row, M, _C2)
+        elif E.ndim == 2:  # planar: E (rows, 3); the same terms, products then sums
+            cu = (E[row, 0] * M[0, 0] + E[row, 1] * M[1, 0]) + E[row, 2] * M[2, 0]
+            cb = (E[row, 0] * M[0, 1] + E[row, 1] * M[1, 1]) + E[row, 2] * M[2, 1]
+            cc = (E[row, 0] * M[0, 2] + E[row, 1] * M[1, 2]) + E[row, 2] * M[2, 2]
+        else:  # 3-D: E (rows, 2, 3), force then moment coefficients (as _dot3)
+            cu, cb, cc = E[row, 0, 0] * M[0, 0], E[row, 0, 0] * M[0, 1], E[row, 0, 0] * M[0, 2]
+            for j in range(1, 6):
+                w = E[row, j // 3, j % 3]
+                cu, cb, cc = cu + w * M[j, 0], cb + w * M[j, 1], cc + w * M[j, 2]
+        rr = e[row] - cc
+        if row == r0:
+            mu, mb, r = cu, cb, rr
+        if not (abs(cu) <= tol and abs(cb) <= tol):
+            trivial = False
+        if not abs(rr) <= tol:
+            r_off = True
+    if trivial:
+        return (_EQ_EMPTY if r_off else _EQ_NONE), mu, mb, r
+    if r1 - r0 == 1 and abs(mu) > tol:
+        return _EQ_LINE, mu, mb, r
+    return _EQ_OTHER, mu, mb, r
+
+
+@njit(cache=True, inline="always")
+def _line_range(M, H, h, off, cnt, k: int, mu: float, mb: float, r: float, u_box: float,
+                cap: float):
+    """``(b_min, b_max)`` of a stance whose polygon is the line ``mu u + mb b = r``
+    (``_EQ_LINE``): the interval of ``t`` on ``z = (r / mu, 0) + t (-mb / mu, 1)`` (``t``
+    is ``b`` itself) where its face rows and the four box rows hold, then
+    ``b_min >= 0``. The operations of the numpy path
+    (:func:`formulations.oracle.faces._interval_on_line` on ``G = H A``,
+    ``g = h - H c`` and the box, then :meth:`automaton.engine.FacesEngine._b_data`'s
+    clip): per row ``G d`` and the slack ``g - G z0``, a bound ``slack / (G d)`` where
+    ``|G d| > 1e-12``, the row itself otherwise (``slack >= -1e-9 max(1, |g|)``)."""
+    d0, z0 = -mb / mu, r / mu
+    t_lo, t_hi, ok = -math.inf, math.inf, True
+    n_rows = cnt[k]
+    for i in range(n_rows + 4):
+        if i < n_rows:
+            q = off[k] + i
+            a, gb = _dot3(H, q, M, _C0), _dot3(H, q, M, _C1)
+            g = h[q] - _dot3(H, q, M, _C2)
+        else:  # the box rows u <= u_box, -u <= u_box, b <= cap, -b <= 0
+            j = i - n_rows
+            a = 1.0 if j == 0 else (-1.0 if j == 1 else 0.0)
+            gb = 1.0 if j == 2 else (-1.0 if j == 3 else 0.0)
+            g = u_box if j < 2 else (cap if j == 2 else 0.0)
+        gd = a * d0 + gb * 1.0
+        slack = g - (a * z0 + gb * 0.0)
+        if gd > 1e-12:
+            v = slack / gd
+            if v < t_hi:
+                t_hi = v
+        elif gd < -1e-12:
+            v = slack / gd
+            if v > t_lo:
+                t_lo = v
+        elif not slack >= -(1e-9 * max(1.0, abs(g))):
+            ok = False
+    if not (ok and t_lo <= t_hi):
+        return EMPTY_LO, EMPTY_HI
+    t_lo = t_lo if t_lo >= 0.0 else 0.0  # np.maximum(b_lo, 0.0)
+    if t_lo > t_hi:
+        return EMPTY_LO, EMPTY_HI
+    return t_lo, t_hi
 
 
 @njit(cache=True, _nrt=False)
@@ -549,28 +655,30 @@ def _point(data, xi: float, pt) -> int:
     """:func:`point_2d` into the buffers ``pt`` = (M, L, C, active, blo, bhi); returns
     the status."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
-     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2) = data
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2, eq_plain) = data
     M, L, C, active, blo, bhi = pt
     n = cnt.shape[0]
     _wrench_of(M, H, xi, length, txb, txc, cb, cc, mass, g0, g1, g2)
     _active_into(active, xi, iv_lo, iv_hi, iv_k)
     status = _ANSWERED
-    if E.shape[0] > 0:
-        status = _equality_status(E, e_off, e_cnt, e_tol, M, n)
-        for k in range(n):
-            if _equality_empties(E, e, e_off, e_cnt, e_tol, M, k):
-                active[k] = False
-    for k in range(n):
-        if active[k]:
-            _stance_lines(M, H, h, off, cnt, k, L, C, k, eps, u_box, cap)
-        else:
-            C[_N_UP, k], C[_N_LW, k], C[_N_Z, k] = 0, 0, 0
     b_b = ballistic_2d(M, mass, cap, tol)[1]
     for k in range(n):
-        if active[k]:
-            blo[k], bhi[k] = _stance_range(L, C, k, tol, b_b)
-        else:
+        kind, mu, mb, r = _EQ_NONE, 0.0, 0.0, 0.0
+        if active[k] and e_cnt[k] > 0:  # only a valid stance can need the Python path
+            kind, mu, mb, r = _equality_kind(E, e, e_off, e_cnt, e_tol, M, k, eq_plain)
+            if kind == _EQ_EMPTY:
+                active[k] = False
+            elif kind == _EQ_OTHER:
+                status = _FALLBACK
+        if not active[k]:
+            C[_N_UP, k], C[_N_LW, k], C[_N_Z, k] = 0, 0, 0
             blo[k], bhi[k] = EMPTY_LO, EMPTY_HI
+        elif kind == _EQ_LINE:
+            _line_into(L, C, k, mu, mb, r)
+            blo[k], bhi[k] = _line_range(M, H, h, off, cnt, k, mu, mb, r, u_box, cap)
+        else:
+            _stance_lines(M, H, h, off, cnt, k, L, C, k, eps, u_box, cap)
+            blo[k], bhi[k] = _stance_range(L, C, k, tol, b_b)
     return status
 
 
@@ -591,16 +699,21 @@ def _stance_b(data, M, k: int, xi: float, L1, C1, b_b: float):
     the ballistic ``b``), its lines formed in the one-stance buffers ``L1``, ``C1``: what
     :func:`_point` gives that stance, without the others."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
-     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2) = data
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2, eq_plain) = data
     valid = False
     for i in range(iv_lo.shape[0]):
         if iv_k[i] == k and iv_lo[i] <= xi <= iv_hi[i]:
             valid = True
             break
-    if valid and E.shape[0] > 0 and _equality_empties(E, e, e_off, e_cnt, e_tol, M, k):
-        valid = False
     if not valid:
         return EMPTY_LO, EMPTY_HI
+    kind, mu, mb, r = _EQ_NONE, 0.0, 0.0, 0.0
+    if e_cnt[k] > 0:
+        kind, mu, mb, r = _equality_kind(E, e, e_off, e_cnt, e_tol, M, k, eq_plain)
+    if kind == _EQ_EMPTY:
+        return EMPTY_LO, EMPTY_HI
+    if kind == _EQ_LINE:
+        return _line_range(M, H, h, off, cnt, k, mu, mb, r, u_box, cap)
     _stance_lines(M, H, h, off, cnt, k, L1, C1, 0, eps, u_box, cap)
     return _stance_range(L1, C1, 0, tol, b_b)
 
@@ -660,12 +773,16 @@ def _curve_only(data, x: float, kind: int, k: int, stances, sc):
     """``(status, curve at x)`` (the rule of :func:`_curve_value` on :func:`_point`'s
     b-ranges): only the stances the curve reads are formed, in the scratch ``sc``."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
-     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2) = data
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2, eq_plain) = data
     M, L1, C1 = sc[0], sc[1], sc[2]
     _wrench_of(M, H, x, length, txb, txc, cb, cc, mass, g0, g1, g2)
     status = _ANSWERED
-    if E.shape[0] > 0:
-        status = _equality_status(E, e_off, e_cnt, e_tol, M, cnt.shape[0])
+    if E.shape[0] > 0:  # the status of _point: a stance valid at x the kernels cannot answer
+        for i in range(iv_lo.shape[0]):
+            q = iv_k[i]
+            if e_cnt[q] > 0 and iv_lo[i] <= x <= iv_hi[i] and _equality_kind(
+                    E, e, e_off, e_cnt, e_tol, M, q, eq_plain)[0] == _EQ_OTHER:
+                status = _FALLBACK
     b_b = ballistic_2d(M, mass, cap, tol)[1]
     mvc = kind == CURVE_MVC
     if mvc and stances.shape[0] == 0:
@@ -1227,14 +1344,17 @@ def u_extended_one_2d(data, x: float, b: float, k: int):
 def _u_extended_one(data, x: float, b: float, k: int, M):
     """:func:`u_extended_one_2d` with ``M`` (3 x 3) the buffer of the wrench map."""
     (length, txb, txc, cb, cc, mass, g0, g1, H, h, off, cnt, E, e, e_off, e_cnt, e_tol,
-     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2) = data
+     iv_lo, iv_hi, iv_k, eps, u_box, cap, tol, g2, eq_plain) = data
     _wrench_of(M, H, x, length, txb, txc, cb, cc, mass, g0, g1, g2)
-    for r in range(e_off[k], e_off[k] + e_cnt[k]):
-        if abs(_dot3(E, r, M, _C0)) > e_tol[k] or abs(_dot3(E, r, M, _C1)) > e_tol[k]:
+    if e_cnt[k] > 0:
+        kind, mu, mb, r = _equality_kind(E, e, e_off, e_cnt, e_tol, M, k, eq_plain)
+        if kind == _EQ_OTHER:
             return _FALLBACK, EMPTY_LO, EMPTY_HI
-    for r in range(e_off[k], e_off[k] + e_cnt[k]):
-        if abs(e[r] - _dot3(E, r, M, _C2)) > e_tol[k]:
+        if kind == _EQ_EMPTY:
             return _ANSWERED, EMPTY_LO, EMPTY_HI
+        if kind == _EQ_LINE:  # on the line, continued in b (FacesEngine._on_line)
+            v = (r - mb * b) / mu
+            return _ANSWERED, v, v
     lo, hi = u_one_2d(M, H, h, off[k], cnt[k], eps, u_box, b)
     return _ANSWERED, lo, hi
 
