@@ -201,3 +201,156 @@ def test_arc_samples_are_the_dense_output_at_them(name):
     b_ref, d_ref = kernels._arc_sample(packed, etas, end, 1e-7 * max(1.0, end))
     assert bs.tobytes() == b_ref.tobytes()
     assert ds.tobytes() == d_ref.tobytes()
+
+
+# -- point feet: one equality row, the polygon a segment of a line --------------------
+# lipm (one point-foot stance) and terrain scenarios whose stances include point feet
+# among full-dimensional ones (corpus indices).
+POINT_FOOT = ["lipm", "terrain_7", "terrain_28", "terrain_74"]
+
+
+def _point_foot_scenario(name: str):
+    if name.startswith("terrain_"):
+        from comparisons.random_terrain import corpus_dicts
+        from formulations.scenario_io import scenario_from_dict
+
+        return scenario_from_dict(corpus_dicts(1, 0, int(name.split("_")[1]), "terrain")[0])
+    return load_scenario(name)
+
+
+@pytest.mark.parametrize("name", POINT_FOOT)
+def test_point_foot_queries_equal_the_numpy_engine(name):
+    """The kernels answer a point foot (kind 1 of FacesEngine._xi_data) with the numpy
+    path's operations: b-ranges, exact slices, the continued slices of all stances and
+    of one (at a cached abscissa and a new one) equal FacesEngine's bit for bit (``==``:
+    a zero's sign aside), at every stance valid there, and no point falls back."""
+    sc = _point_foot_scenario(name)
+    oracle = Oracle(sc, "faces")
+    fast, ref = make_engine(oracle), FacesEngine(oracle)
+    assert isinstance(fast, FacesEngine2D)
+    feet = [k for k in range(fast.n) if fast.e_counts[k]]
+    assert feet
+    on_line = 0
+    # a grid and the same shifted off its round numbers
+    xs = np.concatenate([np.linspace(0.0, sc.length, 73), np.linspace(0.0, sc.length, 61)[1:-1]
+                         + 0.37 * sc.length / 60])
+    for x in xs.tolist():
+        assert kernels.point_2d(fast.kernel_data, x)[0] == 0  # no fallback
+        valid = fast.valid_at(x)
+        (lo_f, hi_f), (lo_r, hi_r) = fast.b_ranges(x), ref.b_ranges(x)
+        np.testing.assert_array_equal(lo_f[valid], lo_r[valid])
+        np.testing.assert_array_equal(hi_f[valid], hi_r[valid])
+        feet_here = [k for k in feet if k in valid and lo_r[k] <= hi_r[k]]
+        on_line += len(feet_here)
+        bs = [0.0, 1.0]
+        for k in feet_here:  # each foot's range ends, inside and beyond
+            bs += [lo_r[k], hi_r[k], 0.5 * (lo_r[k] + hi_r[k]), 1.2 * hi_r[k] + 1e-3]
+        for b in bs:
+            (ul_f, uh_f), (ul_r, uh_r) = fast.u_ranges(x, b), ref.u_ranges(x, b)
+            np.testing.assert_array_equal(ul_f[valid], ul_r[valid])
+            np.testing.assert_array_equal(uh_f[valid], uh_r[valid])
+            (el_f, eh_f), (el_r, eh_r) = fast.u_extended(x, b), ref.u_extended(x, b)
+            np.testing.assert_array_equal(el_f[valid], el_r[valid])
+            np.testing.assert_array_equal(eh_f[valid], eh_r[valid])
+            for k in feet:
+                x_new = x + 1e-7 * sc.length  # an abscissa neither engine has cached
+                assert fast.u_extended_one(x_new, b, k) == \
+                    FacesEngine.u_extended_one(ref, x_new, b, k)
+                if k in valid:
+                    assert fast.u_extended_one(x, b, k) == (el_r[k], eh_r[k])
+    assert on_line >= 5  # the feet were there, not only empty (terrain_7: 6 points)
+    assert not fast._stacked  # the numpy path was never needed
+
+
+def _data_with_two_rows(data, k: int):
+    """``data`` with a second equality row for stance ``k`` (kind 2: several rows)."""
+    E, e, e_off, e_cnt = data[12], data[13], data[14], data[15]
+    r = int(e_off[k])
+    row = E[r] + np.array([0.0, 0.0, 1.0])  # another row, not a multiple of the first
+    E2 = np.ascontiguousarray(np.insert(E, r + 1, row, axis=0))
+    e2 = np.insert(e, r + 1, e[r])
+    off2 = e_off + (np.arange(len(e_off)) > k)
+    cnt2 = e_cnt.copy()
+    cnt2[k] += 1
+    return data[:12] + (E2, e2, off2.astype(np.int64), cnt2) + data[16:]
+
+
+def test_only_a_valid_stance_can_force_the_python_path():
+    """Equality rows the kernels cannot answer (two rows: kind 2) hand a point to the
+    Python path only where their stance is valid (the kernels once looked at every
+    stance, so a stance of another window sent every point there); point feet never."""
+    sc = _point_foot_scenario("terrain_28")
+    fast = make_engine(Oracle(sc, "faces"))
+    feet = [k for k in range(fast.n) if fast.e_counts[k]]
+    xs = np.linspace(0.0, sc.length, 201).tolist()
+    q = max(feet, key=lambda k: sum(k in fast.valid_at(x) for x in xs))  # the longest valid
+    data = _data_with_two_rows(fast.kernel_data, q)
+    other = [k for k in feet if k != q][0]
+    seen = {True: 0, False: 0}
+    for x in xs:
+        valid = q in fast.valid_at(x)
+        assert kernels.point_2d(fast.kernel_data, x)[0] == 0
+        assert kernels.point_2d(data, x)[0] == (1 if valid else 0)
+        # the arcs' right-hand side on stance q itself cannot answer it, on a foot can
+        assert kernels.u_extended_one_2d(data, x, 0.5, q)[0] == 1
+        assert kernels.u_extended_one_2d(data, x, 0.5, other)[0] == 0
+        seen[valid] += 1
+    assert seen[True] > 5 and seen[False] > 5
+
+
+def test_equality_kinds_are_the_numpy_paths():
+    """_equality_kind sorts rows as FacesEngine._xi_data does, and a line's coefficients
+    are numpy's ``E @ A`` and ``e - E @ c`` to the bit."""
+    from automaton.engine import equality_rounding
+
+    plain = equality_rounding(3)
+    rng = np.random.default_rng(3)
+    tol = 1e-9
+    M = rng.normal(size=(3, 3))
+    A, c = M[:, :2].copy(), M[:, 2].copy()
+
+    def kind(E, e):
+        E = np.ascontiguousarray(E, dtype=float)
+        return kernels._equality_kind(E, np.asarray(e, float), np.array([0], np.int64),
+                                      np.array([E.shape[0]], np.int64), np.array([tol]), M,
+                                      0, plain)
+
+    for _ in range(50):
+        E = rng.normal(size=(1, 3))
+        e = rng.normal(size=1)
+        got = kind(E, e)
+        assert got == (1, float((E @ A)[0, 0]), float((E @ A)[0, 1]), float((e - E @ c)[0]))
+    n = np.cross(A[:, 0], A[:, 1])[None]  # n . A = 0: the row constrains neither u nor b
+    assert kind(n, n @ c)[0] == 0  # and holds: trivial
+    assert kind(n, n @ c + 1.0)[0] == 3  # and fails: the stance is empty
+    assert kind(rng.normal(size=(2, 3)), [0.0, 0.0])[0] == 2  # two rows
+    only_b = np.cross(A[:, 0], n[0])[None]  # a row on b alone (m_u = 0): not a u-line
+    assert kind(only_b, [0.0])[0] == 2
+
+
+def test_lipm_plan_compiled_equals_the_numpy_engine(monkeypatch):
+    """The LIPM (one point foot) planned on the compiled path -- scans and arcs in the
+    kernels, no scipy arc -- equals its plan on the numpy engine, which the compiled
+    engine answered it with before: the same events, durations to 1e-12 relative
+    (measured: identical)."""
+    from automaton import extremal
+
+    calls = []
+    scipy_solve = extremal.solve
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return scipy_solve(*args, **kwargs)
+
+    sc = load_scenario("lipm")
+    ref = plan_automaton(sc, verify=False, engine=FacesEngine(Oracle(sc, "faces")))
+    monkeypatch.setattr(extremal, "solve", counting)
+    fast = plan_automaton(sc)
+    assert not calls  # every arc compiled
+    assert fast.status == ref.status
+    assert [(e.source, e.target, e.reason) for e in fast.events] == \
+        [(e.source, e.target, e.reason) for e in ref.events]
+    for a, b in zip(fast.events, ref.events, strict=True):
+        assert abs(a.xi - b.xi) <= 1e-12 * max(1.0, sc.length)
+    assert fast.duration == pytest.approx(ref.duration, rel=1e-12)
+    assert fast.check().passes(sc)
