@@ -10,8 +10,9 @@ and event rule, compiled -- under the planner's a posteriori defect control
 
 The compiled path applies where the engine has packed data
 (:attr:`automaton.engine.FacesEngine2D.kernel_data`); it hands an arc back to
-scipy (``None``) where the kernels cannot answer: a non-trivial equality row
-(a lower-dimensional wrench set), a stiff stretch (more than ``stiff_steps``
+scipy (``None``) where the kernels cannot answer: equality rows of a valid
+stance that are neither trivial nor one line (a point foot's line they answer), a
+stiff stretch (more than ``stiff_steps``
 steps: the planner retries it with LSODA), or a DB whose forward trajectory
 contains a piece integrated by scipy (its dense output is not packed).
 """
@@ -263,8 +264,9 @@ def solve(data, arc, ref, span: float, b0: float, first_step: float | None, max_
     From the first step whose dense output misses the ODE by more than ``u_tol``
     the run is redone across that step with a quarter of its length as
     ``max_step``, then continues with free steps. ``None``: hand the arc to scipy
-    (equality row, or a run of more than ``stiff_steps`` points at the free
-    ``max_step``, which the planner retries with LSODA).
+    (equality rows neither trivial nor one line, or a run of more than
+    ``stiff_steps`` points at the free ``max_step``, which the planner retries with
+    LSODA).
     """
     parts: list[tuple[Run, int]] = []
     t_a, b_a, fs, ms, until = 0.0, b0, first_step, max_step, span

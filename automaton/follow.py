@@ -48,7 +48,8 @@ class FollowSearch:
         by :func:`automaton.kernels.ff_2d` (the rules of :meth:`ff_margins`,
         :meth:`Context.min_speed` and :meth:`ff_holders`, compiled; ``holds`` a mask
         over the stances), ``None`` for a point the kernel leaves to the Python path
-        (an equality row, a NaN slice); ``None`` without kernels."""
+        (equality rows neither trivial nor one line, a NaN slice); ``None`` without
+        kernels."""
         data = self.ctx.kernel_data
         if data is None or not self.ctx.set_lists[j]:
             return None

@@ -15,7 +15,8 @@ On the planar ``faces`` engine the same method runs compiled
 control, dense output and event rule, the right-hand side and the events in the
 same compiled call, no Python call per step), under the same defect control;
 :func:`solve` here is the path of every other engine, of ``compiled=False``, and
-of the arcs the kernels hand back (equality rows, stiff stretches for LSODA).
+of the arcs the kernels hand back (equality rows neither trivial nor one line,
+stiff stretches for LSODA).
 Measured before the compiled path: scipy's ``solve_ivp`` spent 50-125 us per step
 attempt on this 1-vector, a plain-Python right-hand side ~9 us per call.
 """

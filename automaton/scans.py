@@ -148,7 +148,8 @@ class Scans:
     def _compiled_scan(self, spec, xs, sigma, skip_start, span):
         """``(samples, x_stop, failed margin or None)`` of an FF / SA scan by
         :func:`automaton.kernels.scan_mvc_2d`, or ``None`` where it leaves the scan
-        to the Python path (an equality row or a NaN slice on the way)."""
+        to the Python path (equality rows neither trivial nor one line, or a NaN
+        slice, on the way)."""
         mode, j = spec
         ctx = self.ctx
         probe = float(xs[0]) + sigma * min(1e-9 * max(1.0, ctx.L), 0.5 * span)
