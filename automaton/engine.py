@@ -616,7 +616,8 @@ def equality_rounding(width: int, trials: int = 64) -> bool:
     that stance). One row makes these BLAS's matrix-vector products, not the
     matrix products of ``H @ A`` (a fused chain); measured a plain sequence on an
     AMD EPYC (OpenBLAS). Decided on seeded random probes in those shapes (``w`` = 3
-    planar, 6 in 3-D).
+    planar, 6 in 3-D); a BLAS that rounds them neither way gets the chain, and the
+    line then agrees with the numpy path's to an ulp, not to the bit.
     """
     rng = np.random.default_rng(20261220)
     for _ in range(trials):

@@ -606,7 +606,10 @@ def _equality_kind(E, e, e_off, e_cnt, e_tol, M, k: int, plain: bool):
     return _EQ_OTHER, mu, mb, r
 
 
-@njit(cache=True, inline="always")
+# Not inlined: inlined into _point and _curve_only it added 20-45 s to a cold compile
+# (measured 168 s and 197 s against 148 s here, 152 s before the point feet), for one
+# call per point foot and point.
+@njit(cache=True, _nrt=False)
 def _line_range(M, H, h, off, cnt, k: int, mu: float, mb: float, r: float, u_box: float,
                 cap: float):
     """``(b_min, b_max)`` of a stance whose polygon is the line ``mu u + mb b = r``
