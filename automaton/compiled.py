@@ -9,7 +9,7 @@ and event rule, compiled -- under the planner's a posteriori defect control
 ``sol``), so sampling, chords and durations downstream are unchanged.
 
 The compiled path applies where the engine has packed data
-(:attr:`automaton.engine.FacesEngine2D.kernel_data`); it hands an arc back to
+(:attr:`automaton.engine.CompiledFacesEngine.kernel_data`); it hands an arc back to
 scipy (``None``) where the kernels cannot answer: equality rows of a valid
 stance that are neither trivial nor one line (a point foot's line they answer), a
 stiff stretch (more than ``stiff_steps``

@@ -11,7 +11,7 @@ the current validity window:
   ODE right-hand side stays finite while a Runge-Kutta stage overshoots an
   event by rounding.
 
-:class:`FacesEngine2D` is the engine of the exact ``faces`` backend, planar
+:class:`CompiledFacesEngine` is the engine of the exact ``faces`` backend, planar
 and 3-D: the compiled kernels of :mod:`automaton.kernels`, which answer the line
 form of a point foot too (below). :class:`FacesEngine` is its numpy reference
 (the tests' oracle, and the compiled engine's answer at the points the kernels
@@ -296,7 +296,7 @@ class FacesEngine(Engine):
             return hit
         G, g, pos, neg, inv_a, kind, line, special = self._xi_data(xi)[:8]
         # Only the stances valid at xi (closed intervals, 1e-9 L slack, as
-        # FacesEngine2D and OracleEngine do; the planner only uses the current
+        # CompiledFacesEngine and OracleEngine do; the planner only uses the current
         # window's stances): the others are reported empty.
         valid = [k for k in range(self.n) if any(lo <= xi <= hi for lo, hi in self.valid_iv[k])]
         if len(valid) < self.n:
@@ -633,7 +633,7 @@ def equality_rounding(width: int, trials: int = 64) -> bool:
     return True
 
 
-class FacesEngine2D(FacesEngine):
+class CompiledFacesEngine(FacesEngine):
     """The ``faces`` engine on compiled kernels (:mod:`automaton.kernels`), planar and 3-D.
 
     Same maths and the same tolerances as :class:`FacesEngine`, row for row: per
@@ -727,7 +727,7 @@ class FacesEngine2D(FacesEngine):
             self.eps, self.u_box, self.cap, _TOL, self.g2,
             equality_rounding(3 * (sc.dim - 1)))
 
-    def _numpy(self) -> FacesEngine2D:
+    def _numpy(self) -> CompiledFacesEngine:
         """This engine with the numpy path's data built (once), for its fallbacks."""
         if not self._stacked:
             self._stack()
@@ -875,7 +875,7 @@ class FacesEngine2D(FacesEngine):
 def make_engine(oracle: Oracle) -> Engine:
     """The fast path for ``faces``, the generic one for every other backend."""
     if oracle.backend == "faces":
-        if FacesEngine2D.eligible(oracle):
-            return FacesEngine2D(oracle)
+        if CompiledFacesEngine.eligible(oracle):
+            return CompiledFacesEngine(oracle)
         return FacesEngine(oracle)
     return OracleEngine(oracle)

@@ -23,7 +23,7 @@ time on a few dozen floats. These kernels do the same arithmetic compiled:
     iff every pair of an upper and a lower line has width ``alpha + beta b >= 0``
     and the pure ``b`` rows hold, so the range is an intersection of half-lines
     in ``b``; a range lost to rounding at the ballistic point (zero contact
-    force, see :meth:`automaton.engine.FacesEngine2D.ballistic`) is restored.
+    force, see :meth:`automaton.engine.CompiledFacesEngine.ballistic`) is restored.
     Above ``_WALK_PAIRS`` pairs (a 3-D stance has ~60 x 60) the ends are found
     by walking the concave width's linear pieces inward from the pure ``b``
     bounds (:func:`_range_walk`: O(lines) per step, a few steps), which stops on
@@ -593,7 +593,7 @@ def ballistic_2d(M: np.ndarray, mass: float, cap: float, tol: float):
 
 
 # -- fused per-xi queries on packed scenario data ------------------------------------
-# ``data`` is the tuple built by :meth:`automaton.engine.FacesEngine2D.kernel_data`:
+# ``data`` is the tuple built by :meth:`automaton.engine.CompiledFacesEngine.kernel_data`:
 # (length, tx_breaks, tx_coef, c_breaks, c_coef, mass, g0, g1,        -- the path
 #  H, h, offsets, counts,                                              -- face rows
 #  E, e, e_offsets, e_counts, e_tols,                                  -- equality rows

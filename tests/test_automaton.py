@@ -325,18 +325,18 @@ def test_db_slides_along_a_stance_speed_limit():
 
 @pytest.mark.parametrize("name", ["complex", "gap_hop", "double_integrator_capped"])
 def test_fast_faces_path_matches_generic(name):
-    """Plain-float 2-D engine vs the numpy FacesEngine, both under solve_ivp.
+    """The compiled engine vs the numpy FacesEngine, both under solve_ivp.
 
     Same maths and tolerances; the adaptive steps react to rounding-level
     differences only, so the durations agree far below the rtol 1e-8 of the
     integration (1e-7 relative asserted).
     """
-    from automaton.engine import FacesEngine, FacesEngine2D, make_engine
+    from automaton.engine import CompiledFacesEngine, FacesEngine, make_engine
 
     sc = load_scenario(name)
     oracle = Oracle(sc, "faces")
     fast = make_engine(oracle)
-    assert isinstance(fast, FacesEngine2D)
+    assert isinstance(fast, CompiledFacesEngine)
     a = plan_automaton(sc, engine=fast)
     b = plan_automaton(sc, engine=FacesEngine(oracle))
     assert a.status == b.status == PlanStatus.SUCCESS

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from automaton.engine import FacesEngine, FacesEngine2D, make_engine
+from automaton.engine import CompiledFacesEngine, FacesEngine, make_engine
 from automaton.machine import Automaton
 from formulations.oracle import Oracle
 from formulations.scenario_io import load_scenario
@@ -48,7 +48,7 @@ def test_engine_kind(setup):
     eng = make_engine(Oracle(sc, "faces"))
     # planar and 3-D alike: the compiled engine, which batches through its kernels,
     # not these queries
-    assert isinstance(eng, FacesEngine2D) and eng.many_b_ranges is None
+    assert isinstance(eng, CompiledFacesEngine) and eng.many_b_ranges is None
 
 
 def test_many_b_and_u_ranges_match_one_xi(setup):

@@ -19,7 +19,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from automaton import compiled, kernels, plan_automaton
-from automaton.engine import FacesEngine, FacesEngine2D, make_engine
+from automaton.engine import CompiledFacesEngine, FacesEngine, make_engine
 from formulations import builtin_names, load_scenario
 from formulations.oracle import Oracle
 
@@ -53,7 +53,7 @@ def test_compiled_arcs_equal_scipy_arcs(planar_plans, name):
 def _rhs_and_run(name: str, k: int = 0, b0: float = 0.0):
     sc = load_scenario(name)
     eng = make_engine(Oracle(sc, "faces"))
-    assert isinstance(eng, FacesEngine2D)
+    assert isinstance(eng, CompiledFacesEngine)
     data = eng.kernel_data
     span = sc.length
 
@@ -227,7 +227,7 @@ def test_point_foot_queries_equal_the_numpy_engine(name):
     sc = _point_foot_scenario(name)
     oracle = Oracle(sc, "faces")
     fast, ref = make_engine(oracle), FacesEngine(oracle)
-    assert isinstance(fast, FacesEngine2D)
+    assert isinstance(fast, CompiledFacesEngine)
     feet = [k for k in range(fast.n) if fast.e_counts[k]]
     assert feet
     on_line = 0

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from automaton import plan_automaton
-from automaton.engine import FacesEngine, FacesEngine2D, make_engine
+from automaton.engine import CompiledFacesEngine, FacesEngine, make_engine
 from comparisons.random_terrain import corpus_dicts
 from formulations import load_scenario
 from formulations.oracle import Oracle
@@ -42,7 +42,7 @@ def test_compiled_wide_queries_match_the_numpy_engine(name):
     sc = _scenario(name)
     oracle = Oracle(sc, "faces")
     fast, ref = make_engine(oracle), FacesEngine(oracle)
-    assert isinstance(fast, FacesEngine2D) and fast.kernel_data is not None
+    assert isinstance(fast, CompiledFacesEngine) and fast.kernel_data is not None
     assert ref.kmax > 24  # the numpy engine's Newton iteration
     compared = 0
     for x in np.linspace(0.0, sc.length, 61).tolist():

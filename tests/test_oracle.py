@@ -452,21 +452,21 @@ def test_slice_b_range_matches_the_lp():
 
 
 def test_automaton_engine_b_ranges_keep_the_ballistic_point():
-    """The automaton's plain-float 2-D engine (``FacesEngine2D``) gives the LP's
+    """The automaton's compiled engine (``CompiledFacesEngine``) gives the LP's
     b ranges on the random stances above, point polygons included: with zero
     contact force the ballistic point ``(x'.g, x''.g / |x''|^2)`` is in every
     stance's polygon whenever its b lies in [0, s_max^2], and the engine keeps it
     (the pairwise widths of a point polygon come out negative by rounding: 12 of
     1957 queries disagreed before). Tolerance REL_TOL (the oracle agreement of this module)."""
-    from automaton.engine import FacesEngine2D, make_engine
+    from automaton.engine import CompiledFacesEngine, make_engine
 
     rng = np.random.default_rng(0)
     cases = [_random_stance_2d(rng) for _ in range(16)]
     points = queries = plain = 0
     for sc in cases:
         engine = make_engine(Oracle(sc, "faces"))
-        # FacesEngine2D: no lower-dimensional wrench set (those take the numpy path)
-        plain += isinstance(engine, FacesEngine2D)
+        # CompiledFacesEngine: no lower-dimensional wrench set (those take the numpy path)
+        plain += isinstance(engine, CompiledFacesEngine)
         lp = make_engine(Oracle(sc, "lp-warm"))
         xs = np.linspace(0.0, sc.length, 151)
         for x in xs:
