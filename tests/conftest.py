@@ -22,6 +22,21 @@ def automaton_plan(name: str, fine: bool = False):
     return plan_automaton(sc, scan_step=sc.length / 512, sample_step=sc.length / 1024)
 
 
+def assert_same_plan(fast, ref, scenario, xi_tol: float, t_rel: float) -> None:
+    """Two automaton plans of ``scenario`` agree: the same status and transitions
+    (source, target, reason), event points within ``xi_tol max(1, L)`` and durations
+    within ``t_rel`` relative; a successful ``fast`` passes ``Plan.check()``."""
+    import pytest
+
+    assert fast.status == ref.status
+    assert [(e.source, e.target, e.reason) for e in fast.events] == \
+        [(e.source, e.target, e.reason) for e in ref.events]
+    for a, b in zip(fast.events, ref.events, strict=True):
+        assert abs(a.xi - b.xi) <= xi_tol * max(1.0, scenario.length)
+    assert fast.duration == pytest.approx(ref.duration, rel=t_rel)
+    assert fast.check().passes(scenario)
+
+
 def random_v1_tables(indices) -> dict[int, dict]:
     """Scenario tables ``random_s0_<i>`` as the first random generator drew them
     (seed 0), frozen in tests/data/random_v1: the regression cases found on them

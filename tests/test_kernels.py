@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import assert_same_plan
 from scipy.integrate import solve_ivp
 
 from automaton import compiled, kernels, plan_automaton
@@ -347,10 +348,4 @@ def test_lipm_plan_compiled_equals_the_numpy_engine(monkeypatch):
     monkeypatch.setattr(extremal, "solve", counting)
     fast = plan_automaton(sc)
     assert not calls  # every arc compiled
-    assert fast.status == ref.status
-    assert [(e.source, e.target, e.reason) for e in fast.events] == \
-        [(e.source, e.target, e.reason) for e in ref.events]
-    for a, b in zip(fast.events, ref.events, strict=True):
-        assert abs(a.xi - b.xi) <= 1e-12 * max(1.0, sc.length)
-    assert fast.duration == pytest.approx(ref.duration, rel=1e-12)
-    assert fast.check().passes(sc)
+    assert_same_plan(fast, ref, sc, xi_tol=1e-12, t_rel=1e-12)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import assert_same_plan
 
 from automaton import plan_automaton
 from automaton.engine import CompiledFacesEngine, FacesEngine, make_engine
@@ -76,13 +77,7 @@ def test_compiled_wide_plan_matches_the_numpy_engine(name):
     sc = _scenario(name)
     fast = plan_automaton(sc, verify=False)
     ref = plan_automaton(sc, verify=False, engine=FacesEngine(Oracle(sc, "faces")))
-    assert fast.status == ref.status
-    assert [(e.source, e.target, e.reason) for e in fast.events] == \
-        [(e.source, e.target, e.reason) for e in ref.events]
-    for a, b in zip(fast.events, ref.events, strict=True):
-        assert abs(a.xi - b.xi) <= 1e-8 * max(1.0, sc.length)
-    assert fast.duration == pytest.approx(ref.duration, rel=1e-9)
-    assert fast.check().passes(sc)
+    assert_same_plan(fast, ref, sc, xi_tol=1e-8, t_rel=1e-9)
 
 
 def _polygon_lines(points: np.ndarray, cap: float):
