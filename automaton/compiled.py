@@ -28,6 +28,15 @@ import numpy as np
 from . import kernels
 
 
+def plain_dot(x, y) -> float:
+    """``sum(x[i] * y[i])`` as a plain sequence in floats: each product rounded, then
+    added in order (the reference the rounding probes compare numpy against)."""
+    acc = float(x[0]) * float(y[0])
+    for i in range(1, len(x)):
+        acc = acc + float(x[i]) * float(y[i])
+    return acc
+
+
 @cache
 def dot_rounding(trials: int = 64) -> bool:
     """Whether numpy's BLAS rounds the small dot products of scipy's RK45 (its stage
@@ -50,11 +59,7 @@ def dot_rounding(trials: int = 64) -> bool:
             K = rng.normal(size=(7, 1))
             a = rng.normal(size=7)
             ref = float(np.dot(K[:n].T, a[:n])[0])
-            x, y = K[:n, 0], a[:n]
-            acc = x[0] * y[0]
-            for i in range(1, n):
-                acc = acc + x[i] * y[i]
-            if acc != ref:
+            if plain_dot(K[:n, 0], a[:n]) != ref:
                 plain = False
                 break
         if not plain:

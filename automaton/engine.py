@@ -39,6 +39,7 @@ from formulations.oracle import EMPTY_HI, EMPTY_LO, Oracle
 from formulations.oracle.faces import _interval_on_line
 
 from . import kernels
+from .compiled import plain_dot
 
 # Relative feasibility tolerance (same order as the faces backend's).
 _TOL = 1e-9
@@ -625,10 +626,7 @@ def equality_rounding(width: int, trials: int = 64) -> bool:
         c = rng.normal(size=width)
         got = [float((E @ A)[0, 0]), float((E @ A)[0, 1]), float((E @ c)[0])]
         for col, ref in zip((A[:, 0], A[:, 1], c), got, strict=True):
-            acc = float(E[0, 0]) * float(col[0])
-            for i in range(1, width):
-                acc = acc + float(E[0, i]) * float(col[i])
-            if acc != ref:
+            if plain_dot(E[0], col) != ref:
                 return False
     return True
 
