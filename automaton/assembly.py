@@ -16,6 +16,7 @@ import numpy as np
 from formulations.timelaw import interval_times
 
 from . import kernels
+from .compiled import DenseArc, dot_rounding
 from .states import Piece
 
 
@@ -152,7 +153,14 @@ def duration(xi: np.ndarray, b: np.ndarray, d_left: np.ndarray, d_right: np.ndar
     if idx.size:
         f_idx = fid[idx]
         for g in np.unique(f_idx[f_idx >= 0]).tolist():
+            fn = fn_list[g]
+            if isinstance(fn, DenseArc):  # a compiled arc: its rows in place, in one call
+                sol = fn.solution
+                kernels.arc_nodes_into(bb, x_nodes, f_idx, g, float(fn.sigma), float(fn.x0),
+                                       float(fn.span), *sol.packed, len(sol.runs) == 1,
+                                       dot_rounding())
+                continue
             rows = np.flatnonzero(f_idx == g)
-            bb[rows] = np.asarray(fn_list[g](x_nodes[rows].ravel())).reshape(len(rows), -1)
+            bb[rows] = np.asarray(fn(x_nodes[rows].ravel())).reshape(len(rows), -1)
     T = kernels.duration_terms(xi, np.asarray(chord, float), idx, bb, _GL_W)
     return float(np.sum(T))

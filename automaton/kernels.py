@@ -2101,3 +2101,29 @@ def duration_terms(xi, chord, idx, bb, weights):
             acc = t if q == 0 else acc + t
         T[i] = 0.5 * (xi[i + 1] - xi[i]) * acc
     return T
+
+
+@njit(cache=True)
+def arc_nodes_into(bb, x_nodes, f_idx, g: int, sigma: float, x0: float, span: float,
+                   run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all,
+                   horner: bool, fused: bool) -> None:
+    """Into the rows ``r`` of ``bb`` with ``f_idx[r] == g``, one integrated piece's exact
+    ``b`` at its Gauss nodes ``x_nodes[r]``: the piece's dense output (its runs packed as
+    :attr:`automaton.compiled.ArcSolution.packed`) at ``eta = sigma (xi - x0)`` clipped
+    to ``[0, span]`` -- the arithmetic of ``DenseArc``: one run's quartic by Horner
+    (:func:`dense_many`), several runs' as scipy's ddot (:func:`composite_many`)."""
+    p = np.empty(4)
+    n = run_start.shape[0]
+    for r in range(f_idx.shape[0]):
+        if f_idx[r] != g:
+            continue
+        for q in range(x_nodes.shape[1]):
+            eta = min(max(sigma * (x_nodes[r, q] - x0), 0.0), span)
+            s = _composite_step(_I0, n, run_start, seg_lo, seg_hi, ts_lo, ts_all, eta)
+            if horner:
+                x = (eta - seg_t[s]) / seg_h[s]
+                c = seg_q[s]
+                bb[r, q] = seg_h[s] * ((((c[3] * x + c[2]) * x + c[1]) * x + c[0]) * x) \
+                    + seg_y[s]
+            else:
+                bb[r, q] = _quartic(seg_t, seg_h, seg_y, seg_q, s, eta, p, fused)
