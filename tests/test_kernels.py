@@ -349,3 +349,37 @@ def test_lipm_plan_compiled_equals_the_numpy_engine(monkeypatch):
     fast = plan_automaton(sc)
     assert not calls  # every arc compiled
     assert_same_plan(fast, ref, sc, xi_tol=1e-12, t_rel=1e-12)
+
+
+@pytest.mark.parametrize("name", ["double_integrator", "hill_single"])
+def test_duration_nodes_of_an_arc_are_its_dense_output(name):
+    """kernels.arc_nodes_into writes a compiled arc's exact b at its Gauss nodes, bit
+    for bit what the piece's DenseArc gives there (one run: the quartic by Horner;
+    several runs, hill_single's defect-controlled arcs: scipy's ddot form)."""
+    from automaton.assembly import _GL_NODES, _HERMITE_AT_NODES, assemble
+    from automaton.machine import Automaton
+
+    sc = load_scenario(name)
+    auto = Automaton(sc, make_engine(Oracle(sc, "faces")), sc.length / 128,
+                     sc.length / 512, 1e-8, True)
+    xi, b, d_left, d_right, fid, fn_list, _, _ = assemble(auto.run(), sc.length)
+    idx, x_nodes, bb = kernels.duration_nodes(xi, np.maximum(b, 0.0), d_left, d_right,
+                                              np.asarray(fid, np.int64), _GL_NODES,
+                                              _HERMITE_AT_NODES)
+    f_idx = fid[idx]
+    arcs = [g for g in np.unique(f_idx[f_idx >= 0]).tolist()
+            if isinstance(fn_list[g], compiled.DenseArc)]
+    assert arcs
+    runs = {len(fn_list[g].solution.runs) for g in arcs}
+    assert (runs == {1}) == (name == "double_integrator")  # both branches are exercised
+    for g in arcs:
+        fn = fn_list[g]
+        rows = np.flatnonzero(f_idx == g)
+        got = bb.copy()
+        kernels.arc_nodes_into(got, x_nodes, f_idx, g, float(fn.sigma), float(fn.x0),
+                               float(fn.span), *fn.solution.packed,
+                               len(fn.solution.runs) == 1, compiled.dot_rounding())
+        want = np.asarray(fn(x_nodes[rows].ravel())).reshape(len(rows), -1)
+        assert got[rows].tobytes() == want.tobytes()
+        others = np.setdiff1d(np.arange(len(idx)), rows)
+        assert got[others].tobytes() == bb[others].tobytes()  # other rows untouched
