@@ -755,11 +755,11 @@ class CompiledFacesEngine(FacesEngine):
         # Stances not valid at xi are reported empty, as OracleEngine does (the
         # planner only uses the stances valid on the current window; the slack
         # keeps them when a stage abscissa rounds past a window end).
-        status, M, lines, active, blo, bhi = kernels.point_2d(self.kernel_data, xi)
+        status, M, L, C, active, blo, bhi = kernels.point_2d(self.kernel_data, xi)
         if status:
             self._py.put(xi, False)
             return False
-        hit = (lines, active, M)
+        hit = ((L, C), active, M)
         self._py.put(xi, hit)
         self._pyb.put(xi, (blo, bhi, blo.tolist(), bhi.tolist()))
         return hit
@@ -784,11 +784,10 @@ class CompiledFacesEngine(FacesEngine):
         if hit is False:
             lo, hi = FacesEngine.u_extended(self._numpy(), xi, b)
             return float(lo[k]), float(hi[k])
-        lines, active, _ = hit
+        (L, C), active, _ = hit
         if not active[k]:
             return EMPTY_LO, EMPTY_HI
-        up_c, up_s, n_up, lw_c, lw_s, n_lw = lines[:6]
-        return kernels.slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k, b)
+        return kernels.slice_one_2d(L, C, k, b)
 
     def _b_py(self, xi: float):
         hit = self._pyb.get(xi)
@@ -801,7 +800,7 @@ class CompiledFacesEngine(FacesEngine):
             return hit
         hit = self._pyb.get(xi)
         if hit is None:  # evicted between the two caches' clearings: compute again
-            _, _, _, _, blo, bhi = kernels.point_2d(self.kernel_data, xi)
+            _, _, _, _, _, blo, bhi = kernels.point_2d(self.kernel_data, xi)
             hit = (blo, bhi, blo.tolist(), bhi.tolist())
             self._pyb.put(xi, hit)
         return hit
@@ -829,9 +828,8 @@ class CompiledFacesEngine(FacesEngine):
         got = self._lines(xi)
         if got is False:
             return None
-        lines, active, _ = got
-        up_c, up_s, n_up, lw_c, lw_s, n_lw = lines[:6]
-        lo, hi = kernels.slices_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, active, b)
+        (L, C), active, _ = got
+        lo, hi = kernels.slices_2d(L, C, active, b)
         return lo.tolist(), hi.tolist()
 
     def u_extended(self, xi, b):

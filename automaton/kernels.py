@@ -332,14 +332,6 @@ def _line_buffers(n: int, width: int):
 
 
 @njit(cache=True)
-def _line_tuple(L, C):
-    """The buffers as the line tuple ``(up_c, up_s, n_up, lw_c, lw_s, n_lw, z_gb,
-    z_g, n_z)`` (views)."""
-    return (L[_UP_C], L[_UP_S], C[_N_UP], L[_LW_C], L[_LW_S], C[_N_LW], L[_Z_GB], L[_Z_G],
-            C[_N_Z])
-
-
-@njit(cache=True)
 def _line_width(counts) -> int:
     """Lines per stance at most: its rows and the two box rows (at least 2)."""
     width = 2
@@ -500,29 +492,10 @@ def _stance_range(L, C, row: int, tol: float, ballistic_b: float):
     return b_lo, b_hi
 
 
-@njit(cache=True, _nrt=False)
-def slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k: int, b: float):
-    """Stance ``k``'s ``(u_min, u_max)`` at ``b`` from :func:`_stance_lines`'s lines (or
-    :func:`_line_into`'s line)."""
-    if n_up[k] < 0:
-        v = (up_c[k, 0] - up_s[k, 0] * b) / lw_c[k, 0]
-        return v, v
-    v_hi = up_c[k, 0] - up_s[k, 0] * b
-    for j in range(1, n_up[k]):
-        v = up_c[k, j] - up_s[k, j] * b
-        if v < v_hi:
-            v_hi = v
-    v_lo = lw_c[k, 0] - lw_s[k, 0] * b
-    for i in range(1, n_lw[k]):
-        v = lw_c[k, i] - lw_s[k, i] * b
-        if v > v_lo:
-            v_lo = v
-    return v_lo, v_hi
-
-
 @njit(cache=True, inline="always")
 def _slice_one(L, C, k: int, b: float):
-    """:func:`slice_one_2d` on the line buffers ``L``, ``C``."""
+    """Stance ``k``'s ``(u_min, u_max)`` at ``b`` from the line buffers ``L``, ``C``
+    (:func:`_stance_lines`'s lines, or :func:`_line_into`'s line)."""
     if C[_N_UP, k] < 0:
         v = (L[_UP_C, k, 0] - L[_UP_S, k, 0] * b) / L[_LW_C, k, 0]
         return v, v
@@ -539,15 +512,21 @@ def _slice_one(L, C, k: int, b: float):
     return v_lo, v_hi
 
 
+@njit(cache=True, _nrt=False)
+def slice_one_2d(L, C, k: int, b: float):
+    """:func:`_slice_one` for the Python path (the lines :func:`point_2d` returned)."""
+    return _slice_one(L, C, k, b)
+
+
 @njit(cache=True)
-def slices_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, active: np.ndarray, b: float):
+def slices_2d(L, C, active: np.ndarray, b: float):
     """``(u_min, u_max)`` per active stance at ``b`` from its lines (inactive: empty)."""
-    n = n_up.shape[0]
+    n = active.shape[0]
     lo = np.full(n, EMPTY_LO)
     hi = np.full(n, EMPTY_HI)
     for k in range(n):
         if active[k]:
-            lo[k], hi[k] = slice_one_2d(up_c, up_s, n_up, lw_c, lw_s, n_lw, k, b)
+            lo[k], hi[k] = _slice_one(L, C, k, b)
     return lo, hi
 
 
@@ -791,13 +770,14 @@ def _point(data, xi: float, pt) -> int:
 
 @njit(cache=True)
 def point_2d(data, xi: float):
-    """``(status, M, lines, active, blo, bhi)`` at ``xi``: the wrench map, every valid
-    stance's envelope lines and exact b-range (the ballistic point kept), in new
-    arrays (the Python path keeps them)."""
+    """``(status, M, L, C, active, blo, bhi)`` at ``xi``: the wrench map, every valid
+    stance's envelope lines (the buffers ``L``, ``C`` of :func:`_line_buffers`) and
+    exact b-range (the ballistic point kept), in new arrays (the Python path keeps
+    them)."""
     cnt = data[11]
     pt = _point_buffers(cnt.shape[0], _line_width(cnt), _wrench_rows(data))
     status = _point(data, xi, pt)
-    return status, pt[0], _line_tuple(pt[1], pt[2]), pt[3], pt[4], pt[5]
+    return status, pt[0], pt[1], pt[2], pt[3], pt[4], pt[5]
 
 
 @njit(cache=True, inline="always")
