@@ -9,10 +9,13 @@ mode on the discontinuity of ``p`` in ``b`` -- the profile is the curve
 ``2 max U^- >= beta' >= 2 min U^-`` with ``U^-`` the union of slices just
 below the curve) and locates the first sign change by ``brentq``. ``beta'``
 is a central finite difference of the exact curve (``FD_STEP``, 1e-6 m). A
-margin that dips below zero and recovers within one scan step is missed: that
-is the one place where an event can be stepped over (state the step with
-``scan_step``). A scan's root is bracketed from its probe point and classified
-by the margin failing just past it.
+margin that dips below zero and recovers within one scan step is missed by the
+scan: that is the one place where an event can be stepped over (state the step
+with ``scan_step``). A sliding mode's margins are read again at the points its
+fill refined (kinks and bends of the curve, where such dips start) and the
+piece is cut at the first that fails (:meth:`Scans._dip`). A scan's root is
+bracketed from its probe point and classified by the margin failing just past
+it.
 
 Chatter labels are ``"A|B"``: in a sliding mode the stance below the curve and
 the one above it (in FF see :mod:`automaton.follow`). A scan interval carries
@@ -326,6 +329,48 @@ class Scans:
                  if jo >= 0 else self.ctx.names[ji])
         return margins, beta, d_beta, label, ji, jo
 
+    def _dip(self, piece: Piece, sigma: int, margin_fn, sample_fn):
+        """A sliding piece cut where its margins dip below zero between scan points.
+
+        The scan reads the margins at its grid (``scan_step``) only, so a dip
+        narrower than a step goes unseen. The dips a sliding mode meets start at a
+        kink of its curve: the curve's slope jumps, the inner side need not push
+        into it past the kink, and the margin may recover further on
+        (terrain_s11_089: 0.8 mm past a kink of a ``b_max`` in a scan step of
+        7.7 mm; the plan rode the curve through it and failed the check by 0.58 N).
+        The fill refines the samples around kinks and bends (intervals under half a
+        ``sample_step``: :meth:`_refine_curve`), so the margins are read at the
+        points that end such intervals, in travel order; at the first that fails,
+        its root is located from the sample before it (the scan's rule) and the
+        piece ends there. Returns ``(piece, root, index of the failing margin)``
+        or ``None`` (no dip seen).
+        """
+        xs = list(piece.xi)
+        fine = 0.5 * self.ctx.sample_step
+        for i in range(1, len(xs) - 1):  # the last sample is the scan's own stop
+            if abs(xs[i] - xs[i - 1]) >= fine:
+                continue
+            m = margin_fn(xs[i])
+            if m.min() > 0:
+                continue
+            x_prev = xs[i - 1]
+            if margin_fn(x_prev).min() <= 0:
+                return None  # the scan's own stop or a root it located: not a dip
+            root = brentq(lambda z: float(margin_fn(z).min()), x_prev, xs[i],
+                          xtol=1e-13, rtol=1e-15)
+            m_root = margin_fn(root)
+            if m_root.min() > 0:  # the margin failing just past the root
+                z = root + sigma * 1e-12 * max(1.0, abs(root))
+                m_z = margin_fn(z) if (z - xs[i]) * sigma < 0 else m
+                m_root = m_z if m_z.min() <= 0 else m
+            cut = Piece(piece.state)
+            _, beta, d_beta, label = sample_fn(root)[:4]
+            labels = list(piece.labels)  # one per interval; add_all takes one per point
+            cut.add_all(xs[:i], list(piece.b)[:i], list(piece.db)[:i], [""] + labels[:i - 1])
+            cut.add(root, max(beta, 0.0), sigma * d_beta, labels[i - 1])
+            return cut, float(root), int(np.argmin(m_root))
+        return None
+
     def slide(self, x0: float, j: int, sigma: int, mode: SlideMode, state: State, ref):
         """Sliding mode along stance ``k``'s ``b_max`` / ``b_min`` curve (chatter in AF / DB)."""
         kind, k = mode.kind, mode.k
@@ -348,6 +393,9 @@ class Scans:
         piece = Piece(state)
         x_stop, idx = self.scan(x0, x_end, sigma, margin_fn, piece, slm,
                                 curve=Curve(self.ctx, kind, k, j))
+        dip = self._dip(piece, sigma, margin_fn, slm)
+        if dip is not None:
+            piece, x_stop, idx = dip
         b_stop = self.ctx.curve(kind, k, x_stop, j)
         if idx is None:
             return piece, x_stop, b_stop, Outcome.WINDOW, None

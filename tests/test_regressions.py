@@ -61,6 +61,14 @@ a plan failed its check:
   now leaves the curve inward when FF found it unfollowable at that point.
   Both backends: infeasible at the same xi.
 
+* ``fuzz_terrain_s11_089`` (terrain corpus, seed 11): AF slid along a stance's
+  ``b_max`` through a kink of it, past which the inner side no longer pushed into
+  the curve (its margin negative for 0.8 mm, inside one scan step of 7.7 mm, then
+  positive again): the scan read the margins at its grid only, the plan rode the
+  curve through the dip and failed the check by 0.58 N on both backends (against
+  0.52 N). The sliding piece is now cut where its margins fail at the refined
+  fill points, and the profile leaves the curve inward there.
+
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
 answer the same polygon queries to ~1e-9 and the integration is at rtol 1e-8;
@@ -113,7 +121,8 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
 
 
 @pytest.mark.parametrize("name", ["fuzz_s0_175", "fuzz_s0_518", "fuzz_s0_647",
-                                  "fuzz_terrain_s0_066", "fuzz_terrain_s0_149"])
+                                  "fuzz_terrain_s0_066", "fuzz_terrain_s0_149",
+                                  "fuzz_terrain_s11_089"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}
