@@ -215,6 +215,20 @@ class FollowSearch:
             results.append(((margins[i], float(beta[i]), float(d_beta[i]), label), float(ms[i])))
         return results
 
+    def _ff_batch(self, xs: np.ndarray, j: int):
+        """The smaller of FF's two margins at every ``x`` of ``xs`` by one call of
+        :func:`automaton.kernels.ff_2d`, NaN where the kernel leaves the point to the
+        Python path; ``None`` without kernels (:meth:`Scans.dip` then reads the
+        margins one point at a time)."""
+        data = self.ctx.kernel_data
+        if data is None or not self.ctx.set_lists[j]:
+            return None
+        status, margins = kernels.ff_2d(
+            data, np.ascontiguousarray(xs, dtype=float), self.ctx.st_arrays[j],
+            self.ctx.masks[j], float(self.ctx.bps[j]), float(self.ctx.bps[j + 1]), SIDE, M_TOL,
+            FD_STEP, B_TOL, TIE, KINK)[:2]
+        return np.where(status == 0, margins.min(axis=1), np.nan)
+
     def follow(self, x0: float):
         """FF from ``(x0, MVC(x0))``; returns ``(piece, outcome, xi, b)``.
 
@@ -230,6 +244,7 @@ class FollowSearch:
                 raise self.ctx.fail_no_stance(j)
             x_end = self.ctx.window_end(j, 1)
             sub = Piece(State.FF)
+            steps: list = []
             # The scan asks for the margins and the sample at the same abscissae.
             ffm = memo(lambda z, j=j: self.ff_margins(z, j))
 
@@ -241,7 +256,11 @@ class FollowSearch:
                                           skip_start=True, prefetch=prefetch,
                                           holders=lambda z, j=j: self.ff_holders(z, j),
                                           curve=Curve(self.ctx, "mvc", -1, j),
-                                          compiled=(kernels.SCAN_FF, j))
+                                          compiled=(kernels.SCAN_FF, j), steps=steps)
+            dip = self.scans.dip(sub, 1, lambda z, f=ffm: f(z)[0], ffm, steps,
+                                 lambda xs, j=j: self._ff_batch(xs, j))
+            if dip is not None:
+                sub, x_stop, idx = dip
             if sub.xi:
                 piece.add_all(sub.xi, sub.b, sub.db,
                               [sub.labels[0] if sub.labels else "", *sub.labels])

@@ -11,9 +11,9 @@ below the curve) and locates the first sign change by ``brentq``. ``beta'``
 is a central finite difference of the exact curve (``FD_STEP``, 1e-6 m). A
 margin that dips below zero and recovers within one scan step is missed by the
 scan: that is the one place where an event can be stepped over (state the step
-with ``scan_step``). A sliding mode's margins are read again at the points its
-fill refined (kinks and bends of the curve, where such dips start) and the
-piece is cut at the first that fails (:meth:`Scans._dip`). A scan's root is
+with ``scan_step``). FF's and a sliding mode's margins are read again at the
+samples of their piece (``sample_step`` apart at most) and the piece is cut at
+the first that fails (:meth:`Scans.dip`). A scan's root is
 bracketed from its probe point and classified by the margin failing just past
 it.
 
@@ -63,7 +63,7 @@ class Scans:
         self.ctx = ctx
 
     def scan(self, x0, x_end, sigma, margin_fn, piece, sample_fn, skip_start=False,
-             prefetch=None, holders=None, curve=None, compiled=None):
+             prefetch=None, holders=None, curve=None, compiled=None, steps=None):
         """Walk from ``x0`` towards ``x_end`` until a margin of ``margin_fn`` drops to <= 0.
 
         Samples ``piece`` with ``sample_fn(x) -> (margins, beta, d_beta, label, ...)``.
@@ -74,7 +74,9 @@ class Scans:
         given, names the stances that can hold the curve alone at ``x`` (see
         :meth:`_fill`). ``compiled = (kernels.SCAN_FF or SCAN_SA, window)``: the
         scan FF's or SA's ``margin_fn`` and ``sample_fn`` stand for, run whole by
-        :func:`automaton.kernels.scan_mvc_2d` where the engine has kernels.
+        :func:`automaton.kernels.scan_mvc_2d` where the engine has kernels. ``steps``,
+        if given, receives the scan's own samples ``(x, label)`` in travel order
+        (for :meth:`dip`).
         """
         span = abs(x_end - x0)
         n = max(1, int(math.ceil(span / self.ctx.scan_step)))
@@ -83,7 +85,7 @@ class Scans:
             done = self._compiled_scan(compiled, xs, sigma, skip_start, span)
             if done is not None:
                 samples, x_stop, failed = done
-                self._fill(piece, samples, sigma, holders, curve)
+                self._fill(piece, samples, sigma, holders, curve, steps)
                 return x_stop, failed
         ahead = [0, 8]  # grid points prefetched, next batch size
 
@@ -113,11 +115,11 @@ class Scans:
             if m_prev.min() > 0:
                 x_left = x_probe
             if m_prev.min() <= 0:
-                self._fill(piece, samples, sigma, holders, curve)
+                self._fill(piece, samples, sigma, holders, curve, steps)
                 return float(xs[0]), int(np.argmin(m_prev))
         elif m_prev.min() <= 0:
             record(xs[0])
-            self._fill(piece, samples, sigma, holders, curve)
+            self._fill(piece, samples, sigma, holders, curve, steps)
             return float(xs[0]), int(np.argmin(m_prev))
         else:
             record(xs[0])
@@ -132,7 +134,7 @@ class Scans:
                     root = brentq(lambda z: float(margin_fn(z).min()), x_prev, x,
                                   xtol=1e-13, rtol=1e-15)
                 record(root)
-                self._fill(piece, samples, sigma, holders, curve)
+                self._fill(piece, samples, sigma, holders, curve, steps)
                 # The margin that fails is the one failing just past the root
                 # (another may fail later in the same step and be the lowest at its
                 # end); brentq's root is within ~1e-13 of the sign change, on
@@ -145,7 +147,7 @@ class Scans:
                 return float(root), int(np.argmin(m_root))
             record(x)
             x_left = float(x)
-        self._fill(piece, samples, sigma, holders, curve)
+        self._fill(piece, samples, sigma, holders, curve, steps)
         return float(xs[-1]), None
 
     def _compiled_scan(self, spec, xs, sigma, skip_start, span):
@@ -176,7 +178,7 @@ class Scans:
             samples.append((x, beta, d_beta, label))
         return samples, float(x_stop), (None if failed < 0 else int(failed))
 
-    def _fill(self, piece, samples, sigma, holders=None, curve=None):
+    def _fill(self, piece, samples, sigma, holders=None, curve=None, steps=None):
         """Add the scan's samples to ``piece``, with the label of each interval.
 
         ``curve(x) -> (beta, d beta / dxi)``, if given, densifies intervals longer
@@ -187,6 +189,8 @@ class Scans:
         (regression 1142: a 1.4 N dynamics residual), at ``sample_step`` it is
         16 times smaller.
         """
+        if steps is not None:
+            steps.extend((smp[0], smp[3]) for smp in samples)
         dense = self._densify(samples, sigma, curve) if curve is not None else None
         out_x: list[float] = []
         out_b: list[float] = []
@@ -329,33 +333,52 @@ class Scans:
                  if jo >= 0 else self.ctx.names[ji])
         return margins, beta, d_beta, label, ji, jo
 
-    def _dip(self, piece: Piece, sigma: int, margin_fn, sample_fn):
-        """A sliding piece cut where its margins dip below zero between scan points.
+    def dip(self, piece: Piece, sigma: int, margin_fn, sample_fn, steps: list, many=None):
+        """A scanned piece cut where its margins dip below zero between scan points.
 
         The scan reads the margins at its grid (``scan_step``) only, so a dip
-        narrower than a step goes unseen. The dips a sliding mode meets start at a
-        kink of its curve: the curve's slope jumps, the inner side need not push
-        into it past the kink, and the margin may recover further on
-        (terrain_s11_089: 0.8 mm past a kink of a ``b_max`` in a scan step of
-        7.7 mm; the plan rode the curve through it and failed the check by 0.58 N).
-        The fill refines the samples around kinks and bends (intervals under half a
-        ``sample_step``: :meth:`_refine_curve`), so the margins are read at the
-        points that end such intervals, in travel order; at the first that fails,
-        its root is located from the sample before it (the scan's rule) and the
-        piece ends there. Returns ``(piece, root, index of the failing margin)``
-        or ``None`` (no dip seen).
+        narrower than a step goes unseen, and the plan rides a curve it cannot
+        follow through it (terrain_s11_089: the inner margin of a slide along a
+        ``b_max`` negative for 0.8 mm past a kink of it, inside a 7.7 mm step, and
+        a 0.58 N residual; terrain_s12_034: FF on the speed cap where for 7.4 mm no
+        stance reaches ``u >= 0``, inside a 10 mm step, and 0.24 N). Both dips lie
+        where something changes inside a step: a kink of the curve, which the fill
+        refines (intervals under half a ``sample_step``), or the stances holding
+        the curve, whose labels differ at the step's two ends (``steps``: the
+        scan's samples ``(x, label)``). The margins are read again at the piece's
+        samples there (``sample_step`` apart at most, the resolution of
+        :meth:`Plan.check`), in travel order, the last one excepted (the scan's
+        own stop); at the first that fails, its root is located from the sample
+        before it (the scan's rule) and the piece ends there. ``many(xs)``, if
+        given, returns the smallest margin at many points at once (FF's compiled
+        batch; NaN where a point is to be read one at a time). Returns ``(piece,
+        root, index of the failing margin)`` or ``None`` (no dip).
         """
         xs = list(piece.xi)
+        if len(xs) < 3:
+            return None
+        x = np.array(xs)
+        h = np.abs(np.diff(x))
         fine = 0.5 * self.ctx.sample_step
-        for i in range(1, len(xs) - 1):  # the last sample is the scan's own stop
-            if abs(xs[i] - xs[i - 1]) >= fine:
-                continue
+        near = np.zeros(len(xs), bool)  # next to a refined interval
+        near[1:-1] = (h[:-1] < fine) | (h[1:] < fine)
+        for (a, la), (c, lc) in zip(steps[:-1], steps[1:], strict=True):
+            if la != lc:  # the holding stances change inside this step
+                near |= (x > min(a, c)) & (x < max(a, c))
+        near[0] = near[-1] = False
+        suspect = np.flatnonzero(near).tolist()
+        if not suspect:
+            return None
+        low = many(np.array([xs[i] for i in suspect])) if many is not None else None
+        # read one at a time: every suspect, or those where the batch fails or abstains
+        todo = suspect if low is None else [suspect[q] for q in np.flatnonzero(~(low > 0))]
+        for i in todo:
             m = margin_fn(xs[i])
             if m.min() > 0:
                 continue
             x_prev = xs[i - 1]
             if margin_fn(x_prev).min() <= 0:
-                return None  # the scan's own stop or a root it located: not a dip
+                return None  # the scan's start decided on its own (a tangency)
             root = brentq(lambda z: float(margin_fn(z).min()), x_prev, xs[i],
                           xtol=1e-13, rtol=1e-15)
             m_root = margin_fn(root)
@@ -364,7 +387,7 @@ class Scans:
                 m_z = margin_fn(z) if (z - xs[i]) * sigma < 0 else m
                 m_root = m_z if m_z.min() <= 0 else m
             cut = Piece(piece.state)
-            _, beta, d_beta, label = sample_fn(root)[:4]
+            _, beta, d_beta, _ = sample_fn(root)[:4]
             labels = list(piece.labels)  # one per interval; add_all takes one per point
             cut.add_all(xs[:i], list(piece.b)[:i], list(piece.db)[:i], [""] + labels[:i - 1])
             cut.add(root, max(beta, 0.0), sigma * d_beta, labels[i - 1])
@@ -391,9 +414,10 @@ class Scans:
             return np.concatenate([m, extra])
 
         piece = Piece(state)
+        steps: list = []
         x_stop, idx = self.scan(x0, x_end, sigma, margin_fn, piece, slm,
-                                curve=Curve(self.ctx, kind, k, j))
-        dip = self._dip(piece, sigma, margin_fn, slm)
+                                curve=Curve(self.ctx, kind, k, j), steps=steps)
+        dip = self.dip(piece, sigma, margin_fn, slm, steps)
         if dip is not None:
             piece, x_stop, idx = dip
         b_stop = self.ctx.curve(kind, k, x_stop, j)

@@ -66,8 +66,13 @@ a plan failed its check:
   the curve (its margin negative for 0.8 mm, inside one scan step of 7.7 mm, then
   positive again): the scan read the margins at its grid only, the plan rode the
   curve through the dip and failed the check by 0.58 N on both backends (against
-  0.52 N). The sliding piece is now cut where its margins fail at the refined
-  fill points, and the profile leaves the curve inward there.
+  0.52 N). The sliding piece is now cut where its margins fail at its samples
+  (:meth:`automaton.scans.Scans.dip`), and the profile leaves the curve inward.
+* ``fuzz_terrain_s12_034`` (seed 12): FF on the speed cap through 7.4 mm where no
+  stance reaches ``u >= 0`` on the cap (the stance that did leaves the cap, the
+  next one gets there later), inside one 10 mm scan step; the plan rode the cap
+  and failed the check by 0.24 N (against 0.23 N) on both backends. FF's piece
+  is cut the same way and the plan decelerates there.
 
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
@@ -122,7 +127,7 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
 
 @pytest.mark.parametrize("name", ["fuzz_s0_175", "fuzz_s0_518", "fuzz_s0_647",
                                   "fuzz_terrain_s0_066", "fuzz_terrain_s0_149",
-                                  "fuzz_terrain_s11_089"])
+                                  "fuzz_terrain_s11_089", "fuzz_terrain_s12_034"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}
