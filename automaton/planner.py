@@ -66,7 +66,10 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     backend : oracle backend name (``formulations.oracle.available_backends()``).
     scan_step : step (m) of the scans along sliding curves (FF, SA, chatter in
         AF/DB); default ``L / 128``. Events are located by Brent's method
-        inside a step; features narrower than a step can be missed.
+        inside a step; features narrower than a step can be missed, except
+        where FF's or a sliding mode's margins fail at an output sample
+        inside a step with a kink or a change of holding stances
+        (:meth:`automaton.scans.Scans.dip` ends the piece there).
     sample_step : largest spacing (m) of the output samples; default ``L / 512``.
     rtol : relative tolerance of the RK45 integration of AF and DB.
     oracle : reuse an already-built :class:`Oracle` (its build time is then not counted).
