@@ -157,7 +157,7 @@ def duration(xi: np.ndarray, b: np.ndarray, d_left: np.ndarray, d_right: np.ndar
             if isinstance(fn, DenseArc):  # a compiled arc: its rows in place, in one call
                 sol = fn.solution
                 kernels.arc_nodes_into(bb, x_nodes, f_idx, g, float(fn.sigma), float(fn.x0),
-                                       float(fn.span), *sol.packed, len(sol.runs) == 1,
+                                       float(fn.span), *sol.packed, len(sol.packed[0]) == 1,
                                        dot_rounding())
                 continue
             rows = np.flatnonzero(f_idx == g)

@@ -370,7 +370,7 @@ def test_duration_nodes_of_an_arc_are_its_dense_output(name):
     arcs = [g for g in np.unique(f_idx[f_idx >= 0]).tolist()
             if isinstance(fn_list[g], compiled.DenseArc)]
     assert arcs
-    runs = {len(fn_list[g].solution.runs) for g in arcs}
+    runs = {len(fn_list[g].solution.packed[0]) for g in arcs}  # runs per arc
     assert (runs == {1}) == (name == "double_integrator")  # both branches are exercised
     for g in arcs:
         fn = fn_list[g]
@@ -378,7 +378,7 @@ def test_duration_nodes_of_an_arc_are_its_dense_output(name):
         got = bb.copy()
         kernels.arc_nodes_into(got, x_nodes, f_idx, g, float(fn.sigma), float(fn.x0),
                                float(fn.span), *fn.solution.packed,
-                               len(fn.solution.runs) == 1, compiled.dot_rounding())
+                               len(fn.solution.packed[0]) == 1, compiled.dot_rounding())
         want = np.asarray(fn(x_nodes[rows].ravel())).reshape(len(rows), -1)
         assert got[rows].tobytes() == want.tobytes()
         others = np.setdiff1d(np.arange(len(idx)), rows)
