@@ -1087,13 +1087,15 @@ def _scan_margin(data, mode: int, x: float, stances, out_mask, x_lo, x_hi, rules
 
 @njit(cache=True)
 def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, out_mask,
-                x_lo: float, x_hi: float, rules):
+                x_lo: float, x_hi: float, rules, sub_step: float):
     """FF or SA along the MVC of one window over the grid ``xs``, compiled: the rules of
     :meth:`automaton.scans.Scans.scan` (a root between grid points by brentq with
     xtol 1e-13, rtol 1e-15, classified by the margin failing just past it).
 
     ``probe``: the point just past the start where a ``skip_start`` scan decides.
-    ``rules``: (side, m_tol, fd_step, b_tol, tie, kink) of the planner.
+    ``rules``: (side, m_tol, fd_step, b_tol, tie, kink) of the planner. ``sub_step``:
+    the step of the bracket's sub-samples (the first root of a grid step, see
+    :meth:`automaton.scans.Scans.first_bracket`).
     Returns ``(status, x_stop, failed margin or -1, samples x, beta, d_beta, label
     kind, label a, label b)``; status 1: the Python scan must answer.
     """
@@ -1143,22 +1145,41 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
                 status = max(status, s)
                 f_left = min(e0, e1)
                 if f_left > 0:
-                    f_x = min(c0, c1)
-                    if f_x == 0:
-                        root = x
-                    else:
-                        st = _brent_start(x_left, x, f_left, f_x, 1e-13, 1e-15)
-                        root = x
-                        for _ in range(BRENT_MAXITER):
-                            done, z = _brent_next(st)
-                            if done:
-                                root = z
-                                break
-                            s, g0, g1 = _scan_margin(data, mode, z, stances, out_mask, x_lo,
-                                                     x_hi, rules, holds, ws)[:3]
-                            status = max(status, s)
-                            st[_BR_FCUR] = min(g0, g1)
-                            root = st[_BR_XCUR]
+                    # The step's first root: its sub-samples bracket it (the first that
+                    # fails and the one before); brentq on the whole step, and again on
+                    # that bracket if it converged to a later root of the step.
+                    a, c = x_left, x
+                    n_sub = int(math.ceil(abs(c - a) / sub_step))
+                    z_ok, f_ok, z_no, n0, n1 = a, f_left, c, c0, c1
+                    for r in range(1, n_sub):
+                        z = a + (c - a) * r / n_sub
+                        s, h0, h1 = _scan_margin(data, mode, z, stances, out_mask, x_lo,
+                                                 x_hi, rules, holds, ws)[:3]
+                        status = max(status, s)
+                        if min(h0, h1) <= 0:
+                            z_no, n0, n1 = z, h0, h1
+                            break
+                        z_ok, f_ok = z, min(h0, h1)
+                    for attempt in range(2):
+                        f_x = min(c0, c1)
+                        if f_x == 0:
+                            root = x
+                        else:
+                            st = _brent_start(x_left, x, f_left, f_x, 1e-13, 1e-15)
+                            root = x
+                            for _ in range(BRENT_MAXITER):
+                                done, z = _brent_next(st)
+                                if done:
+                                    root = z
+                                    break
+                                s, g0, g1 = _scan_margin(data, mode, z, stances, out_mask,
+                                                         x_lo, x_hi, rules, holds, ws)[:3]
+                                status = max(status, s)
+                                st[_BR_FCUR] = min(g0, g1)
+                                root = st[_BR_XCUR]
+                        if attempt == 1 or min(z_ok, z_no) <= root <= max(z_ok, z_no):
+                            break
+                        x_left, f_left, x, c0, c1 = z_ok, f_ok, z_no, n0, n1
                 s, r0, r1, b_, d_, k_, p_, q_ = _scan_margin(data, mode, root, stances,
                                                              out_mask, x_lo, x_hi, rules, holds,
                                                              ws)

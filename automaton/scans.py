@@ -131,8 +131,14 @@ class Scans:
                 x_prev = x_left
                 root = x_prev
                 if margin_fn(x_prev).min() > 0:
+                    z_ok, z_no, m_no = self.first_bracket(margin_fn, x_prev, x, m)
                     root = brentq(lambda z: float(margin_fn(z).min()), x_prev, x,
                                   xtol=1e-13, rtol=1e-15)
+                    if not min(z_ok, z_no) <= root <= max(z_ok, z_no):
+                        # a later root of the step: again on the first one's bracket
+                        x, m = z_no, m_no
+                        root = brentq(lambda z: float(margin_fn(z).min()), z_ok, z_no,
+                                      xtol=1e-13, rtol=1e-15)
                 record(root)
                 self._fill(piece, samples, sigma, holders, curve, steps)
                 # The margin that fails is the one failing just past the root
@@ -150,6 +156,31 @@ class Scans:
         self._fill(piece, samples, sigma, holders, curve, steps)
         return float(xs[-1]), None
 
+    def first_bracket(self, margin_fn, x_left: float, x: float, m: np.ndarray):
+        """The bracket ``(z_ok, z_no, margins at z_no)`` of the first root of a grid
+        step ``[x_left, x]`` (the margins positive at ``x_left``, ``m`` failing at ``x``).
+
+        A step can hold several roots, brentq converges to any of them, and a scan
+        must stop at the first: SA ran past the end of a forced acceleration at the
+        bottom of a V of the MVC, to another one 14 mm on in the same 15 mm step
+        (terrain_s14_058: the DB from that critical point met the MVC before the
+        forward profile, and the search found it again: a cycle). The step is
+        sub-sampled at ``sample_step``: the first sub-sample that fails and the one
+        before it (the step's last sub-sample and ``x`` where none fails). The scan
+        runs brentq on the whole step as before and again on this bracket only if
+        its root lies outside it, so a step whose root brentq finds first keeps its
+        float.
+        """
+        n_sub = int(math.ceil(abs(x - x_left) / self.ctx.sample_step))
+        z_ok = x_left
+        for r in range(1, n_sub):
+            z = x_left + (x - x_left) * r / n_sub
+            m_z = margin_fn(z)
+            if m_z.min() <= 0:
+                return z_ok, z, m_z
+            z_ok = z
+        return z_ok, x, m
+
     def _compiled_scan(self, spec, xs, sigma, skip_start, span):
         """``(samples, x_stop, failed margin or None)`` of an FF / SA scan by
         :func:`automaton.kernels.scan_mvc_2d`, or ``None`` where it leaves the scan
@@ -161,7 +192,7 @@ class Scans:
         status, x_stop, failed, sx, sb, sd, sk, sa, sl = kernels.scan_mvc_2d(
             ctx.kernel_data, mode, np.ascontiguousarray(xs, dtype=float), bool(skip_start),
             probe, ctx.st_arrays[j], ctx.masks[j], float(ctx.bps[j]), float(ctx.bps[j + 1]),
-            ctx.scan_rules)
+            ctx.scan_rules, ctx.sample_step)
         if status:
             return None
         names = ctx.names

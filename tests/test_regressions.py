@@ -73,6 +73,14 @@ a plan failed its check:
   next one gets there later), inside one 10 mm scan step; the plan rode the cap
   and failed the check by 0.24 N (against 0.23 N) on both backends. FF's piece
   is cut the same way and the plan decelerates there.
+* ``fuzz_terrain_s14_058`` (seed 14): one SA grid step held three roots of its
+  margin (the end of a forced acceleration at the bottom of a V of the MVC, a
+  forced acceleration again on the cap, its end 14 mm on); brentq converged to
+  the last, the DB from it met the MVC before the forward profile, and the
+  search found the same point again: a cycle, stopped by the revisit rule as
+  solver_error on both backends. A scan's root is now the first of its step
+  (:meth:`automaton.scans.Scans.first_bracket`; the HiGHS MI at N = 100:
+  0.99400 s, the automaton 0.99746 s).
 
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
@@ -127,7 +135,8 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
 
 @pytest.mark.parametrize("name", ["fuzz_s0_175", "fuzz_s0_518", "fuzz_s0_647",
                                   "fuzz_terrain_s0_066", "fuzz_terrain_s0_149",
-                                  "fuzz_terrain_s11_089", "fuzz_terrain_s12_034"])
+                                  "fuzz_terrain_s11_089", "fuzz_terrain_s12_034",
+                                  "fuzz_terrain_s14_058"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}
