@@ -94,51 +94,68 @@ class ArcSolution:
     """Consecutive compiled runs as one solution (the interface of ``solve_ivp``'s).
 
     Each run keeps its first ``n`` steps (the defect control redoes a step with
-    shorter ones); the last run decides how the integration ended.
+    shorter ones); the last run decides how the integration ended. ``y`` holds the
+    end value only (``y[0, -1]``, all the planner reads of it).
     """
 
     def __init__(self, parts: list[tuple[Run, int]], status: int, fired: int):
         ts = [parts[0][0].ts[:parts[0][1]]]
         for run, n in parts[1:]:
             ts.append(run.ts[1:n])
-        self.t = np.concatenate(ts)
-        self.runs = [run for run, _ in parts]
-        self.starts = np.array([float(run.ts[0]) for run in self.runs])
+        runs = [run for run, _ in parts]
+        seg_lo, seg_hi, ts_lo, n_seg, n_ts = [], [], [], 0, 0
+        for run in runs:
+            seg_lo.append(n_seg)
+            n_seg += len(run.seg_t)
+            seg_hi.append(n_seg)
+            ts_lo.append(n_ts)
+            n_ts += len(run.ts)
+        packed = (np.array([float(run.ts[0]) for run in runs]), np.array(seg_lo, np.int64),
+                  np.array(seg_hi, np.int64), np.array(ts_lo, np.int64),
+                  np.concatenate([r.seg_t for r in runs]),
+                  np.concatenate([r.seg_h for r in runs]),
+                  np.concatenate([r.seg_y for r in runs]),
+                  np.concatenate([r.seg_q for r in runs]).reshape(-1, 4),
+                  np.concatenate([r.ts for r in runs]))
         last = parts[-1][0]
-        self.y = last.ys[None, :]
+        self._set(np.concatenate(ts), float(last.ys[-1]), float(last.ts[-1]), status, fired,
+                  packed)
+
+    @classmethod
+    def from_packed(cls, t: np.ndarray, y_end: float, t_end: float, status: int, fired: int,
+                    packed: tuple) -> ArcSolution:
+        """The solution of :func:`automaton.kernels.arc_solve_2d`: the kept step ends
+        ``t``, the last run's end value and end (the event root if one fired), the
+        runs already packed."""
+        self = cls.__new__(cls)
+        self._set(t, y_end, t_end, status, fired, packed)
+        return self
+
+    def _set(self, t, y_end: float, t_end: float, status: int, fired: int,
+             packed: tuple) -> None:
+        self.t = t
+        self.y = np.array([[y_end]])
         self.status = status
-        self.t_events = [np.array([last.ts[-1]]) if i == fired else np.zeros(0)
+        none = np.zeros(0)
+        self.t_events = [np.array([t_end]) if i == fired else none
                          for i in range(len(EVENT_NAMES))]
-        self._packed: tuple | None = None
+        self._packed = packed
+        self.starts = packed[0]
 
     @property
     def packed(self) -> tuple:
         """The runs concatenated (the kernels' layout of consecutive runs: start,
         segment range and first step end of each, then the segments' arrays)."""
-        if self._packed is None:
-            seg_lo, seg_hi, ts_lo, n_seg, n_ts = [], [], [], 0, 0
-            for run in self.runs:
-                seg_lo.append(n_seg)
-                n_seg += len(run.seg_t)
-                seg_hi.append(n_seg)
-                ts_lo.append(n_ts)
-                n_ts += len(run.ts)
-            self._packed = (self.starts, np.array(seg_lo, np.int64),
-                            np.array(seg_hi, np.int64), np.array(ts_lo, np.int64),
-                            np.concatenate([r.seg_t for r in self.runs]),
-                            np.concatenate([r.seg_h for r in self.runs]),
-                            np.concatenate([r.seg_y for r in self.runs]),
-                            np.concatenate([r.seg_q for r in self.runs]).reshape(-1, 4),
-                            np.concatenate([r.ts for r in self.runs]))
         return self._packed
 
     def sol(self, eta):
         flat = np.atleast_1d(np.asarray(eta, dtype=float))
-        if len(self.runs) == 1:
-            out = self.runs[0](flat)
+        p = self._packed
+        if len(p[0]) == 1:  # one run: its own arrays (Run.__call__)
+            out = kernels.dense_many(p[4], p[5], p[6], p[7], p[8],
+                                     np.ascontiguousarray(flat))
         else:
-            out = kernels.composite_many(*self.packed, np.ascontiguousarray(flat),
-                                         dot_rounding())
+            out = kernels.composite_many(*p, np.ascontiguousarray(flat), dot_rounding())
         return out.reshape((1,) + np.shape(eta))
 
 
@@ -177,6 +194,8 @@ def arc_data(k: int, sigma: int, x0: float, b_floor: float, m_tol: float, others
 def armed(arc: tuple, arming: dict[str, tuple[float, float]]) -> tuple:
     """``arc`` with the arming decisions of the planner's ``_arm_rule``: event ``name``
     from distance ``arm`` on, less ``offset`` (the other events fire on any crossing)."""
+    if not arming:  # arc_data's own: every event armed from the start, no offset
+        return arc
     arm = np.full(len(EVENT_NAMES), -math.inf)
     offset = np.zeros(len(EVENT_NAMES))
     for name, (a, off) in arming.items():
@@ -249,8 +268,10 @@ def pack_reference(parts: list[tuple[float, float, object]], cap: float):
             else np.zeros((4, 1)), float(cap), dot_rounding())
 
 
+@cache
 def empty_reference(cap: float):
-    """A reference tuple for arcs without one (keeps the kernels' types fixed)."""
+    """A reference tuple for arcs without one (keeps the kernels' types fixed); one per
+    cap, shared (the kernels only read it)."""
     z, zi = np.zeros(0), np.zeros(0, np.int64)
     return (z, zi, zi, z, z, zi, zi, z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z, zi, zi, z,
             np.zeros((4, 1)), float(cap), dot_rounding())
@@ -271,41 +292,26 @@ def solve(data, arc, ref, span: float, b0: float, first_step: float | None, max_
     ``max_step``, then continues with free steps. ``None``: hand the arc to scipy
     (equality rows neither trivial nor one line, or a run of more than
     ``stiff_steps`` points at the free ``max_step``, which the planner retries with
-    LSODA).
+    LSODA). The loop runs in one kernel call (:func:`automaton.kernels.arc_solve_2d`),
+    which returns the kept runs packed; a failed integration is a solution with a
+    negative status and no steps.
     """
-    parts: list[tuple[Run, int]] = []
-    t_a, b_a, fs, ms, until = 0.0, b0, first_step, max_step, span
-    status, fired = 0, -1
-    run = None
-    for _ in range(defect_runs):
-        limit = stiff_steps if ms == max_step else 2**62
-        out = kernels._rk45_run(data, arc, ref, t_a, until, b_a, fs or 0.0, ms, rtol, atol,
-                                limit)
-        status, fired = int(out[0]), int(out[1])
-        if status in (kernels.RUN_FALLBACK, kernels.RUN_STIFF):
-            return None
-        if status < 0:
-            return ArcSolution([(Run(*out[2:]), len(out[2]))], status, -1)
-        run = Run(*out[2:])
-        bad = kernels.defect_2d(data, arc, run.seg_t, run.seg_h, run.seg_y, run.seg_q,
-                                run.ts, probes_at, u_tol, floor)
-        if bad == -2:
-            return None
-        if bad < 0:
-            parts.append((run, len(run.ts)))
-            if status == 1 or run.ts[-1] >= span:
-                break
-            t_a, b_a, fs, ms, until = float(run.ts[-1]), float(run.ys[-1]), None, \
-                max_step, span
-            continue
-        if bad > 0:
-            parts.append((run, bad + 1))
-        t_a, b_a = float(run.ts[bad]), float(run.ys[bad])
-        ms = min(max_step, 0.25 * float(run.ts[bad + 1] - run.ts[bad]))
-        until, fs = float(run.ts[bad + 1]), None
-    else:
-        parts.append((run, len(run.ts)))
-    return ArcSolution(parts, status, fired)
+    out = kernels.arc_solve_2d(data, arc, ref, span, b0, first_step or 0.0, max_step, rtol,
+                               atol, u_tol, floor, defect_runs, stiff_steps, probes_at)
+    code = out[0]
+    if code == 1:
+        return None
+    if code == 2:
+        z = np.zeros(0)
+        return ArcSolution.from_packed(z, math.nan, math.nan, int(out[1]), -1, (z,) * 9)
+    return ArcSolution.from_packed(out[3], out[4], out[5], int(out[1]), int(out[2]), out[6:])
+
+
+def probes(data, arc, ref, b0: float, delta: float):
+    """The arming rule's two probes, ``(status, db/deta, values)`` at ``(0, b0)`` and
+    ``(status, values)`` at ``(delta, b0 + f0 delta)``, in one kernel call
+    (:func:`automaton.kernels.arc_probes_2d`)."""
+    return kernels.arc_probes_2d(data, arc, ref, b0, delta)
 
 
 def warm_up() -> float:

@@ -1961,6 +1961,90 @@ def _h_acc(b: float, rtol: float, u_tol: float, floor: float) -> float:
 
 
 @njit(cache=True)
+def _runs_sorted(packed) -> bool:
+    """Whether the runs' starts and each run's step ends are non-decreasing (then the
+    step of a point is found by a cursor, :func:`_dense_sorted`)."""
+    run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all = packed
+    n = run_start.shape[0]
+    for r in range(n - 1):
+        if not run_start[r] <= run_start[r + 1]:
+            return False
+    for r in range(n):
+        t0 = ts_lo[r]
+        for j in range(seg_hi[r] - seg_lo[r]):
+            if not ts_all[t0 + j] <= ts_all[t0 + j + 1]:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _dense_sorted(packed, etas, out, need, sorted_runs: bool) -> None:
+    """:func:`_sample_at` at every ``eta`` of ``etas`` where ``need``, into ``out``.
+
+    The steps first, then the quartics (a loop with no search in it). On runs whose
+    starts and step ends are non-decreasing (``sorted_runs``) the step of each point
+    comes from a cursor that moves forward with ``etas``: on sorted arrays the count
+    of entries ``<= eta`` (starts) and ``< eta`` (a run's step ends) that the binary
+    searches of :func:`_composite_step` find is the count the cursor reaches, so the
+    step is the same one; where ``etas`` goes back (or is NaN) the cursor starts
+    again from the first run. Other runs take the binary searches.
+    """
+    run_start, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all = packed
+    m = etas.shape[0]
+    seg = np.empty(m, np.int64)
+    n = run_start.shape[0]
+    if sorted_runs:
+        lo, r, j, a, nseg, t0 = 0, -1, 0, 0, 0, 0
+        prev = -math.inf
+        for i in range(m):
+            eta = etas[i]
+            if not eta >= prev:
+                lo, r, j = 0, -1, 0
+            prev = eta
+            while lo < n and run_start[lo] <= eta:
+                lo += 1
+            rr = min(max(lo - 1, 0), n - 1)
+            if rr != r:
+                r = rr
+                a, nseg, t0 = seg_lo[r], seg_hi[r] - seg_lo[r], ts_lo[r]
+                j = 0
+            while j < nseg + 1 and ts_all[t0 + j] < eta:
+                j += 1
+            seg[i] = a + min(max(j - 1, 0), nseg - 1)
+    else:
+        for i in range(m):
+            seg[i] = _composite_step(_I0, n, run_start, seg_lo, seg_hi, ts_lo, ts_all, etas[i])
+    for i in range(m):
+        if need[i]:
+            s = seg[i]
+            eta = etas[i]
+            x = (eta - seg_t[s]) / seg_h[s]
+            out[i] = seg_h[s] * ((((seg_q[s, 3] * x + seg_q[s, 2]) * x + seg_q[s, 1]) * x
+                                  + seg_q[s, 0]) * x) + seg_y[s]
+
+
+@njit(cache=True)
+def _slopes_sorted(packed, etas, span: float, h: float, ds, sorted_runs: bool) -> None:
+    """The central differences of :func:`_arc_into` (step ``h``, ends clipped to ``[0,
+    span]``) at every ``eta`` into ``ds``, the upper and the lower ends each a
+    non-decreasing sequence for :func:`_dense_sorted`."""
+    m = etas.shape[0]
+    e_hi = np.empty(m)
+    e_lo = np.empty(m)
+    for i in range(m):
+        e = etas[i]
+        e_hi[i] = min(max(e + h, 0.0), span)
+        e_lo[i] = min(max(e - h, 0.0), span)
+    v_hi = np.empty(m)
+    v_lo = np.empty(m)
+    all_ = np.ones(m, np.bool_)
+    _dense_sorted(packed, e_hi, v_hi, all_, sorted_runs)
+    _dense_sorted(packed, e_lo, v_lo, all_, sorted_runs)
+    for i in range(m):
+        ds[i] = (v_hi[i] - v_lo[i]) / (e_hi[i] - e_lo[i])
+
+
+@njit(cache=True)
 def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
                    u_tol: float, length: float, kappa: float):
     """Output samples ``(eta, b, db/deta)`` of one compiled arc: the rules of the
@@ -1970,56 +2054,82 @@ def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
     the profile by more than ``u_tol``; thinned to what the integration resolves)."""
     h = 1e-7 * max(1.0, span)
     floor = 1e-9 * max(1.0, length)
-    # the steps, plus a + i (c - a) / n inside every step longer than sample_step
-    pts = [steps[0]]
+    srt = _runs_sorted(packed)
+    m = 1
+    for i in range(steps.shape[0] - 1):
+        count = int(math.ceil((steps[i + 1] - steps[i]) / sample_step))
+        m += max(count, 1)
+    etas = np.empty(m)
+    etas[0] = steps[0]
+    q = 1
     for i in range(steps.shape[0] - 1):
         width = steps[i + 1] - steps[i]
         count = int(math.ceil(width / sample_step))
         for r in range(1, count):
-            pts.append(steps[i] + r * (width / count))
-        pts.append(steps[i + 1])
-    etas = np.array(pts)
+            etas[q] = steps[i] + r * (width / count)
+            q += 1
+        etas[q] = steps[i + 1]
+        q += 1
     for i in range(etas.shape[0] - 1):
-        if not etas[i] < etas[i + 1]:  # sorted already, but for rounding: the same array
+        if not etas[i] < etas[i + 1]:
             etas = np.sort(etas)
             break
-    # b first (the grading reads b only), the slopes once the samples are final
-    bs = np.empty(etas.shape[0])
-    ds = np.empty(etas.shape[0])
-    _arc_into(packed, etas, span, h, bs, ds, np.ones(etas.shape[0], np.bool_), _NO)
+    n = etas.shape[0]
+    bs = np.empty(n)
+    _dense_sorted(packed, etas, bs, np.ones(n, np.bool_), srt)
     ratio = 1.05
-    extra = [0.0]
-    coarse = False
-    for i in range(etas.shape[0] - 1):
+    # graded levels: at most `count` per coarse interval (counted first, no powers)
+    n_extra = -1
+    for i in range(n - 1):
         b_a, b_c = bs[i], bs[i + 1]
         lo_b, hi_b = min(b_a, b_c), max(b_a, b_c)
         if hi_b > ratio * lo_b:
-            coarse = True
             lo_v = max(lo_b, hi_b * 2.0 ** -20)
             count = int(np.log(hi_b / lo_v) / np.log(ratio))
-            for r in range(1, count + 1):
-                level = lo_v * ratio ** r
-                if level < hi_b:
-                    extra.append(etas[i] + (level - b_a) / (b_c - b_a) * (etas[i + 1] - etas[i]))
-    if coarse:
-        both = np.concatenate((etas, np.array(extra[1:])))
+            n_extra = max(n_extra, 0) + max(count, 0)
+    if n_extra >= 0:
+        both = np.empty(n + n_extra)
+        both[:n] = etas
+        q = n
+        for i in range(n - 1):
+            b_a, b_c = bs[i], bs[i + 1]
+            lo_b, hi_b = min(b_a, b_c), max(b_a, b_c)
+            if hi_b > ratio * lo_b:
+                lo_v = max(lo_b, hi_b * 2.0 ** -20)
+                count = int(np.log(hi_b / lo_v) / np.log(ratio))
+                for r in range(1, count + 1):
+                    level = lo_v * ratio ** r
+                    if level < hi_b:
+                        both[q] = etas[i] + (level - b_a) / (b_c - b_a) * (etas[i + 1] - etas[i])
+                        q += 1
+        both = both[:q]
         for i in range(both.shape[0]):
             both[i] = min(max(both[i], 0.0), span)
         graded = np.unique(both)
         b_graded = np.empty(graded.shape[0])
         need = _kept_values(etas, bs, graded, b_graded)
-        _arc_into(packed, graded, span, h, b_graded, b_graded, need, _NO)
-        etas, bs, ds = graded, b_graded, np.empty(graded.shape[0])
-    _arc_into(packed, etas, span, h, bs, ds, np.zeros(etas.shape[0], np.bool_), _YES)
-    for _ in range(8):
+        _dense_sorted(packed, graded, b_graded, need, srt)
+        etas, bs = graded, b_graded
         n = etas.shape[0]
-        mids = np.empty(n - 1)
-        for i in range(n - 1):
-            mids[i] = etas[i] + 0.5 * (etas[i + 1] - etas[i])
-        b_mid, d_mid = _arc_sample(packed, mids, span, h)
+    ds = np.empty(n)
+    _slopes_sorted(packed, etas, span, h, ds, srt)
+    # chord refinement: an interval not bisected keeps its midpoint, its values and its
+    # verdict, so each pass after the first tests only the halves of the last pass's
+    mids = np.empty(n - 1)
+    for i in range(n - 1):
+        mids[i] = etas[i] + 0.5 * (etas[i + 1] - etas[i])
+    b_mid = np.empty(n - 1)
+    d_mid = np.empty(n - 1)
+    fresh = np.ones(n - 1, np.bool_)
+    _dense_sorted(packed, mids, b_mid, fresh, srt)
+    _slopes_sorted(packed, mids, span, h, d_mid, srt)
+    for it in range(8):
+        n = etas.shape[0]
         added = np.zeros(n - 1, np.bool_)
         n_add = 0
         for i in range(n - 1):
+            if not fresh[i]:
+                continue
             hh = etas[i + 1] - etas[i]
             b_mean = 0.5 * (bs[i] + bs[i + 1])
             miss = 0.5 * abs((bs[i + 1] - bs[i]) / hh - d_mid[i]) \
@@ -2029,9 +2139,8 @@ def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
                 n_add += 1
         if n_add == 0:
             break
-        # Each added midpoint lies strictly inside its chord (hh > 2 h_acc > 0), so the
-        # sorted samples interleave; its b and slope are the ones just evaluated.
-        e_new, b_new, d_new = np.empty(n + n_add), np.empty(n + n_add), np.empty(n + n_add)
+        nn = n + n_add
+        e_new, b_new, d_new = np.empty(nn), np.empty(nn), np.empty(nn)
         j = 0
         for i in range(n):
             e_new[j], b_new[j], d_new[j] = etas[i], bs[i], ds[i]
@@ -2039,7 +2148,46 @@ def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
             if i < n - 1 and added[i]:
                 e_new[j], b_new[j], d_new[j] = mids[i], b_mid[i], d_mid[i]
                 j += 1
+        if it == 7:
+            etas, bs, ds = e_new, b_new, d_new
+            break
+        # the next pass's midpoints: new ones in the two halves of each bisected chord
+        m_new, bm_new, dm_new = np.empty(nn - 1), np.empty(nn - 1), np.empty(nn - 1)
+        f_new = np.zeros(nn - 1, np.bool_)
+        j = 0
+        for i in range(n - 1):
+            if added[i]:
+                f_new[j] = True
+                f_new[j + 1] = True
+                j += 2
+            else:
+                m_new[j], bm_new[j], dm_new[j] = mids[i], b_mid[i], d_mid[i]
+                j += 1
+        for i in range(nn - 1):
+            if f_new[i]:
+                m_new[i] = e_new[i] + 0.5 * (e_new[i + 1] - e_new[i])
+        # values at the new midpoints only
+        k = 0
+        for i in range(nn - 1):
+            if f_new[i]:
+                k += 1
+        sub = np.empty(k)
+        k = 0
+        for i in range(nn - 1):
+            if f_new[i]:
+                sub[k] = m_new[i]
+                k += 1
+        sb = np.empty(k)
+        sd = np.empty(k)
+        _dense_sorted(packed, sub, sb, np.ones(k, np.bool_), srt)
+        _slopes_sorted(packed, sub, span, h, sd, srt)
+        k = 0
+        for i in range(nn - 1):
+            if f_new[i]:
+                bm_new[i], dm_new[i] = sb[k], sd[k]
+                k += 1
         etas, bs, ds = e_new, b_new, d_new
+        mids, b_mid, d_mid, fresh = m_new, bm_new, dm_new, f_new
     n = etas.shape[0]
     h_min = np.empty(n)
     for i in range(n):
@@ -2049,6 +2197,113 @@ def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
             keep = resolvable_keep(etas, h_min)
             return etas[keep], bs[keep], ds[keep]
     return etas, bs, ds
+
+
+@njit(cache=True)
+def arc_probes_2d(data, arc, ref, b0: float, delta: float):
+    """The two probes of the planner's arming rule in one call: ``(status, db/deta,
+    event values)`` at ``(0, b0)`` (:func:`arc_values`), then the status and the event
+    values at ``(delta, b0 + f0 delta)``, a step along the initial slope (not formed
+    where the first status is not 0)."""
+    s0, f0, g0 = arc_values(data, arc, ref, 0.0, b0)
+    if s0 != _ANSWERED:
+        return s0, f0, g0, s0, g0
+    s1, _, g1 = arc_values(data, arc, ref, delta, b0 + f0 * delta)
+    return s0, f0, g0, s1, g1
+
+
+@njit(cache=True)
+def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
+                 max_step: float, rtol: float, atol: float, u_tol: float, floor: float,
+                 defect_runs: int, stiff_steps: int, probes_at):
+    """:func:`automaton.compiled.solve`'s loop in one call: :func:`_rk45_run` runs
+    under the defect control of :func:`defect_2d` (from the first defective step the
+    run is redone across it with a quarter of its length as ``max_step``, then free
+    steps again), the kept runs returned packed.
+
+    ``first_step`` <= 0: scipy's initial step rule. Returns ``(code, status, fired,
+    t, y_end, t_end, starts, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q,
+    ts_all)``: code 0 the solution (``t`` the kept step ends, ``y_end`` and ``t_end``
+    the last run's last value and step end, then the runs as
+    :attr:`automaton.compiled.ArcSolution.packed` lays them out), 1 hand the arc back
+    (an equality row, a stiff stretch), 2 the integrator failed.
+    """
+    z, zi = np.zeros(0), np.zeros(0, np.int64)
+    runs = []
+    keep = []
+    t_a, b_a, fs, ms, until = 0.0, b0, first_step, max_step, span
+    status, fired = 0, -1
+    n_done = 0
+    while True:
+        limit = stiff_steps if ms == max_step else np.int64(2**62)
+        out = _rk45_run(data, arc, ref, t_a, until, b_a, fs, ms, rtol, atol, limit)
+        n_done += 1
+        status, fired = out[0], out[1]
+        if status == RUN_FALLBACK or status == RUN_STIFF:
+            return 1, status, fired, z, 0.0, 0.0, z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z
+        if status < 0:
+            return 2, status, fired, z, 0.0, 0.0, z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z
+        ts, ys = out[2], out[3]
+        bad = defect_2d(data, arc, out[4], out[5], out[6], out[7], ts, probes_at, u_tol,
+                        floor)
+        if bad == -2:
+            return 1, status, fired, z, 0.0, 0.0, z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z
+        if bad < 0:
+            runs.append(out)
+            keep.append(ts.shape[0])
+            if status == 1 or ts[ts.shape[0] - 1] >= span:
+                break
+            # the redone stretch is behind: free steps again
+            t_a, b_a, fs, ms, until = ts[ts.shape[0] - 1], ys[ys.shape[0] - 1], 0.0, \
+                max_step, span
+        else:
+            if bad > 0:
+                runs.append(out)
+                keep.append(bad + 1)
+            t_a, b_a = ts[bad], ys[bad]
+            quarter = 0.25 * (ts[bad + 1] - ts[bad])
+            ms = quarter if quarter < max_step else max_step  # Python's min(max_step, quarter)
+            until, fs = ts[bad + 1], 0.0
+        if n_done >= defect_runs:  # out of runs: the last one as it stands
+            runs.append(out)
+            keep.append(ts.shape[0])
+            break
+    n_runs = len(runs)
+    n_seg = n_ts = n_t = 0
+    for r in range(n_runs):
+        n_seg += runs[r][4].shape[0]
+        n_ts += runs[r][2].shape[0]
+        n_t += keep[r] if r == 0 else max(keep[r] - 1, 0)
+    starts = np.empty(n_runs)
+    seg_lo = np.empty(n_runs, np.int64)
+    seg_hi = np.empty(n_runs, np.int64)
+    ts_lo = np.empty(n_runs, np.int64)
+    seg_t, seg_h, seg_y = np.empty(n_seg), np.empty(n_seg), np.empty(n_seg)
+    seg_q = np.empty((n_seg, 4))
+    ts_all = np.empty(n_ts)
+    t = np.empty(n_t)
+    a = c = q = 0
+    for r in range(n_runs):
+        ts = runs[r][2]
+        m = runs[r][4].shape[0]
+        starts[r] = ts[0]
+        seg_lo[r] = a
+        seg_hi[r] = a + m
+        ts_lo[r] = c
+        seg_t[a:a + m] = runs[r][4]
+        seg_h[a:a + m] = runs[r][5]
+        seg_y[a:a + m] = runs[r][6]
+        seg_q[a:a + m] = runs[r][7]
+        ts_all[c:c + ts.shape[0]] = ts
+        a += m
+        c += ts.shape[0]
+        lo, hi = (0, keep[r]) if r == 0 else (1, keep[r])
+        for i in range(lo, hi):
+            t[q] = ts[i]
+            q += 1
+    ys, ts = runs[n_runs - 1][3], runs[n_runs - 1][2]
+    return (0, status, fired, t, ys[ys.shape[0] - 1], ts[ts.shape[0] - 1], starts, seg_lo,
+            seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all)
 
 
 # -- the duration integral (automaton.assembly.duration) -----------------------------
