@@ -60,6 +60,11 @@ from .scans import Scans
 from .states import KEEP_BETTER, Abort, Left, Mode, Outcome, Piece, SlideMode, StanceMode, State
 from .tolerances import B_TOL, COMMIT, DEFECT_AT, DEFECT_RUNS, M_TOL, PROBE, SAME_XI, STIFF_STEPS
 
+# The event names of an arc by (has a curve left outward, has a forward reference): the
+# five of every arc, then e_back and e_int where they apply (the kernels' slot names).
+_NAMES = {(back, ref): compiled.EVENT_NAMES[:5] + (("e_back",) if back else ())
+          + (("e_int",) if ref else ()) for back in (False, True) for ref in (False, True)}
+
 
 class Extremal:
     """AF (``sigma = +1``) and DB (``sigma = -1``) arcs on a :class:`Context`; sliding
@@ -159,6 +164,78 @@ class Extremal:
         ending = {i for i in others if self.ctx.ends_ahead(x0, j, sigma, int(i))}
         soon = PROBE * max(1.0, self.ctx.L)
         cap = self.ctx.cap
+        names = _NAMES[left is not None, ref is not None]
+        if span <= 0:
+            return None, x0, b0, Outcome.WINDOW, None
+        keep_at = self._keep_distances(keep, left)
+        # A curve left outward (e_back armed) is typically re-entered and, where both
+        # curves run onto the s_max^2 cap, met again within one long RK45 step: the
+        # event's two sign changes cancel at the step ends and the better stance inside
+        # is missed (random_s0_175: DB 2e-5 s slow on faces, right on lp-warm). Such an
+        # arc is stepped at most sample_step, the resolution of the plan's output.
+        max_step = self.ctx.sample_step if left is not None else math.inf
+        sol = None
+        data = self.ctx.kernel_data
+        packed = None if ref is None else ref[3]
+        if data is not None and (ref is None or packed is not None):
+            # The compiled arc (automaton.compiled): the same events in the kernels'
+            # slots, the same arming, scipy's RK45 compiled; None hands it back.
+            arc = compiled.arc_data(k, sigma, x0, self.ctx.b_floor, M_TOL, others, ending,
+                                    soon, left, ref is not None,
+                                    0.0 if ref is None else ref[1],
+                                    0.0 if ref is None else ref[2], eng.n)
+            packed = compiled.empty_reference(cap) if packed is None else packed
+            armed = self._arm_compiled(data, arc, packed, names, b0, span, keep_at)
+            if armed is not None:
+                arming, first_step, at_start = armed
+                if at_start is not None:
+                    return self._fired(None, x0, b0, j, sigma, k, {at_start}, left)
+                sol = compiled.solve(data, compiled.armed(arc, arming), packed, span, b0,
+                                     first_step, max_step, self.ctx.rtol,
+                                     1e-15 * max(1.0, cap), self.ctx.u_tol,
+                                     1e-6 * max(1.0, self.ctx.L), DEFECT_RUNS, STIFF_STEPS,
+                                     DEFECT_AT)
+                if sol is not None:
+                    names = compiled.EVENT_NAMES
+                    if sol.status < 0:
+                        raise Abort(x0, "integrator failed", PlanStatus.SOLVER_ERROR)
+        if sol is None:
+            rhs, events = self._python_events(x0, sigma, k, others, ending, soon, left, ref)
+            events, first_step, at_start = self._arm(events, rhs, b0, span, keep=keep_at)
+            if at_start is not None:
+                # An event surface is crossed outward right at the start (the mode is
+                # not admissible just past x0): no integration, the handler decides.
+                return self._fired(None, x0, b0, j, sigma, k, {at_start}, left)
+            for ev in events:
+                ev.terminal = True
+                ev.direction = 1
+            sol = solve(self.ctx, rhs, span, b0, events, first_step, x0, max_step)
+        eta_f = float(sol.t[-1])
+        b_f = float(sol.y[0, -1])
+        fired = [i for i, te in enumerate(sol.t_events)
+                 if len(te) and abs(te[0] - eta_f) <= 1e-12 * max(1, span)]
+        etas, bs, d_eta = arc_samples(self.ctx, sol, span)
+        bs[0], bs[-1] = b0, b_f
+        piece = Piece(state)
+        if isinstance(sol, compiled.ArcSolution):
+            piece.fn = compiled.DenseArc(sol, x0, sigma, span)
+        else:
+            dense = sol.sol
+            piece.fn = lambda x: dense(np.clip(sigma * (np.asarray(x) - x0), 0.0, span))[0]
+        piece.extend(x0 + sigma * etas, np.maximum(bs, 0.0), sigma * d_eta, self.ctx.names[k])
+        xi_f = x0 + sigma * eta_f
+        if not fired:
+            return piece, (x_end if sol.status == 0 else xi_f), b_f, Outcome.WINDOW, None
+        return self._fired(piece, xi_f, b_f, j, sigma, k, {names[i] for i in fired}, left)
+
+    def _python_events(self, x0: float, sigma: int, k: int, others: list, ending: set,
+                       soon: float, left: Left | None, ref):
+        """The right-hand side and the event functions of an arc for scipy's
+        ``solve_ivp`` (the arcs the kernels hand back, engines without them): ``(rhs,
+        events)``, the events named as :data:`automaton.compiled.EVENT_NAMES`, in that
+        order (``e_back`` only with ``left``, ``e_int`` only with ``ref``)."""
+        eng = self.ctx.eng
+        cap = self.ctx.cap
 
         def xi_of(eta):
             return x0 + sigma * eta
@@ -227,74 +304,7 @@ class Extremal:
                 return y[0] - float(f_ref(x))
 
             events.append(e_int)
-        if span <= 0:
-            return None, x0, b0, Outcome.WINDOW, None
-        keep_at = self._keep_distances(keep, left)
-        names = [ev.__name__ for ev in events]
-        # A curve left outward (e_back armed) is typically re-entered and, where both
-        # curves run onto the s_max^2 cap, met again within one long RK45 step: the
-        # event's two sign changes cancel at the step ends and the better stance inside
-        # is missed (random_s0_175: DB 2e-5 s slow on faces, right on lp-warm). Such an
-        # arc is stepped at most sample_step, the resolution of the plan's output.
-        max_step = self.ctx.sample_step if left is not None else math.inf
-        sol = None
-        data = self.ctx.kernel_data
-        packed = None if ref is None else ref[3]
-        if data is not None and (ref is None or packed is not None):
-            # The compiled arc (automaton.compiled): the same events in the kernels'
-            # slots, the same arming, scipy's RK45 compiled; None hands it back.
-            arc = compiled.arc_data(k, sigma, x0, self.ctx.b_floor, M_TOL, others, ending,
-                                    soon, left, ref is not None,
-                                    0.0 if ref is None else ref[1],
-                                    0.0 if ref is None else ref[2], eng.n)
-            packed = compiled.empty_reference(cap) if packed is None else packed
-            slots = [compiled.EVENT_NAMES.index(nm) for nm in names]
-
-            def values_at(eta, b):
-                status, f, vals = compiled.values(data, arc, packed, eta, b)
-                return status, f, [float(vals[i]) for i in slots]
-
-            armed = self._arm_rule(names, values_at, b0, span, keep_at)
-            if armed is not None:
-                arming, first_step, at_start = armed
-                if at_start is not None:
-                    return self._fired(None, x0, b0, j, sigma, k, {at_start}, left)
-                sol = compiled.solve(data, compiled.armed(arc, arming), packed, span, b0,
-                                     first_step, max_step, self.ctx.rtol,
-                                     1e-15 * max(1.0, cap), self.ctx.u_tol,
-                                     1e-6 * max(1.0, self.ctx.L), DEFECT_RUNS, STIFF_STEPS,
-                                     DEFECT_AT)
-                if sol is not None:
-                    names = list(compiled.EVENT_NAMES)
-                    if sol.status < 0:
-                        raise Abort(x0, "integrator failed", PlanStatus.SOLVER_ERROR)
-        if sol is None:
-            events, first_step, at_start = self._arm(events, rhs, b0, span, keep=keep_at)
-            if at_start is not None:
-                # An event surface is crossed outward right at the start (the mode is
-                # not admissible just past x0): no integration, the handler decides.
-                return self._fired(None, x0, b0, j, sigma, k, {at_start}, left)
-            for ev in events:
-                ev.terminal = True
-                ev.direction = 1
-            sol = solve(self.ctx, rhs, span, b0, events, first_step, x0, max_step)
-        eta_f = float(sol.t[-1])
-        b_f = float(sol.y[0, -1])
-        fired = [i for i, te in enumerate(sol.t_events)
-                 if len(te) and abs(te[0] - eta_f) <= 1e-12 * max(1, span)]
-        etas, bs, d_eta = arc_samples(self.ctx, sol, span)
-        bs[0], bs[-1] = b0, b_f
-        piece = Piece(state)
-        if isinstance(sol, compiled.ArcSolution):
-            piece.fn = compiled.DenseArc(sol, x0, sigma, span)
-        else:
-            dense = sol.sol
-            piece.fn = lambda x: dense(np.clip(sigma * (np.asarray(x) - x0), 0.0, span))[0]
-        piece.extend(x0 + sigma * etas, np.maximum(bs, 0.0), sigma * d_eta, self.ctx.names[k])
-        xi_f = xi_of(eta_f)
-        if not fired:
-            return piece, (x_end if sol.status == 0 else xi_f), b_f, Outcome.WINDOW, None
-        return self._fired(piece, xi_f, b_f, j, sigma, k, {names[i] for i in fired}, left)
+        return rhs, events
 
     def _keep_distances(self, keep: tuple[str, ...], left: Left | None) -> dict[str, float]:
         """Arming distance (m) of each event its caller knows to be inward at the start.
@@ -335,7 +345,6 @@ class Extremal:
         delta = 1e-9 * max(1.0, self.ctx.L)
         if delta >= span:
             return {}, None, None
-        band = B_TOL * max(1.0, abs(b0))
         status, f0, g0s = values_at(0.0, b0)
         if status:
             return None
@@ -343,6 +352,26 @@ class Extremal:
         status, _, g_ds = values_at(delta, b_d)
         if status:
             return None
+        return self._arm_verdict(names, g0s, g_ds, b0, span, keep, delta)
+
+    def _arm_compiled(self, data, arc, ref, names, b0: float, span: float, keep):
+        """:meth:`_arm_rule` of a compiled arc: both probes in one kernel call
+        (:func:`automaton.compiled.probes`), the event values read in ``names``' order."""
+        delta = 1e-9 * max(1.0, self.ctx.L)
+        if delta >= span:
+            return {}, None, None
+        s0, _, g0, s1, g1 = compiled.probes(data, arc, ref, b0, delta)
+        if s0 or s1:
+            return None
+        slots = [compiled.EVENT_NAMES.index(nm) for nm in names]
+        v0, v1 = g0.tolist(), g1.tolist()
+        return self._arm_verdict(names, [v0[i] for i in slots], [v1[i] for i in slots], b0,
+                                 span, keep, delta)
+
+    def _arm_verdict(self, names, g0s, g_ds, b0: float, span: float, keep, delta: float):
+        """The arming decisions of :meth:`_arm_rule` from the event values ``g0s`` at the
+        start and ``g_ds`` the probe ``delta`` ahead."""
+        band = B_TOL * max(1.0, abs(b0))
         keep = keep or {}
         arming, short = {}, False
         for name, g0, g_d in zip(names, g0s, g_ds, strict=True):

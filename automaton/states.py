@@ -130,8 +130,8 @@ class TraceRun:
     """
 
     state: str  # a State's value
-    samples_xi: list[float]  # as recorded (m)
-    samples_b: list[float]  # b = speed^2 as recorded (m^2/s^2)
+    samples_xi: list[float] | np.ndarray  # as recorded (m): a piece's list or array
+    samples_b: list[float] | np.ndarray  # b = speed^2 as recorded (m^2/s^2)
     stance: tuple[str, ...]
 
     # Formed on first read: a plan records every run, a figure reads a few.
@@ -148,16 +148,29 @@ class TraceRun:
 
 @dataclass
 class Piece:
-    """Samples of one profile piece (xi increasing), with state and stance labels."""
+    """Samples of one profile piece (xi increasing), with state and stance labels.
+
+    ``xi``, ``b``, ``db`` are lists, or -- an integrated arc's samples taken whole by
+    :meth:`extend` -- float arrays (read-only by convention: a piece that grows turns
+    them into lists first, :meth:`_listed`); both index, slice, ``len`` and
+    ``np.array`` alike. Arrays spare the conversion of every sample to a Python float
+    and back (an arc has hundreds of samples).
+    """
 
     state: State
-    xi: list[float] = field(default_factory=list)
-    b: list[float] = field(default_factory=list)
-    db: list[float] = field(default_factory=list)
+    xi: list[float] | np.ndarray = field(default_factory=list)
+    b: list[float] | np.ndarray = field(default_factory=list)
+    db: list[float] | np.ndarray = field(default_factory=list)
     labels: list[str] = field(default_factory=list)  # one per interval
     fn: object = None  # vectorised exact b(xi) on this piece (ODE pieces), for the duration
 
+    def _listed(self) -> None:
+        """Arrays of samples as lists (before the piece grows)."""
+        if isinstance(self.xi, np.ndarray):
+            self.xi, self.b, self.db = self.xi.tolist(), self.b.tolist(), self.db.tolist()
+
     def add(self, xi: float, b: float, db: float, label: str) -> None:
+        self._listed()
         if self.xi and abs(xi - self.xi[-1]) <= 1e-15 * max(1.0, abs(xi)):
             self.b[-1], self.db[-1] = b, db
             return
@@ -166,7 +179,6 @@ class Piece:
         self.xi.append(xi)
         self.b.append(b)
         self.db.append(db)
-
     def add_all(self, xs: list[float], bs: list[float], ds: list[float],
                 labels: list[str]) -> None:
         """:meth:`add` of every point in order, in bulk between the points that merge.
@@ -179,6 +191,7 @@ class Piece:
         n = len(xs)
         if n == 0:
             return
+        self._listed()
         arr = np.asarray(xs, dtype=float)
         # close[i]: point i + 1 lies within the merge distance of point i
         close = np.flatnonzero(np.abs(arr[1:] - arr[:-1])
@@ -201,17 +214,16 @@ class Piece:
             start = stop
 
     def extend(self, xs: np.ndarray, bs: np.ndarray, ds: np.ndarray, label: str) -> None:
-        """:meth:`add` of every sample in order, all with ``label`` (bulk when no merges)."""
-        xl = xs.tolist()
-        if len(xl) > 1 and not self.xi:
-            gaps = np.abs(np.diff(xs)) > 1e-15 * np.maximum(1.0, np.abs(xs[1:]))
+        """:meth:`add` of every sample in order, all with ``label``: an empty piece whose
+        samples do not merge takes the arrays themselves."""
+        n = len(xs)
+        if n > 1 and len(self.xi) == 0:
+            gaps = np.abs(xs[1:] - xs[:-1]) > 1e-15 * np.maximum(1.0, np.abs(xs[1:]))
             if gaps.all():
-                self.xi.extend(xl)
-                self.b.extend(bs.tolist())
-                self.db.extend(ds.tolist())
-                self.labels.extend([label] * (len(xl) - 1))
+                self.xi, self.b, self.db = xs, bs, ds
+                self.labels = [label] * (n - 1)
                 return
-        for x, b, d in zip(xl, bs.tolist(), ds.tolist(), strict=True):
+        for x, b, d in zip(xs.tolist(), bs.tolist(), ds.tolist(), strict=True):
             self.add(x, b, d, label)
 
     def reversed(self) -> Piece:

@@ -36,3 +36,23 @@ def test_add_all_equals_add_point_by_point(seed: int) -> None:
     bulk.add_all(xs, bs, ds, labels)
     ref = _one_by_one(start, xs, bs, ds, labels)
     assert (bulk.xi, bulk.b, bulk.db, bulk.labels) == (ref.xi, ref.b, ref.db, ref.labels)
+
+
+def test_extend_takes_arrays_and_grows_as_lists() -> None:
+    """An empty piece takes an arc's sample arrays whole (no merges among them), reads
+    like the point-by-point piece, and turns them into lists when it grows; samples
+    that merge go through :meth:`Piece.add`."""
+    xs = np.array([0.0, 0.5, 1.0])
+    bs, ds = np.array([1.0, 2.0, 3.0]), np.array([0.1, 0.2, 0.3])
+    p = Piece(State.AF)
+    p.extend(xs, bs, ds, "A")
+    ref = _one_by_one(Piece(State.AF), xs.tolist(), bs.tolist(), ds.tolist(), ["A"] * 3)
+    assert isinstance(p.xi, np.ndarray)
+    assert (p.xi.tolist(), p.b.tolist(), p.db.tolist(), p.labels) == \
+        (ref.xi, ref.b, ref.db, ref.labels)
+    p.add(1.5, 4.0, 0.4, "B")
+    ref.add(1.5, 4.0, 0.4, "B")
+    assert (p.xi, p.b, p.db, p.labels) == (ref.xi, ref.b, ref.db, ref.labels)
+    merged = Piece(State.AF)
+    merged.extend(np.array([0.0, 1e-17, 1.0]), bs, ds, "A")
+    assert merged.xi == [0.0, 1.0] and merged.b == [2.0, 3.0] and merged.labels == ["A"]
