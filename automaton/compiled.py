@@ -141,6 +141,8 @@ class ArcSolution:
                          for i in range(len(EVENT_NAMES))]
         self._packed = packed
         self.starts = packed[0]
+        # the output samples (eta, b, db/deta) on [0, span], where the kernel formed them
+        self.samples: tuple | None = None
 
     @property
     def packed(self) -> tuple:
@@ -167,8 +169,22 @@ class DenseArc:
         self.solution, self.x0, self.sigma, self.span = solution, x0, sigma, span
 
     def __call__(self, x):
-        eta = np.clip(self.sigma * (np.asarray(x) - self.x0), 0.0, self.span)
+        eta = self.sigma * (np.asarray(x) - self.x0)
+        if eta.size == 1:  # one point (a splice, the reference's b_forward)
+            eta = np.full(eta.shape, clip_one(float(eta.reshape(-1)[0]), self.span))
+        else:
+            eta = np.clip(eta, 0.0, self.span)
         return self.solution.sol(eta)[0]
+
+
+def clip_one(e: float, hi: float) -> float:
+    """``np.clip(e, 0.0, hi)`` of one float without numpy's array wrappers: NaN stays,
+    else ``max`` then ``min`` keeping ``e`` on ties (so ``-0.0`` stays ``-0.0``, as
+    numpy's clip keeps it; ``tests/test_kernels.py`` checks the special values)."""
+    if math.isnan(e):
+        return e
+    e = e if e >= 0.0 else 0.0
+    return e if e <= hi else hi
 
 
 def arc_data(k: int, sigma: int, x0: float, b_floor: float, m_tol: float, others, ending,
@@ -235,7 +251,8 @@ def pack_reference(parts: list[tuple[float, float, object]], cap: float):
             run_hi.append(len(run_start))
             herm_lo.append(0)
             herm_hi.append(0)
-        elif hasattr(fn, "c") and hasattr(fn, "x") and fn.c.shape[0] == 4:
+        elif (c_fn := getattr(fn, "c", None)) is not None and hasattr(fn, "x") \
+                and c_fn.shape[0] == 4:  # (scipy's PPoly.c wraps its array on every read)
             kinds.append(1)
             sigmas.append(1)
             x0s.append(0.0)
@@ -243,10 +260,10 @@ def pack_reference(parts: list[tuple[float, float, object]], cap: float):
             run_lo.append(0)
             run_hi.append(0)
             herm_lo.append(n_knots)
-            m = fn.c.shape[1]
+            m = c_fn.shape[1]
             herm_hi.append(n_knots + m)
             herm_x.append(np.asarray(fn.x, float)[:m + 1])
-            herm_c.append(np.asarray(fn.c, float).reshape(4, m))
+            herm_c.append(np.asarray(c_fn, float).reshape(4, m))
             n_knots += m + 1
         else:
             return None
@@ -284,7 +301,8 @@ def values(data, arc, ref, eta: float, b: float) -> tuple[int, float, np.ndarray
 
 def solve(data, arc, ref, span: float, b0: float, first_step: float | None, max_step: float,
           rtol: float, atol: float, u_tol: float, floor: float, defect_runs: int,
-          stiff_steps: int, probes_at: np.ndarray) -> ArcSolution | None:
+          stiff_steps: int, probes_at: np.ndarray, sample_step: float, length: float,
+          kappa: float) -> ArcSolution | None:
     """RK45 runs under defect control (the planner's ``_solve`` rule), compiled.
 
     From the first step whose dense output misses the ODE by more than ``u_tol``
@@ -293,18 +311,23 @@ def solve(data, arc, ref, span: float, b0: float, first_step: float | None, max_
     (equality rows neither trivial nor one line, or a run of more than
     ``stiff_steps`` points at the free ``max_step``, which the planner retries with
     LSODA). The loop runs in one kernel call (:func:`automaton.kernels.arc_solve_2d`),
-    which returns the kept runs packed; a failed integration is a solution with a
-    negative status and no steps.
+    which returns the kept runs packed and the output samples on ``[0, span]``
+    (:attr:`ArcSolution.samples`, the rules of :func:`automaton.integration.arc_samples`
+    with ``sample_step``, ``rtol``, ``u_tol``, the path ``length`` and curvature
+    ``kappa``); a failed integration is a solution with a negative status and no steps.
     """
     out = kernels.arc_solve_2d(data, arc, ref, span, b0, first_step or 0.0, max_step, rtol,
-                               atol, u_tol, floor, defect_runs, stiff_steps, probes_at)
+                               atol, u_tol, floor, defect_runs, stiff_steps, probes_at,
+                               sample_step, length, kappa)
     code = out[0]
     if code == 1:
         return None
     if code == 2:
         z = np.zeros(0)
         return ArcSolution.from_packed(z, math.nan, math.nan, int(out[1]), -1, (z,) * 9)
-    return ArcSolution.from_packed(out[3], out[4], out[5], int(out[1]), int(out[2]), out[6:])
+    sol = ArcSolution.from_packed(out[3], out[4], out[5], int(out[1]), int(out[2]), out[6])
+    sol.samples = out[7]
+    return sol
 
 
 def probes(data, arc, ref, b0: float, delta: float):

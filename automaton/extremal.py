@@ -194,7 +194,8 @@ class Extremal:
                                      first_step, max_step, self.ctx.rtol,
                                      1e-15 * max(1.0, cap), self.ctx.u_tol,
                                      1e-6 * max(1.0, self.ctx.L), DEFECT_RUNS, STIFF_STEPS,
-                                     DEFECT_AT)
+                                     DEFECT_AT, self.ctx.sample_step, self.ctx.L,
+                                     self.ctx.kappa)
                 if sol is not None:
                     names = compiled.EVENT_NAMES
                     if sol.status < 0:

@@ -192,6 +192,8 @@ def arc_samples(ctx: Context, sol: Composite, span: float):
     :func:`automaton.kernels.arc_samples_2d`, the same rules compiled.
     """
     if isinstance(sol, compiled.ArcSolution):
+        if sol.samples is not None:  # formed with the run (compiled.solve)
+            return sol.samples
         return kernels.arc_samples_2d(sol.packed, np.ascontiguousarray(sol.t, dtype=float),
                                       float(span), ctx.sample_step, ctx.rtol, ctx.u_tol,
                                       ctx.L, ctx.kappa)

@@ -2014,13 +2014,31 @@ def _dense_sorted(packed, etas, out, need, sorted_runs: bool) -> None:
     else:
         for i in range(m):
             seg[i] = _composite_step(_I0, n, run_start, seg_lo, seg_hi, ts_lo, ts_all, etas[i])
+    # one step's points at a time: its constants held, the loop over its points free of
+    # loads from the step arrays (it vectorises; the same operations per point)
+    every = True
     for i in range(m):
-        if need[i]:
-            s = seg[i]
-            eta = etas[i]
-            x = (eta - seg_t[s]) / seg_h[s]
-            out[i] = seg_h[s] * ((((seg_q[s, 3] * x + seg_q[s, 2]) * x + seg_q[s, 1]) * x
-                                  + seg_q[s, 0]) * x) + seg_y[s]
+        if not need[i]:
+            every = False
+            break
+    i = 0
+    while i < m:
+        s = seg[i]
+        stop = i + 1
+        while stop < m and seg[stop] == s:
+            stop += 1
+        t_s, h_s, y_s = seg_t[s], seg_h[s], seg_y[s]
+        q0, q1, q2, q3 = seg_q[s, 0], seg_q[s, 1], seg_q[s, 2], seg_q[s, 3]
+        if every:
+            for p in range(i, stop):
+                x = (etas[p] - t_s) / h_s
+                out[p] = h_s * ((((q3 * x + q2) * x + q1) * x + q0) * x) + y_s
+        else:
+            for p in range(i, stop):
+                if need[p]:
+                    x = (etas[p] - t_s) / h_s
+                    out[p] = h_s * ((((q3 * x + q2) * x + q1) * x + q0) * x) + y_s
+        i = stop
 
 
 @njit(cache=True)
@@ -2215,18 +2233,21 @@ def arc_probes_2d(data, arc, ref, b0: float, delta: float):
 @njit(cache=True)
 def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
                  max_step: float, rtol: float, atol: float, u_tol: float, floor: float,
-                 defect_runs: int, stiff_steps: int, probes_at):
+                 defect_runs: int, stiff_steps: int, probes_at, sample_step: float,
+                 length: float, kappa: float):
     """:func:`automaton.compiled.solve`'s loop in one call: :func:`_rk45_run` runs
     under the defect control of :func:`defect_2d` (from the first defective step the
     run is redone across it with a quarter of its length as ``max_step``, then free
     steps again), the kept runs returned packed.
 
     ``first_step`` <= 0: scipy's initial step rule. Returns ``(code, status, fired,
-    t, y_end, t_end, starts, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q,
-    ts_all)``: code 0 the solution (``t`` the kept step ends, ``y_end`` and ``t_end``
-    the last run's last value and step end, then the runs as
-    :attr:`automaton.compiled.ArcSolution.packed` lays them out), 1 hand the arc back
-    (an equality row, a stiff stretch), 2 the integrator failed.
+    t, y_end, t_end, (starts, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q,
+    ts_all), (etas, b, db/deta))``: code 0 the solution (``t`` the kept step ends,
+    ``y_end`` and ``t_end`` the last run's last value and step end, the runs as
+    :attr:`automaton.compiled.ArcSolution.packed` lays them out, and the output
+    samples of :func:`arc_samples_2d` on ``[0, span]`` with ``sample_step``, ``rtol``,
+    ``u_tol``, ``length``, ``kappa``), 1 hand the arc back (an equality row, a stiff
+    stretch), 2 the integrator failed.
     """
     z, zi = np.zeros(0), np.zeros(0, np.int64)
     runs = []
@@ -2240,14 +2261,17 @@ def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
         n_done += 1
         status, fired = out[0], out[1]
         if status == RUN_FALLBACK or status == RUN_STIFF:
-            return 1, status, fired, z, 0.0, 0.0, z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z
+            return 1, status, fired, z, 0.0, 0.0, (z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z), \
+                (z, z, z)
         if status < 0:
-            return 2, status, fired, z, 0.0, 0.0, z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z
+            return 2, status, fired, z, 0.0, 0.0, (z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z), \
+                (z, z, z)
         ts, ys = out[2], out[3]
         bad = defect_2d(data, arc, out[4], out[5], out[6], out[7], ts, probes_at, u_tol,
                         floor)
         if bad == -2:
-            return 1, status, fired, z, 0.0, 0.0, z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z
+            return 1, status, fired, z, 0.0, 0.0, (z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z), \
+                (z, z, z)
         if bad < 0:
             runs.append(out)
             keep.append(ts.shape[0])
@@ -2302,8 +2326,9 @@ def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
             t[q] = ts[i]
             q += 1
     ys, ts = runs[n_runs - 1][3], runs[n_runs - 1][2]
-    return (0, status, fired, t, ys[ys.shape[0] - 1], ts[ts.shape[0] - 1], starts, seg_lo,
-            seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all)
+    packed = (starts, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q, ts_all)
+    samples = arc_samples_2d(packed, t, span, sample_step, rtol, u_tol, length, kappa)
+    return 0, status, fired, t, ys[ys.shape[0] - 1], ts[ts.shape[0] - 1], packed, samples
 
 
 # -- the duration integral (automaton.assembly.duration) -----------------------------

@@ -272,9 +272,12 @@ class Automaton:
                 f = p.fn
             else:
                 xs = np.array(p.xi, dtype=float)
-                keep = np.concatenate([[True], np.diff(xs) > 0])
-                f = curve_hermite(xs[keep], np.array(p.b, dtype=float)[keep],
-                                  np.array(p.db, dtype=float)[keep])
+                bs, ds = np.array(p.b, dtype=float), np.array(p.db, dtype=float)
+                up = xs[1:] - xs[:-1] > 0  # np.diff's differences
+                if not up.all():  # samples that do not advance are left out
+                    keep = np.concatenate([[True], up])
+                    xs, bs, ds = xs[keep], bs[keep], ds[keep]
+                f = curve_hermite(xs, bs, ds)
             parts.append((x_lo, x_hi, f))
         if not parts:
             return None

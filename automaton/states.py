@@ -146,15 +146,24 @@ class TraceRun:
         return np.sqrt(np.maximum(np.array(self.samples_b, dtype=float), 0.0))
 
 
+def _appended(a: np.ndarray, v: float) -> np.ndarray:
+    """A new float array: ``a`` then ``v`` (``np.append`` without its reshaping)."""
+    out = np.empty(len(a) + 1)
+    out[:-1] = a
+    out[-1] = v
+    return out
+
+
 @dataclass
 class Piece:
     """Samples of one profile piece (xi increasing), with state and stance labels.
 
     ``xi``, ``b``, ``db`` are lists, or -- an integrated arc's samples taken whole by
     :meth:`extend` -- float arrays (read-only by convention: a piece that grows turns
-    them into lists first, :meth:`_listed`); both index, slice, ``len`` and
+    them into new arrays or lists); both index, slice, ``len`` and
     ``np.array`` alike. Arrays spare the conversion of every sample to a Python float
-    and back (an arc has hundreds of samples).
+    and back (an arc has hundreds of samples); :meth:`add` appends to them (a spliced
+    piece's closing sample), :meth:`add_all` turns them into lists first.
     """
 
     state: State
@@ -165,12 +174,24 @@ class Piece:
     fn: object = None  # vectorised exact b(xi) on this piece (ODE pieces), for the duration
 
     def _listed(self) -> None:
-        """Arrays of samples as lists (before the piece grows)."""
+        """Arrays of samples as lists (before the piece grows by many points)."""
         if isinstance(self.xi, np.ndarray):
             self.xi, self.b, self.db = self.xi.tolist(), self.b.tolist(), self.db.tolist()
 
     def add(self, xi: float, b: float, db: float, label: str) -> None:
-        self._listed()
+        """One sample at the end; within ``1e-15 max(1, |xi|)`` of the last one it
+        replaces that one's ``b`` and ``db`` instead. Arrays stay arrays (new ones: a
+        piece's arrays may be shared with the piece it was cut from, or a trace)."""
+        if isinstance(self.xi, np.ndarray):
+            if len(self.xi) and abs(xi - self.xi[-1]) <= 1e-15 * max(1.0, abs(xi)):
+                self.b, self.db = self.b.copy(), self.db.copy()
+                self.b[-1], self.db[-1] = b, db
+                return
+            if len(self.xi):
+                self.labels.append(label)
+            self.xi, self.b, self.db = (_appended(self.xi, xi), _appended(self.b, b),
+                                        _appended(self.db, db))
+            return
         if self.xi and abs(xi - self.xi[-1]) <= 1e-15 * max(1.0, abs(xi)):
             self.b[-1], self.db[-1] = b, db
             return
@@ -179,6 +200,7 @@ class Piece:
         self.xi.append(xi)
         self.b.append(b)
         self.db.append(db)
+
     def add_all(self, xs: list[float], bs: list[float], ds: list[float],
                 labels: list[str]) -> None:
         """:meth:`add` of every point in order, in bulk between the points that merge.
@@ -223,6 +245,7 @@ class Piece:
                 self.xi, self.b, self.db = xs, bs, ds
                 self.labels = [label] * (n - 1)
                 return
+        self._listed()
         for x, b, d in zip(xs.tolist(), bs.tolist(), ds.tolist(), strict=True):
             self.add(x, b, d, label)
 

@@ -349,3 +349,16 @@ def test_lipm_plan_compiled_equals_the_numpy_engine(monkeypatch):
     fast = plan_automaton(sc)
     assert not calls  # every arc compiled
     assert_same_plan(fast, ref, sc, xi_tol=1e-12, t_rel=1e-12)
+
+
+def test_clip_one_is_numpys_clip():
+    """The one-point clip of a compiled arc's ``b(xi)`` is ``np.clip``'s, signed zeros and
+    NaN included."""
+    vals = [-0.0, 0.0, math.nan, math.inf, -math.inf, 0.75, np.nextafter(0.75, 1.0),
+            -1e-300, 1e-300, 0.3, -5.0, 2.0]
+    for hi in (0.75, 0.0, -0.0):
+        for v in vals:
+            ref = float(np.clip(np.array([v]), 0.0, hi)[0])
+            got = compiled.clip_one(v, hi)
+            assert (math.isnan(ref) and math.isnan(got)) or \
+                (ref == got and math.copysign(1.0, ref) == math.copysign(1.0, got))

@@ -40,8 +40,9 @@ def test_add_all_equals_add_point_by_point(seed: int) -> None:
 
 def test_extend_takes_arrays_and_grows_as_lists() -> None:
     """An empty piece takes an arc's sample arrays whole (no merges among them), reads
-    like the point-by-point piece, and turns them into lists when it grows; samples
-    that merge go through :meth:`Piece.add`."""
+    like the point-by-point piece and grows by :meth:`Piece.add` into new arrays (the
+    old ones, shared with a slice or a trace, unchanged); samples that merge go through
+    :meth:`Piece.add` one by one."""
     xs = np.array([0.0, 0.5, 1.0])
     bs, ds = np.array([1.0, 2.0, 3.0]), np.array([0.1, 0.2, 0.3])
     p = Piece(State.AF)
@@ -50,8 +51,15 @@ def test_extend_takes_arrays_and_grows_as_lists() -> None:
     assert isinstance(p.xi, np.ndarray)
     assert (p.xi.tolist(), p.b.tolist(), p.db.tolist(), p.labels) == \
         (ref.xi, ref.b, ref.db, ref.labels)
-    p.add(1.5, 4.0, 0.4, "B")
-    ref.add(1.5, 4.0, 0.4, "B")
+    view = p.b
+    for x, b, d, label in ((1.5, 4.0, 0.4, "B"), (1.5 * (1 + 1e-17), 5.0, 0.5, "C")):
+        p.add(x, b, d, label)
+        ref.add(x, b, d, label)
+    assert (p.xi.tolist(), p.b.tolist(), p.db.tolist(), p.labels) == \
+        (ref.xi, ref.b, ref.db, ref.labels)
+    assert view.tolist() == bs.tolist()
+    p.add_all([2.0], [6.0], [0.6], ["D"])
+    ref.add_all([2.0], [6.0], [0.6], ["D"])
     assert (p.xi, p.b, p.db, p.labels) == (ref.xi, ref.b, ref.db, ref.labels)
     merged = Piece(State.AF)
     merged.extend(np.array([0.0, 1e-17, 1.0]), bs, ds, "A")
