@@ -204,6 +204,43 @@ def test_arc_samples_are_the_dense_output_at_them(name):
     assert ds.tobytes() == d_ref.tobytes()
 
 
+def test_sorted_evaluation_is_the_searched_one():
+    """:func:`kernels._dense_sorted` (a cursor over sorted points) gives
+    :func:`kernels._sample_at`'s value bit for bit on one run and on two consecutive
+    runs, for sorted points, points that go back, repeat, leave the runs or are NaN,
+    and with the binary searches it falls back to."""
+    sc, eng, data, span, rhs, arc = _rhs_and_run("hill_single")
+    cap = sc.b_cap
+    ref = compiled.empty_reference(cap)
+    first = kernels._rk45_run(data, arc, ref, 0.0, 0.5 * span, 0.0, 0.0, math.inf, 1e-8,
+                              1e-15 * cap, 10**9)
+    r1 = compiled.Run(*first[2:])
+    second = kernels._rk45_run(data, arc, ref, float(r1.ts[2]), span, float(r1.ys[2]), 0.0,
+                               math.inf, 1e-8, 1e-15 * cap, 10**9)
+    r2 = compiled.Run(*second[2:])
+    rng = np.random.default_rng(7)
+    for parts in ([(r1, len(r1.ts))], [(r1, 3), (r2, len(r2.ts))]):
+        packed = compiled.ArcSolution(parts, 0, -1).packed
+        end = float(packed[8][-1])
+        ordered = np.sort(rng.uniform(-0.1 * end, 1.1 * end, 300))
+        ordered = np.concatenate([ordered, packed[8], [end, end]])
+        ordered.sort()
+        mixed = rng.permutation(ordered)
+        mixed[::37] = np.nan
+        for etas in (ordered, mixed):
+            want = np.array([kernels._sample_at(packed, float(e)) for e in etas])
+            for sorted_runs in (True, False):
+                got = np.full(etas.shape[0], -1.0)
+                kernels._dense_sorted(packed, etas, got, np.ones(etas.shape[0], np.bool_),
+                                      sorted_runs)
+                assert got.tobytes() == want.tobytes()
+            some = rng.random(etas.shape[0]) < 0.5
+            got = np.full(etas.shape[0], -1.0)
+            kernels._dense_sorted(packed, etas, got, some, True)
+            assert got[some].tobytes() == want[some].tobytes()
+            assert np.all(got[~some] == -1.0)
+
+
 # -- point feet: one equality row, the polygon a segment of a line --------------------
 # lipm (one point-foot stance) and terrain scenarios whose stances include point feet
 # among full-dimensional ones (corpus indices).
