@@ -190,7 +190,10 @@ def clip_one(e: float, hi: float) -> float:
 def arc_data(k: int, sigma: int, x0: float, b_floor: float, m_tol: float, others, ending,
              soon: float, left, use_ref: bool, r_lo: float, r_hi: float, n: int,
              arm=None, offset=None, used=None) -> tuple:
-    """The arc tuple of the kernels (see :func:`automaton.kernels._events`)."""
+    """The arc tuple of the kernels (see :func:`automaton.kernels._events`).
+
+    The default ``arm``, ``offset`` and ``used`` arrays are shared by every arc (the
+    kernels only read an arc; :func:`armed` makes new ones)."""
     ending_mask = np.zeros(n, np.bool_)
     for i in ending:
         ending_mask[int(i)] = True
@@ -199,24 +202,34 @@ def arc_data(k: int, sigma: int, x0: float, b_floor: float, m_tol: float, others
         k_left = int(left.k)
         kind_left = kernels.CURVE_MAX if left.kind == "max" else kernels.CURVE_MIN
     if used is None:
-        used = np.array([True] * 5 + [left is not None, use_ref])
+        used = _USED[left is not None, bool(use_ref)]
     return (int(k), int(sigma), float(x0), float(b_floor), float(m_tol),
             np.array(others, np.int64), ending_mask, float(soon), k_left, kind_left,
             bool(use_ref), float(r_lo), float(r_hi),
-            np.full(len(EVENT_NAMES), -math.inf) if arm is None else arm,
-            np.zeros(len(EVENT_NAMES)) if offset is None else offset, used, dot_rounding())
+            _NO_ARM if arm is None else arm,
+            _NO_OFFSET if offset is None else offset, used, dot_rounding())
+
+
+# arc_data's shared defaults: every event armed from the start, no offset; the slots in
+# use by (has a curve left outward, has a forward reference)
+_NO_ARM = np.full(len(EVENT_NAMES), -math.inf)
+_NO_OFFSET = np.zeros(len(EVENT_NAMES))
+_USED = {(back, ref): np.array([True] * 5 + [back, ref])
+         for back in (False, True) for ref in (False, True)}
+_SLOT = {name: i for i, name in enumerate(EVENT_NAMES)}
 
 
 def armed(arc: tuple, arming: dict[str, tuple[float, float]]) -> tuple:
-    """``arc`` with the arming decisions of the planner's ``_arm_rule``: event ``name``
-    from distance ``arm`` on, less ``offset`` (the other events fire on any crossing)."""
+    """``arc`` (from :func:`arc_data` with its default arming) with the arming decisions
+    of the planner's ``_arm_rule``: event ``name`` from distance ``arm`` on, less
+    ``offset`` (the other events fire on any crossing)."""
     if not arming:  # arc_data's own: every event armed from the start, no offset
         return arc
-    arm = np.full(len(EVENT_NAMES), -math.inf)
-    offset = np.zeros(len(EVENT_NAMES))
+    arm = _NO_ARM.copy()
+    offset = _NO_OFFSET.copy()
     for name, (a, off) in arming.items():
-        arm[EVENT_NAMES.index(name)] = a
-        offset[EVENT_NAMES.index(name)] = off
+        arm[_SLOT[name]] = a
+        offset[_SLOT[name]] = off
     return arc[:13] + (arm, offset) + arc[15:]
 
 

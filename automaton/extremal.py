@@ -64,6 +64,7 @@ from .tolerances import B_TOL, COMMIT, DEFECT_AT, DEFECT_RUNS, M_TOL, PROBE, SAM
 # five of every arc, then e_back and e_int where they apply (the kernels' slot names).
 _NAMES = {(back, ref): compiled.EVENT_NAMES[:5] + (("e_back",) if back else ())
           + (("e_int",) if ref else ()) for back in (False, True) for ref in (False, True)}
+_SLOTS = {names: [compiled.EVENT_NAMES.index(nm) for nm in names] for names in _NAMES.values()}
 
 
 class Extremal:
@@ -364,7 +365,7 @@ class Extremal:
         s0, _, g0, s1, g1 = compiled.probes(data, arc, ref, b0, delta)
         if s0 or s1:
             return None
-        slots = [compiled.EVENT_NAMES.index(nm) for nm in names]
+        slots = _SLOTS[names]
         v0, v1 = g0.tolist(), g1.tolist()
         return self._arm_verdict(names, [v0[i] for i in slots], [v1[i] for i in slots], b0,
                                  span, keep, delta)
