@@ -2063,6 +2063,94 @@ def _slopes_sorted(packed, etas, span: float, h: float, ds, sorted_runs: bool) -
 
 
 @njit(cache=True)
+def _graded(etas, bs, n_extra: int, span: float, near: bool):
+    """The samples and the levels graded by 5 % in ``b`` inside every interval where
+    ``b`` changes by a larger factor, each clipped to ``[0, span]``: the samples first,
+    then the levels interval by interval (``near`` False: the order of the rule as
+    written), or (``near``) each interval's levels after its left end in increasing
+    ``eta`` (sorted but for rounding at the interval ends)."""
+    n = etas.shape[0]
+    ratio = 1.05
+    out = np.empty(n + n_extra)
+    buf = np.empty(max(n_extra, 1))
+    q = 0
+    if not near:
+        out[:n] = etas
+        q = n
+    for i in range(n):
+        if near:
+            out[q] = etas[i]
+            q += 1
+        if i == n - 1:
+            break
+        b_a, b_c = bs[i], bs[i + 1]
+        lo_b, hi_b = min(b_a, b_c), max(b_a, b_c)
+        if hi_b > ratio * lo_b:
+            lo_v = max(lo_b, hi_b * 2.0 ** -20)
+            count = int(np.log(hi_b / lo_v) / np.log(ratio))
+            c = 0
+            for r in range(1, count + 1):
+                level = lo_v * ratio ** r
+                if level < hi_b:
+                    buf[c] = etas[i] + (level - b_a) / (b_c - b_a) * (etas[i + 1] - etas[i])
+                    c += 1
+            if near and not b_c >= b_a:  # b falls: the levels come in decreasing eta
+                for r in range(c):
+                    out[q + r] = buf[c - 1 - r]
+            else:
+                out[q:q + c] = buf[:c]
+            q += c
+    out = out[:q]
+    for i in range(q):
+        out[i] = min(max(out[i], 0.0), span)
+    return out
+
+
+@njit(cache=True)
+def _sort_unique(a):
+    """``(True, np.unique(a))`` by another route, or ``(False, a)`` (``a`` then in some
+    order) where that is not certain to be ``np.unique``'s answer bit for bit.
+
+    An insertion sort, linear on nearly sorted points (:func:`_graded`); then repeats
+    dropped as ``np.unique`` drops them (a point equal to its predecessor). Without NaN
+    and without zeros of both signs, points that compare equal are the same float, so
+    the sorted points without repeats are one sequence of floats whatever sorted them;
+    otherwise, or after more shifts than ``8 n``, it gives up.
+    """
+    m = a.shape[0]
+    pos_zero = neg_zero = False
+    for i in range(m):
+        x = a[i]
+        if x != x:
+            return False, a
+        if x == 0.0:
+            if math.copysign(1.0, x) > 0:
+                pos_zero = True
+            else:
+                neg_zero = True
+    if pos_zero and neg_zero:
+        return False, a
+    shifts = 0
+    for i in range(1, m):
+        x = a[i]
+        j = i - 1
+        while j >= 0 and a[j] > x:
+            a[j + 1] = a[j]
+            j -= 1
+            shifts += 1
+        a[j + 1] = x
+        if shifts > 8 * m:
+            return False, a
+    out = np.empty(m)
+    k = 0
+    for i in range(m):
+        if i == 0 or a[i - 1] != a[i]:
+            out[k] = a[i]
+            k += 1
+    return True, out[:k]
+
+
+@njit(cache=True)
 def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
                    u_tol: float, length: float, kappa: float):
     """Output samples ``(eta, b, db/deta)`` of one compiled arc: the rules of the
@@ -2106,24 +2194,11 @@ def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
             count = int(np.log(hi_b / lo_v) / np.log(ratio))
             n_extra = max(n_extra, 0) + max(count, 0)
     if n_extra >= 0:
-        both = np.empty(n + n_extra)
-        both[:n] = etas
-        q = n
-        for i in range(n - 1):
-            b_a, b_c = bs[i], bs[i + 1]
-            lo_b, hi_b = min(b_a, b_c), max(b_a, b_c)
-            if hi_b > ratio * lo_b:
-                lo_v = max(lo_b, hi_b * 2.0 ** -20)
-                count = int(np.log(hi_b / lo_v) / np.log(ratio))
-                for r in range(1, count + 1):
-                    level = lo_v * ratio ** r
-                    if level < hi_b:
-                        both[q] = etas[i] + (level - b_a) / (b_c - b_a) * (etas[i + 1] - etas[i])
-                        q += 1
-        both = both[:q]
-        for i in range(both.shape[0]):
-            both[i] = min(max(both[i], 0.0), span)
-        graded = np.unique(both)
+        # np.unique of the graded points, sorted from their near order where that is
+        # certain to be the same floats (numba's np.sort of them cost 50 us an arc)
+        done, graded = _sort_unique(_graded(etas, bs, n_extra, span, True))
+        if not done:
+            graded = np.unique(_graded(etas, bs, n_extra, span, False))
         b_graded = np.empty(graded.shape[0])
         need = _kept_values(etas, bs, graded, b_graded)
         _dense_sorted(packed, graded, b_graded, need, srt)

@@ -241,6 +241,31 @@ def test_sorted_evaluation_is_the_searched_one():
             assert np.all(got[~some] == -1.0)
 
 
+def test_sort_unique_is_np_unique():
+    """The graded samples' sort (:func:`kernels._sort_unique`) is ``np.unique`` bit for
+    bit where it answers, and declines where the two could differ (NaN, zeros of both
+    signs)."""
+    rng = np.random.default_rng(11)
+    for trial in range(200):
+        n = int(rng.integers(1, 60))
+        a = np.sort(rng.uniform(0.0, 1.0, n))
+        a += rng.normal(0.0, 1e-16, n) * (rng.random(n) < 0.2)  # rounding out of order
+        a[rng.random(n) < 0.2] = a[0]  # repeats
+        if trial % 5 == 1:
+            a[rng.integers(0, n)] = 0.0
+        if trial % 5 == 2:
+            a[rng.integers(0, n)], a[rng.integers(0, n)] = 0.0, -0.0
+        if trial % 5 == 3:
+            a[rng.integers(0, n)] = math.nan
+        done, got = kernels._sort_unique(a.copy())
+        ref = np.unique(a)
+        if done:
+            assert got.tobytes() == ref.tobytes()
+        else:
+            assert np.isnan(a).any() or (np.signbit(a[a == 0.0]).any()
+                                         and (~np.signbit(a[a == 0.0])).any())
+
+
 # -- point feet: one equality row, the polygon a segment of a line --------------------
 # lipm (one point-foot stance) and terrain scenarios whose stances include point feet
 # among full-dimensional ones (corpus indices).
