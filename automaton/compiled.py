@@ -4,7 +4,8 @@ An extremal arc of the planner (``db/deta = 2 p(xi, b)`` in one stance, with
 its terminal events; see the planner's ``_integrate``) is integrated by
 :func:`automaton.kernels._rk45_run` -- scipy's RK45 step control, dense output
 and event rule, compiled -- under the planner's a posteriori defect control
-(:func:`solve`). The result, :class:`ArcSolution`, answers like the
+(:func:`solve`, one kernel call: :func:`automaton.kernels.arc_solve_2d`, which also
+forms the output samples). The result, :class:`ArcSolution`, answers like the
 ``solve_ivp`` solution it replaces (``t``, ``y``, ``t_events``, ``status``,
 ``sol``), so sampling, chords and durations downstream are unchanged.
 

@@ -53,7 +53,10 @@ point or step:
     one AF/DB arc run: scipy's RK45 (Dormand-Prince 5(4), its step control and
     dense output) with the arc's terminal events located as ``solve_ivp`` does
     (a sign change between step ends, then brentq on the dense output), and the
-    planner's defect test; ``arc_samples_2d`` the arc's output samples.
+    planner's defect test; ``arc_samples_2d`` the arc's output samples;
+    ``arc_solve_2d`` the runs under the defect control and their samples, and
+    ``arc_probes_2d`` the arming rule's two probes, one call each per arc (a call
+    passing the packed tuples costs ~10 us of unboxing).
 
 Every small product is rounded as BLAS (through numpy and scipy) rounds it, so
 the compiled path repeats the Python path's floats and scipy's step sequences
