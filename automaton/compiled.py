@@ -4,7 +4,8 @@ An extremal arc of the planner (``db/deta = 2 p(xi, b)`` in one stance, with
 its terminal events; see the planner's ``_integrate``) is integrated by
 :func:`automaton.kernels._rk45_run` -- scipy's RK45 step control, dense output
 and event rule, compiled -- under the planner's a posteriori defect control
-(:func:`solve`). The result, :class:`ArcSolution`, answers like the
+(:func:`solve`, one kernel call: :func:`automaton.kernels.arc_solve_2d`, which also
+forms the output samples). The result, :class:`ArcSolution`, answers like the
 ``solve_ivp`` solution it replaces (``t``, ``y``, ``t_events``, ``status``,
 ``sol``), so sampling, chords and durations downstream are unchanged.
 
@@ -94,51 +95,70 @@ class ArcSolution:
     """Consecutive compiled runs as one solution (the interface of ``solve_ivp``'s).
 
     Each run keeps its first ``n`` steps (the defect control redoes a step with
-    shorter ones); the last run decides how the integration ended.
+    shorter ones); the last run decides how the integration ended. ``y`` holds the
+    end value only (``y[0, -1]``, all the planner reads of it).
     """
 
     def __init__(self, parts: list[tuple[Run, int]], status: int, fired: int):
         ts = [parts[0][0].ts[:parts[0][1]]]
         for run, n in parts[1:]:
             ts.append(run.ts[1:n])
-        self.t = np.concatenate(ts)
-        self.runs = [run for run, _ in parts]
-        self.starts = np.array([float(run.ts[0]) for run in self.runs])
+        runs = [run for run, _ in parts]
+        seg_lo, seg_hi, ts_lo, n_seg, n_ts = [], [], [], 0, 0
+        for run in runs:
+            seg_lo.append(n_seg)
+            n_seg += len(run.seg_t)
+            seg_hi.append(n_seg)
+            ts_lo.append(n_ts)
+            n_ts += len(run.ts)
+        packed = (np.array([float(run.ts[0]) for run in runs]), np.array(seg_lo, np.int64),
+                  np.array(seg_hi, np.int64), np.array(ts_lo, np.int64),
+                  np.concatenate([r.seg_t for r in runs]),
+                  np.concatenate([r.seg_h for r in runs]),
+                  np.concatenate([r.seg_y for r in runs]),
+                  np.concatenate([r.seg_q for r in runs]).reshape(-1, 4),
+                  np.concatenate([r.ts for r in runs]))
         last = parts[-1][0]
-        self.y = last.ys[None, :]
+        self._set(np.concatenate(ts), float(last.ys[-1]), float(last.ts[-1]), status, fired,
+                  packed)
+
+    @classmethod
+    def from_packed(cls, t: np.ndarray, y_end: float, t_end: float, status: int, fired: int,
+                    packed: tuple) -> ArcSolution:
+        """The solution of :func:`automaton.kernels.arc_solve_2d`: the kept step ends
+        ``t``, the last run's end value and end (the event root if one fired), the
+        runs already packed."""
+        self = cls.__new__(cls)
+        self._set(t, y_end, t_end, status, fired, packed)
+        return self
+
+    def _set(self, t, y_end: float, t_end: float, status: int, fired: int,
+             packed: tuple) -> None:
+        self.t = t
+        self.y = np.array([[y_end]])
         self.status = status
-        self.t_events = [np.array([last.ts[-1]]) if i == fired else np.zeros(0)
+        none = np.zeros(0)
+        self.t_events = [np.array([t_end]) if i == fired else none
                          for i in range(len(EVENT_NAMES))]
-        self._packed: tuple | None = None
+        self._packed = packed
+        self.starts = packed[0]
+        # the output samples (eta, b, db/deta) on [0, span], where the kernel formed them
+        self.samples: tuple | None = None
 
     @property
     def packed(self) -> tuple:
         """The runs concatenated (the kernels' layout of consecutive runs: start,
         segment range and first step end of each, then the segments' arrays)."""
-        if self._packed is None:
-            seg_lo, seg_hi, ts_lo, n_seg, n_ts = [], [], [], 0, 0
-            for run in self.runs:
-                seg_lo.append(n_seg)
-                n_seg += len(run.seg_t)
-                seg_hi.append(n_seg)
-                ts_lo.append(n_ts)
-                n_ts += len(run.ts)
-            self._packed = (self.starts, np.array(seg_lo, np.int64),
-                            np.array(seg_hi, np.int64), np.array(ts_lo, np.int64),
-                            np.concatenate([r.seg_t for r in self.runs]),
-                            np.concatenate([r.seg_h for r in self.runs]),
-                            np.concatenate([r.seg_y for r in self.runs]),
-                            np.concatenate([r.seg_q for r in self.runs]).reshape(-1, 4),
-                            np.concatenate([r.ts for r in self.runs]))
         return self._packed
 
     def sol(self, eta):
         flat = np.atleast_1d(np.asarray(eta, dtype=float))
-        if len(self.runs) == 1:
-            out = self.runs[0](flat)
+        p = self._packed
+        if len(p[0]) == 1:  # one run: its own arrays (Run.__call__)
+            out = kernels.dense_many(p[4], p[5], p[6], p[7], p[8],
+                                     np.ascontiguousarray(flat))
         else:
-            out = kernels.composite_many(*self.packed, np.ascontiguousarray(flat),
-                                         dot_rounding())
+            out = kernels.composite_many(*p, np.ascontiguousarray(flat), dot_rounding())
         return out.reshape((1,) + np.shape(eta))
 
 
@@ -150,14 +170,31 @@ class DenseArc:
         self.solution, self.x0, self.sigma, self.span = solution, x0, sigma, span
 
     def __call__(self, x):
-        eta = np.clip(self.sigma * (np.asarray(x) - self.x0), 0.0, self.span)
+        eta = self.sigma * (np.asarray(x) - self.x0)
+        if eta.size == 1:  # one point (a splice, the reference's b_forward)
+            eta = np.full(eta.shape, clip_one(float(eta.reshape(-1)[0]), self.span))
+        else:
+            eta = np.clip(eta, 0.0, self.span)
         return self.solution.sol(eta)[0]
+
+
+def clip_one(e: float, hi: float) -> float:
+    """``np.clip(e, 0.0, hi)`` of one float without numpy's array wrappers: NaN stays,
+    else ``max`` then ``min`` keeping ``e`` on ties (so ``-0.0`` stays ``-0.0``, as
+    numpy's clip keeps it; ``tests/test_kernels.py`` checks the special values)."""
+    if math.isnan(e):
+        return e
+    e = e if e >= 0.0 else 0.0
+    return e if e <= hi else hi
 
 
 def arc_data(k: int, sigma: int, x0: float, b_floor: float, m_tol: float, others, ending,
              soon: float, left, use_ref: bool, r_lo: float, r_hi: float, n: int,
              arm=None, offset=None, used=None) -> tuple:
-    """The arc tuple of the kernels (see :func:`automaton.kernels._events`)."""
+    """The arc tuple of the kernels (see :func:`automaton.kernels._events`).
+
+    The default ``arm``, ``offset`` and ``used`` arrays are shared by every arc (the
+    kernels only read an arc; :func:`armed` makes new ones)."""
     ending_mask = np.zeros(n, np.bool_)
     for i in ending:
         ending_mask[int(i)] = True
@@ -166,22 +203,34 @@ def arc_data(k: int, sigma: int, x0: float, b_floor: float, m_tol: float, others
         k_left = int(left.k)
         kind_left = kernels.CURVE_MAX if left.kind == "max" else kernels.CURVE_MIN
     if used is None:
-        used = np.array([True] * 5 + [left is not None, use_ref])
+        used = _USED[left is not None, bool(use_ref)]
     return (int(k), int(sigma), float(x0), float(b_floor), float(m_tol),
             np.array(others, np.int64), ending_mask, float(soon), k_left, kind_left,
             bool(use_ref), float(r_lo), float(r_hi),
-            np.full(len(EVENT_NAMES), -math.inf) if arm is None else arm,
-            np.zeros(len(EVENT_NAMES)) if offset is None else offset, used, dot_rounding())
+            _NO_ARM if arm is None else arm,
+            _NO_OFFSET if offset is None else offset, used, dot_rounding())
+
+
+# arc_data's shared defaults: every event armed from the start, no offset; the slots in
+# use by (has a curve left outward, has a forward reference)
+_NO_ARM = np.full(len(EVENT_NAMES), -math.inf)
+_NO_OFFSET = np.zeros(len(EVENT_NAMES))
+_USED = {(back, ref): np.array([True] * 5 + [back, ref])
+         for back in (False, True) for ref in (False, True)}
+_SLOT = {name: i for i, name in enumerate(EVENT_NAMES)}
 
 
 def armed(arc: tuple, arming: dict[str, tuple[float, float]]) -> tuple:
-    """``arc`` with the arming decisions of the planner's ``_arm_rule``: event ``name``
-    from distance ``arm`` on, less ``offset`` (the other events fire on any crossing)."""
-    arm = np.full(len(EVENT_NAMES), -math.inf)
-    offset = np.zeros(len(EVENT_NAMES))
+    """``arc`` (from :func:`arc_data` with its default arming) with the arming decisions
+    of the planner's ``_arm_rule``: event ``name`` from distance ``arm`` on, less
+    ``offset`` (the other events fire on any crossing)."""
+    if not arming:  # arc_data's own: every event armed from the start, no offset
+        return arc
+    arm = _NO_ARM.copy()
+    offset = _NO_OFFSET.copy()
     for name, (a, off) in arming.items():
-        arm[EVENT_NAMES.index(name)] = a
-        offset[EVENT_NAMES.index(name)] = off
+        arm[_SLOT[name]] = a
+        offset[_SLOT[name]] = off
     return arc[:13] + (arm, offset) + arc[15:]
 
 
@@ -216,7 +265,8 @@ def pack_reference(parts: list[tuple[float, float, object]], cap: float):
             run_hi.append(len(run_start))
             herm_lo.append(0)
             herm_hi.append(0)
-        elif hasattr(fn, "c") and hasattr(fn, "x") and fn.c.shape[0] == 4:
+        elif (c_fn := getattr(fn, "c", None)) is not None and hasattr(fn, "x") \
+                and c_fn.shape[0] == 4:  # (scipy's PPoly.c wraps its array on every read)
             kinds.append(1)
             sigmas.append(1)
             x0s.append(0.0)
@@ -224,10 +274,10 @@ def pack_reference(parts: list[tuple[float, float, object]], cap: float):
             run_lo.append(0)
             run_hi.append(0)
             herm_lo.append(n_knots)
-            m = fn.c.shape[1]
+            m = c_fn.shape[1]
             herm_hi.append(n_knots + m)
             herm_x.append(np.asarray(fn.x, float)[:m + 1])
-            herm_c.append(np.asarray(fn.c, float).reshape(4, m))
+            herm_c.append(np.asarray(c_fn, float).reshape(4, m))
             n_knots += m + 1
         else:
             return None
@@ -249,8 +299,10 @@ def pack_reference(parts: list[tuple[float, float, object]], cap: float):
             else np.zeros((4, 1)), float(cap), dot_rounding())
 
 
+@cache
 def empty_reference(cap: float):
-    """A reference tuple for arcs without one (keeps the kernels' types fixed)."""
+    """A reference tuple for arcs without one (keeps the kernels' types fixed); one per
+    cap, shared (the kernels only read it)."""
     z, zi = np.zeros(0), np.zeros(0, np.int64)
     return (z, zi, zi, z, z, zi, zi, z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z, zi, zi, z,
             np.zeros((4, 1)), float(cap), dot_rounding())
@@ -263,7 +315,8 @@ def values(data, arc, ref, eta: float, b: float) -> tuple[int, float, np.ndarray
 
 def solve(data, arc, ref, span: float, b0: float, first_step: float | None, max_step: float,
           rtol: float, atol: float, u_tol: float, floor: float, defect_runs: int,
-          stiff_steps: int, probes_at: np.ndarray) -> ArcSolution | None:
+          stiff_steps: int, probes_at: np.ndarray, sample_step: float, length: float,
+          kappa: float) -> ArcSolution | None:
     """RK45 runs under defect control (the planner's ``_solve`` rule), compiled.
 
     From the first step whose dense output misses the ODE by more than ``u_tol``
@@ -271,41 +324,31 @@ def solve(data, arc, ref, span: float, b0: float, first_step: float | None, max_
     ``max_step``, then continues with free steps. ``None``: hand the arc to scipy
     (equality rows neither trivial nor one line, or a run of more than
     ``stiff_steps`` points at the free ``max_step``, which the planner retries with
-    LSODA).
+    LSODA). The loop runs in one kernel call (:func:`automaton.kernels.arc_solve_2d`),
+    which returns the kept runs packed and the output samples on ``[0, span]``
+    (:attr:`ArcSolution.samples`, the rules of :func:`automaton.integration.arc_samples`
+    with ``sample_step``, ``rtol``, ``u_tol``, the path ``length`` and curvature
+    ``kappa``); a failed integration is a solution with a negative status and no steps.
     """
-    parts: list[tuple[Run, int]] = []
-    t_a, b_a, fs, ms, until = 0.0, b0, first_step, max_step, span
-    status, fired = 0, -1
-    run = None
-    for _ in range(defect_runs):
-        limit = stiff_steps if ms == max_step else 2**62
-        out = kernels._rk45_run(data, arc, ref, t_a, until, b_a, fs or 0.0, ms, rtol, atol,
-                                limit)
-        status, fired = int(out[0]), int(out[1])
-        if status in (kernels.RUN_FALLBACK, kernels.RUN_STIFF):
-            return None
-        if status < 0:
-            return ArcSolution([(Run(*out[2:]), len(out[2]))], status, -1)
-        run = Run(*out[2:])
-        bad = kernels.defect_2d(data, arc, run.seg_t, run.seg_h, run.seg_y, run.seg_q,
-                                run.ts, probes_at, u_tol, floor)
-        if bad == -2:
-            return None
-        if bad < 0:
-            parts.append((run, len(run.ts)))
-            if status == 1 or run.ts[-1] >= span:
-                break
-            t_a, b_a, fs, ms, until = float(run.ts[-1]), float(run.ys[-1]), None, \
-                max_step, span
-            continue
-        if bad > 0:
-            parts.append((run, bad + 1))
-        t_a, b_a = float(run.ts[bad]), float(run.ys[bad])
-        ms = min(max_step, 0.25 * float(run.ts[bad + 1] - run.ts[bad]))
-        until, fs = float(run.ts[bad + 1]), None
-    else:
-        parts.append((run, len(run.ts)))
-    return ArcSolution(parts, status, fired)
+    out = kernels.arc_solve_2d(data, arc, ref, span, b0, first_step or 0.0, max_step, rtol,
+                               atol, u_tol, floor, defect_runs, stiff_steps, probes_at,
+                               sample_step, length, kappa)
+    code = out[0]
+    if code == 1:
+        return None
+    if code == 2:
+        z = np.zeros(0)
+        return ArcSolution.from_packed(z, math.nan, math.nan, int(out[1]), -1, (z,) * 9)
+    sol = ArcSolution.from_packed(out[3], out[4], out[5], int(out[1]), int(out[2]), out[6])
+    sol.samples = out[7]
+    return sol
+
+
+def probes(data, arc, ref, b0: float, delta: float):
+    """The arming rule's two probes, ``(status, db/deta, values)`` at ``(0, b0)`` and
+    ``(status, values)`` at ``(delta, b0 + f0 delta)``, in one kernel call
+    (:func:`automaton.kernels.arc_probes_2d`)."""
+    return kernels.arc_probes_2d(data, arc, ref, b0, delta)
 
 
 def warm_up() -> float:

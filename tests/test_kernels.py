@@ -204,6 +204,68 @@ def test_arc_samples_are_the_dense_output_at_them(name):
     assert ds.tobytes() == d_ref.tobytes()
 
 
+def test_sorted_evaluation_is_the_searched_one():
+    """:func:`kernels._dense_sorted` (a cursor over sorted points) gives
+    :func:`kernels._sample_at`'s value bit for bit on one run and on two consecutive
+    runs, for sorted points, points that go back, repeat, leave the runs or are NaN,
+    and with the binary searches it falls back to."""
+    sc, eng, data, span, rhs, arc = _rhs_and_run("hill_single")
+    cap = sc.b_cap
+    ref = compiled.empty_reference(cap)
+    first = kernels._rk45_run(data, arc, ref, 0.0, 0.5 * span, 0.0, 0.0, math.inf, 1e-8,
+                              1e-15 * cap, 10**9)
+    r1 = compiled.Run(*first[2:])
+    second = kernels._rk45_run(data, arc, ref, float(r1.ts[2]), span, float(r1.ys[2]), 0.0,
+                               math.inf, 1e-8, 1e-15 * cap, 10**9)
+    r2 = compiled.Run(*second[2:])
+    rng = np.random.default_rng(7)
+    for parts in ([(r1, len(r1.ts))], [(r1, 3), (r2, len(r2.ts))]):
+        packed = compiled.ArcSolution(parts, 0, -1).packed
+        end = float(packed[8][-1])
+        ordered = np.sort(rng.uniform(-0.1 * end, 1.1 * end, 300))
+        ordered = np.concatenate([ordered, packed[8], [end, end]])
+        ordered.sort()
+        mixed = rng.permutation(ordered)
+        mixed[::37] = np.nan
+        for etas in (ordered, mixed):
+            want = np.array([kernels._sample_at(packed, float(e)) for e in etas])
+            for sorted_runs in (True, False):
+                got = np.full(etas.shape[0], -1.0)
+                kernels._dense_sorted(packed, etas, got, np.ones(etas.shape[0], np.bool_),
+                                      sorted_runs)
+                assert got.tobytes() == want.tobytes()
+            some = rng.random(etas.shape[0]) < 0.5
+            got = np.full(etas.shape[0], -1.0)
+            kernels._dense_sorted(packed, etas, got, some, True)
+            assert got[some].tobytes() == want[some].tobytes()
+            assert np.all(got[~some] == -1.0)
+
+
+def test_sort_unique_is_np_unique():
+    """The graded samples' sort (:func:`kernels._sort_unique`) is ``np.unique`` bit for
+    bit where it answers, and declines where the two could differ (NaN, zeros of both
+    signs)."""
+    rng = np.random.default_rng(11)
+    for trial in range(200):
+        n = int(rng.integers(1, 60))
+        a = np.sort(rng.uniform(0.0, 1.0, n))
+        a += rng.normal(0.0, 1e-16, n) * (rng.random(n) < 0.2)  # rounding out of order
+        a[rng.random(n) < 0.2] = a[0]  # repeats
+        if trial % 5 == 1:
+            a[rng.integers(0, n)] = 0.0
+        if trial % 5 == 2:
+            a[rng.integers(0, n)], a[rng.integers(0, n)] = 0.0, -0.0
+        if trial % 5 == 3:
+            a[rng.integers(0, n)] = math.nan
+        done, got = kernels._sort_unique(a.copy())
+        ref = np.unique(a)
+        if done:
+            assert got.tobytes() == ref.tobytes()
+        else:
+            assert np.isnan(a).any() or (np.signbit(a[a == 0.0]).any()
+                                         and (~np.signbit(a[a == 0.0])).any())
+
+
 # -- point feet: one equality row, the polygon a segment of a line --------------------
 # lipm (one point-foot stance) and terrain scenarios whose stances include point feet
 # among full-dimensional ones (corpus indices).
@@ -383,3 +445,16 @@ def test_duration_nodes_of_an_arc_are_its_dense_output(name):
         assert got[rows].tobytes() == want.tobytes()
         others = np.setdiff1d(np.arange(len(idx)), rows)
         assert got[others].tobytes() == bb[others].tobytes()  # other rows untouched
+
+
+def test_clip_one_is_numpys_clip():
+    """The one-point clip of a compiled arc's ``b(xi)`` is ``np.clip``'s, signed zeros and
+    NaN included."""
+    vals = [-0.0, 0.0, math.nan, math.inf, -math.inf, 0.75, np.nextafter(0.75, 1.0),
+            -1e-300, 1e-300, 0.3, -5.0, 2.0]
+    for hi in (0.75, 0.0, -0.0):
+        for v in vals:
+            ref = float(np.clip(np.array([v]), 0.0, hi)[0])
+            got = compiled.clip_one(v, hi)
+            assert (math.isnan(ref) and math.isnan(got)) or \
+                (ref == got and math.copysign(1.0, ref) == math.copysign(1.0, got))
