@@ -88,10 +88,12 @@ PEERS = {"toppra": ("seidel", "formulations.toppra_adapter", "solve_toppra"),
 BREAKDOWN = {
     "build": "Oracle and slice-engine construction (faces: qhull of each stance's wrench set)",
     "arcs": "AF/DB arcs by the compiled RK45 (automaton.compiled.solve: the runs, their "
-            "events and the defect control)",
+            "events, the defect control and, in the same kernel call, the arc's output "
+            "samples)",
     "arcs scipy": "arcs handed to scipy's solve_ivp (equality rows, stiff stretches, a "
                   "reference the kernels cannot read)",
-    "sampling": "after each arc: dense-output sampling, grading near rest, chord refinement",
+    "sampling": "after each arc: dense-output sampling, grading near rest, chord refinement "
+                "(of a scipy arc; a compiled arc's samples come with its runs)",
     "scans": "FF and SA scans along the MVC, compiled (kernels.scan_mvc_2d: grid and Brent)",
     "fill": "the scans' samples into plan pieces: labels, holders, points on the curve "
             "(kernels.curve_fill_2d)",
