@@ -128,33 +128,44 @@ class Scans:
             x = xs[i]
             m = margin_fn(x)
             if m.min() <= 0:
-                x_prev = x_left
-                root = x_prev
-                if margin_fn(x_prev).min() > 0:
-                    z_ok, z_no, m_no = self.first_bracket(margin_fn, x_prev, x, m)
-                    root = brentq(lambda z: float(margin_fn(z).min()), x_prev, x,
-                                  xtol=1e-13, rtol=1e-15)
-                    if not min(z_ok, z_no) <= root <= max(z_ok, z_no):
-                        # a later root of the step: again on the first one's bracket
-                        x, m = z_no, m_no
-                        root = brentq(lambda z: float(margin_fn(z).min()), z_ok, z_no,
-                                      xtol=1e-13, rtol=1e-15)
+                if margin_fn(x_left).min() > 0:
+                    root, failed = self._first_root(margin_fn, x_left, x, m, sigma)
+                else:
+                    root, failed = x_left, self._failing(margin_fn, x_left, x, m, sigma)
                 record(root)
                 self._fill(piece, samples, sigma, holders, curve, steps)
-                # The margin that fails is the one failing just past the root
-                # (another may fail later in the same step and be the lowest at its
-                # end); brentq's root is within ~1e-13 of the sign change, on
-                # either side of it when the margin jumps.
-                m_root = margin_fn(root)
-                if m_root.min() > 0:
-                    z = root + sigma * 1e-12 * max(1.0, abs(root))
-                    m_z = margin_fn(z) if (z - x) * sigma < 0 else m
-                    m_root = m_z if m_z.min() <= 0 else m
-                return float(root), int(np.argmin(m_root))
+                return float(root), failed
             record(x)
             x_left = float(x)
         self._fill(piece, samples, sigma, holders, curve, steps)
         return float(xs[-1]), None
+
+    def _first_root(self, margin_fn, x_left: float, x: float, m: np.ndarray, sigma: int):
+        """``(root, index of the failing margin)`` of the first root in ``[x_left, x]``
+        (the margins positive at ``x_left``, ``m`` failing at ``x``): brentq on the
+        step, and again on :meth:`first_bracket`'s bracket if its root lies past it."""
+        z_ok, z_no, m_no = self.first_bracket(margin_fn, x_left, x, m)
+        root = brentq(lambda z: float(margin_fn(z).min()), x_left, x,
+                      xtol=1e-13, rtol=1e-15)
+        if not min(z_ok, z_no) <= root <= max(z_ok, z_no):
+            # a later root of the step: again on the first one's bracket
+            x, m = z_no, m_no
+            root = brentq(lambda z: float(margin_fn(z).min()), z_ok, z_no,
+                          xtol=1e-13, rtol=1e-15)
+        return root, self._failing(margin_fn, root, x, m, sigma)
+
+    @staticmethod
+    def _failing(margin_fn, root: float, x: float, m: np.ndarray, sigma: int) -> int:
+        """The margin that fails at a root found in a step ending at ``x`` (``m`` its
+        margins there): the one failing just past the root (another may fail later in
+        the same step and be the lowest at its end); brentq's root is within ~1e-13 of
+        the sign change, on either side of it when the margin jumps."""
+        m_root = margin_fn(root)
+        if m_root.min() > 0:
+            z = root + sigma * 1e-12 * max(1.0, abs(root))
+            m_z = margin_fn(z) if (z - x) * sigma < 0 else m
+            m_root = m_z if m_z.min() <= 0 else m
+        return int(np.argmin(m_root))
 
     def first_bracket(self, margin_fn, x_left: float, x: float, m: np.ndarray):
         """The bracket ``(z_ok, z_no, margins at z_no)`` of the first root of a grid
@@ -380,7 +391,7 @@ class Scans:
         samples there (``sample_step`` apart at most, the resolution of
         :meth:`Plan.check`), in travel order, the last one excepted (the scan's
         own stop); at the first that fails, its root is located from the sample
-        before it (the scan's rule) and the piece ends there. ``many(xs)``, if
+        before it (the scan's rule, :meth:`_first_root`) and the piece ends there. ``many(xs)``, if
         given, returns the smallest margin at many points at once (FF's compiled
         batch; NaN where a point is to be read one at a time). Returns ``(piece,
         root, index of the failing margin)`` or ``None`` (no dip).
@@ -410,19 +421,13 @@ class Scans:
             x_prev = xs[i - 1]
             if margin_fn(x_prev).min() <= 0:
                 return None  # the scan's start decided on its own (a tangency)
-            root = brentq(lambda z: float(margin_fn(z).min()), x_prev, xs[i],
-                          xtol=1e-13, rtol=1e-15)
-            m_root = margin_fn(root)
-            if m_root.min() > 0:  # the margin failing just past the root
-                z = root + sigma * 1e-12 * max(1.0, abs(root))
-                m_z = margin_fn(z) if (z - xs[i]) * sigma < 0 else m
-                m_root = m_z if m_z.min() <= 0 else m
+            root, failed = self._first_root(margin_fn, x_prev, xs[i], m, sigma)
             cut = Piece(piece.state)
             _, beta, d_beta, _ = sample_fn(root)[:4]
             labels = list(piece.labels)  # one per interval; add_all takes one per point
             cut.add_all(xs[:i], list(piece.b)[:i], list(piece.db)[:i], [""] + labels[:i - 1])
             cut.add(root, max(beta, 0.0), sigma * d_beta, labels[i - 1])
-            return cut, float(root), int(np.argmin(m_root))
+            return cut, float(root), failed
         return None
 
     def slide(self, x0: float, j: int, sigma: int, mode: SlideMode, state: State, ref):
