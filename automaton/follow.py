@@ -43,6 +43,17 @@ class FollowSearch:
         self.scans = scans
         self._no_many = False  # the engine declined many-xi queries (equality rows)
 
+    def _ff_kernel(self, xs: np.ndarray, j: int):
+        """:func:`automaton.kernels.ff_2d` at every ``x`` of ``xs`` in window ``j`` (its
+        raw arrays), or ``None`` without kernels or stances."""
+        data = self.ctx.kernel_data
+        if data is None or not self.ctx.set_lists[j]:
+            return None
+        return kernels.ff_2d(
+            data, np.ascontiguousarray(xs, dtype=float), self.ctx.st_arrays[j],
+            self.ctx.masks[j], float(self.ctx.bps[j]), float(self.ctx.bps[j + 1]), SIDE, M_TOL,
+            FD_STEP, B_TOL, TIE, KINK)
+
     def compiled_ff(self, xs: np.ndarray, j: int):
         """``((margins, beta, d_beta, label), min_speed, holds)`` at every ``x`` of ``xs``
         by :func:`automaton.kernels.ff_2d` (the rules of :meth:`ff_margins`,
@@ -50,13 +61,10 @@ class FollowSearch:
         over the stances), ``None`` for a point the kernel leaves to the Python path
         (equality rows neither trivial nor one line, a NaN slice); ``None`` without
         kernels."""
-        data = self.ctx.kernel_data
-        if data is None or not self.ctx.set_lists[j]:
+        out = self._ff_kernel(xs, j)
+        if out is None:
             return None
-        status, margins, beta, d_beta, kind, la, lb, holds, ms = kernels.ff_2d(
-            data, np.ascontiguousarray(xs, dtype=float), self.ctx.st_arrays[j],
-            self.ctx.masks[j], float(self.ctx.bps[j]), float(self.ctx.bps[j + 1]), SIDE, M_TOL,
-            FD_STEP, B_TOL, TIE, KINK)
+        status, margins, beta, d_beta, kind, la, lb, holds, ms = out
         names = self.ctx.names
         out = []
         for i in range(len(xs)):
@@ -220,13 +228,10 @@ class FollowSearch:
         :func:`automaton.kernels.ff_2d`, NaN where the kernel leaves the point to the
         Python path; ``None`` without kernels (:meth:`Scans.dip` then reads the
         margins one point at a time)."""
-        data = self.ctx.kernel_data
-        if data is None or not self.ctx.set_lists[j]:
+        out = self._ff_kernel(xs, j)
+        if out is None:
             return None
-        status, margins = kernels.ff_2d(
-            data, np.ascontiguousarray(xs, dtype=float), self.ctx.st_arrays[j],
-            self.ctx.masks[j], float(self.ctx.bps[j]), float(self.ctx.bps[j + 1]), SIDE, M_TOL,
-            FD_STEP, B_TOL, TIE, KINK)[:2]
+        status, margins = out[:2]
         return np.where(status == 0, margins.min(axis=1), np.nan)
 
     def follow(self, x0: float):
