@@ -7,6 +7,9 @@ reports Unknown. The LP oracle re-solves it with other simplex options
 automaton then plans gap_hop like the face form does.
 """
 
+import math
+from pathlib import Path
+
 import pytest
 
 from automaton import plan_automaton
@@ -33,3 +36,36 @@ def test_lp_warm_automaton_plans_gap_hop_like_faces():
     # 1e-6 relative: the automaton's own backend-agreement tolerance (events
     # are located to ~1e-9 in b; LP answers carry HiGHS' 1e-7 feasibility tol).
     assert abs(warm.duration - faces.duration) <= 1e-6 * faces.duration
+
+
+# terrain seed 15, scenario 139: where six stances' b_max curves cross, a
+# fixed-b LP of ``floor0_3+floor0_5`` 2.7e-7 above its b_max (about HiGHS'
+# feasibility tolerance) stays "Unknown" through every retry, warm or cold.
+S15_139 = Path(__file__).parent / "regressions" / "fuzz_terrain_s15_139.toml"
+XI_ABOVE, B_ABOVE = 0.18511020608038242, 0.8273556392362806
+
+
+@pytest.mark.parametrize("backend", ["lp-cold", "lp-warm"])
+def test_undecided_lp_above_the_b_range_is_empty(backend):
+    """The b-range LPs decide it: "min u" at a b above b_max is infeasible.
+
+    "max u" there is decided, optimal within HiGHS' feasibility tolerance, at the
+    polygon's apex; so the slice is that one point (or empty), inside faces' slice at
+    ``b_max`` (1.0e-3 m/s^2 wide there: the two edges meet at 1.8e7 (m/s^2) per
+    m^2/s^2 of b).
+    """
+    sc = load_scenario(str(S15_139))
+    stance = sc.stance("floor0_3+floor0_5")
+    faces = make_stance_oracle(sc, stance, "faces")
+    b_max = faces.b_range(XI_ABOVE)[1][0]
+    assert b_max < B_ABOVE  # above the stance's range
+    apex_lo, apex_hi = faces.u_range(XI_ABOVE, b_max)
+    oracle = make_stance_oracle(sc, stance, backend)
+    lo, hi = oracle.u_range(XI_ABOVE, B_ABOVE)  # raised SolverError before
+    assert oracle.undecided_retries >= 1, "the LP no longer stalls here: update XI_ABOVE"
+    assert oracle.b_range(XI_ABOVE)[1][0] < B_ABOVE
+    if math.isfinite(lo[0]):  # a point slice: the apex
+        assert hi[0] == lo[0]
+        assert apex_lo[0] - 1e-6 <= lo[0] <= apex_hi[0] + 1e-6
+    else:
+        assert hi[0] == -math.inf

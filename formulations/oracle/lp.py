@@ -233,10 +233,20 @@ class LPStanceOracle(StanceOracle):
             return h.getSolution().col_value
         if status == highspy.HighsModelStatus.kInfeasible:
             return None
+        if b_fixed is not None and self._outside_b_range(float(xi), b_fixed):
+            # A speed just above (below) the stance's range by about HiGHS' feasibility
+            # tolerance leaves every retry undecided (terrain_s15_139: b 2.7e-7 above
+            # b_max where six stances' curves cross): the b-range LPs decide it.
+            return None
         raise SolverError(
             f"HiGHS returned {h.modelStatusToString(status)} for stance "
             f"{self.stance.name!r} at xi={xi:.6g}"
         )
+
+    def _outside_b_range(self, xi: float, b: float) -> bool:
+        """``b`` lies outside the stance's ``[b_min, b_max]`` at ``xi`` (two LPs)."""
+        lo, hi = self._b_range_one(xi)
+        return not lo <= b <= hi
 
     def _retry_undecided(self, h: highspy.Highs) -> highspy.HighsModelStatus:
         """Re-solve an LP that HiGHS left undecided ("Unknown").
