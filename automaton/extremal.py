@@ -58,7 +58,17 @@ from .context import Context
 from .integration import arc_samples, solve
 from .scans import Scans
 from .states import KEEP_BETTER, Abort, Left, Mode, Outcome, Piece, SlideMode, StanceMode, State
-from .tolerances import B_TOL, COMMIT, DEFECT_AT, DEFECT_RUNS, M_TOL, PROBE, SAME_XI, STIFF_STEPS
+from .tolerances import (
+    B_TOL,
+    COMMIT,
+    DEFECT_AT,
+    DEFECT_FLOOR,
+    DEFECT_RUNS,
+    M_TOL,
+    PROBE,
+    SAME_XI,
+    STIFF_STEPS,
+)
 
 # The event names of an arc by (has a curve left outward, has a forward reference): the
 # five of every arc, then e_back and e_int where they apply (the kernels' slot names).
@@ -194,7 +204,7 @@ class Extremal:
                 sol = compiled.solve(data, compiled.armed(arc, arming), packed, span, b0,
                                      first_step, max_step, self.ctx.rtol,
                                      1e-15 * max(1.0, cap), self.ctx.u_tol,
-                                     1e-6 * max(1.0, self.ctx.L), DEFECT_RUNS, STIFF_STEPS,
+                                     DEFECT_FLOOR * max(1.0, self.ctx.L), DEFECT_RUNS, STIFF_STEPS,
                                      DEFECT_AT, self.ctx.sample_step, self.ctx.L,
                                      self.ctx.kappa)
                 if sol is not None:

@@ -33,7 +33,7 @@ from formulations.plan import PlanStatus
 from . import compiled, kernels
 from .context import Context
 from .states import Abort
-from .tolerances import DEFECT_AT, DEFECT_RUNS, STIFF_STEPS
+from .tolerances import DEFECT_AT, DEFECT_FLOOR, DEFECT_RUNS, STIFF_STEPS
 
 
 class Composite:
@@ -73,19 +73,26 @@ def solve(ctx: Context, rhs, span, b0, events, first_step, x0, max_step=math.inf
     with ``b`` wrong by 4e-5 relative (random_s0_237: a DB 1e-4 m^2/s^2 above
     the true one, a 0.9 N residual). After each run the defect
     ``|db/deta / 2 - p|`` is measured at three points inside every step
-    (m/s^2); from the first step where it exceeds the output's chord
-    tolerance the run is redone across that step with a quarter of its
-    length as ``max_step`` (down to ``1e-6 L``), then continues with free
-    steps (at most ``max_step``). Returns a :class:`Composite` of the accepted runs.
+    longer than ``DEFECT_FLOOR L`` (m/s^2); from the first step where it
+    exceeds the output's chord tolerance the run is redone across that step
+    with a quarter of its length as ``max_step``, then continues with free
+    steps (at most ``max_step``). After ``DEFECT_RUNS`` runs the last one is
+    kept as it stands and free steps without the test carry the arc on to its
+    event or ``span`` (a redone stretch ends short of them: the arc must not
+    end there as if it had reached ``span``). Returns a :class:`Composite` of
+    the accepted runs.
     """
     cap = ctx.cap
     parts: list[tuple] = []
     t_a, b_a, fs, ms, until = 0.0, b0, first_step, max_step, span
-    floor = 1e-6 * max(1.0, ctx.L)
-    for _ in range(DEFECT_RUNS):
+    floor = DEFECT_FLOOR * max(1.0, ctx.L)
+    controlled = True  # the defect control is on (off for the last run, out of runs)
+    n_done = 0
+    while True:
         sol = solve_ivp(rhs, (t_a, until), [b_a], method="RK45", rtol=ctx.rtol,
                         atol=1e-15 * max(1.0, cap), events=events, dense_output=True,
                         first_step=fs, max_step=ms)
+        n_done += 1
         if len(sol.t) > STIFF_STEPS and ms == max_step:
             # Stiff: near a sharp vertex of a polygon u_min (u_max) changes by
             # ~1e5 m/s^2 per m^2/s^2 of b, RK45 creeps with steps of ~1e-9 m
@@ -98,22 +105,25 @@ def solve(ctx: Context, rhs, span, b0, events, first_step, x0, max_step=math.inf
                 sol = stiff
         if sol.status < 0:
             raise Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
-        bad = first_defective_step(ctx, sol, rhs, floor)
-        if bad is None:
+        bad = first_defective_step(ctx, sol, rhs, floor) if controlled else None
+        # Out of runs: the last one as it stands, and then (a redone stretch ends short
+        # of the arc's end) free steps without defect control to its event or the end.
+        exhausted = controlled and n_done >= DEFECT_RUNS
+        if bad is None or exhausted:
             parts.append((sol, len(sol.t)))
             if sol.status == 1 or sol.t[-1] >= span:
                 break
             # the redone stretch is behind: free steps again
             t_a, b_a, fs, ms, until = float(sol.t[-1]), float(sol.y[0, -1]), None, \
                 max_step, span
+            if exhausted:
+                controlled = False
             continue
         if bad > 0:
             parts.append((sol, bad + 1))
         t_a, b_a = float(sol.t[bad]), float(sol.y[0, bad])
         ms = min(max_step, 0.25 * float(sol.t[bad + 1] - sol.t[bad]))
         until, fs = float(sol.t[bad + 1]), None
-    else:
-        parts.append((sol, len(sol.t)))
     return Composite(parts)
 
 def first_defective_step(ctx: Context, sol, rhs, floor: float) -> int | None:
@@ -124,7 +134,11 @@ def first_defective_step(ctx: Context, sol, rhs, floor: float) -> int | None:
         return None
     h = np.diff(t)
     probes = (t[:-1, None] + h[:, None] * DEFECT_AT[None, :]).ravel()
-    d = 1e-7 * max(1.0, float(t[-1]))
+    # the central difference stays inside the step (its own interpolant's slope; a
+    # step of no length, never tested, keeps the run's)
+    d_run = 1e-7 * max(1.0, float(t[-1]))
+    d = np.repeat(np.where(h > 0.0, np.minimum(d_run, kernels.DEFECT_FD * h), d_run),
+                  len(DEFECT_AT))
     v = sol.sol(np.concatenate([probes, probes + d, probes - d]))[0]
     m = len(probes)
     slope = (v[m:2 * m] - v[2 * m:]) / (2 * d)

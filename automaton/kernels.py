@@ -1811,6 +1811,12 @@ def _rk45_run(data, arc, ref, t0: float, t_bound: float, y0: float, first_step: 
             np.array(st_h[1:]), np.array(st_y[1:]), seg_q)
 
 
+# The defect test's central difference of the dense output, at most this fraction of
+# the step (the probes sit at 0.25-0.75 of it): the slope of the step's own quartic,
+# also on steps shorter than the difference's 1e-7 (m, scaled by the run's length).
+DEFECT_FD = 0.2
+
+
 @njit(cache=True)
 def defect_2d(data, arc, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float,
               floor: float) -> int:
@@ -1821,12 +1827,14 @@ def defect_2d(data, arc, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float
     n = ts.shape[0]
     if n < 2:
         return -1
-    d = 1e-7 * max(1.0, ts[n - 1])
+    d_run = 1e-7 * max(1.0, ts[n - 1])
     k, sigma, x0, fused = arc[0], arc[1], arc[2], arc[16]
     p = np.empty(4)
     M = np.empty((_wrench_rows(data), 3))
     for i in range(n - 1):
         h = ts[i + 1] - ts[i]
+        # inside the step: its own quartic's slope (a step of no length is never tested)
+        d = min(d_run, DEFECT_FD * h) if h > 0.0 else d_run
         worst = 0.0
         for q in range(probes_at.shape[0]):
             e = ts[i] + h * probes_at[q]
@@ -2228,6 +2236,10 @@ def arc_samples_2d(packed, steps, span: float, sample_step: float, rtol: float,
             if not fresh[i]:
                 continue
             hh = etas[i + 1] - etas[i]
+            if not hh > 0.0:
+                # an arc that ended where it started (an event root at its first step's
+                # start): no chord to test (numpy's 0/0 of the Python path is False here)
+                continue
             b_mean = 0.5 * (bs[i] + bs[i + 1])
             miss = 0.5 * abs((bs[i + 1] - bs[i]) / hh - d_mid[i]) \
                 + kappa * abs(b_mean - b_mid[i])
@@ -2317,7 +2329,9 @@ def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
     """:func:`automaton.compiled.solve`'s loop in one call: :func:`_rk45_run` runs
     under the defect control of :func:`defect_2d` (from the first defective step the
     run is redone across it with a quarter of its length as ``max_step``, then free
-    steps again), the kept runs returned packed.
+    steps again; after ``defect_runs`` runs the last is kept as it stands and free
+    steps without the test go on to the event or ``span``), the kept runs returned
+    packed.
 
     ``first_step`` <= 0: scipy's initial step rule. Returns ``(code, status, fired,
     t, y_end, t_end, (starts, seg_lo, seg_hi, ts_lo, seg_t, seg_h, seg_y, seg_q,
@@ -2334,6 +2348,7 @@ def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
     t_a, b_a, fs, ms, until = 0.0, b0, first_step, max_step, span
     status, fired = 0, -1
     n_done = 0
+    controlled = True  # the defect control is on (off for the last run, out of runs)
     while True:
         limit = stiff_steps if ms == max_step else np.int64(2**62)
         out = _rk45_run(data, arc, ref, t_a, until, b_a, fs, ms, rtol, atol, limit)
@@ -2347,11 +2362,14 @@ def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
                 (z, z, z)
         ts, ys = out[2], out[3]
         bad = defect_2d(data, arc, out[4], out[5], out[6], out[7], ts, probes_at, u_tol,
-                        floor)
+                        floor) if controlled else -1
         if bad == -2:
             return 1, status, fired, z, 0.0, 0.0, (z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z), \
                 (z, z, z)
-        if bad < 0:
+        # Out of runs: the last one as it stands, and then (a redone stretch ends short of
+        # the arc's end) free steps without defect control to its event or the span's end.
+        exhausted = controlled and n_done >= defect_runs
+        if bad < 0 or exhausted:
             runs.append(out)
             keep.append(ts.shape[0])
             if status == 1 or ts[ts.shape[0] - 1] >= span:
@@ -2359,6 +2377,8 @@ def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
             # the redone stretch is behind: free steps again
             t_a, b_a, fs, ms, until = ts[ts.shape[0] - 1], ys[ys.shape[0] - 1], 0.0, \
                 max_step, span
+            if exhausted:
+                controlled = False
         else:
             if bad > 0:
                 runs.append(out)
@@ -2367,10 +2387,6 @@ def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
             quarter = 0.25 * (ts[bad + 1] - ts[bad])
             ms = quarter if quarter < max_step else max_step  # Python's min(max_step, quarter)
             until, fs = ts[bad + 1], 0.0
-        if n_done >= defect_runs:  # out of runs: the last one as it stands
-            runs.append(out)
-            keep.append(ts.shape[0])
-            break
     n_runs = len(runs)
     n_seg = n_ts = n_t = 0
     for r in range(n_runs):

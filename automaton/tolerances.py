@@ -25,6 +25,12 @@ COMMIT = 1e-6
 # runs per integration, probing each step at these fractions of its length.
 DEFECT_RUNS = 200
 DEFECT_AT = np.array([0.25, 0.5, 0.75])
+# Steps longer than this (relative to max(1, L), m) are tested for the defect: the
+# rounding of xi, as the output's shortest interval (integration.h_acc). At 1e-6 a
+# DB of 5.6e-8 m across a stiff band next to its own curve went untested, its end
+# 4e-8 m^2/s^2 off in b: a chord 0.36 m/s^2 outside the stance (terrain_s15_139,
+# 13 N). The test's difference stays inside the step (kernels.DEFECT_FD).
+DEFECT_FLOOR = 1e-9
 # An RK45 run of more steps than this is retried with LSODA (stiff stretches).
 STIFF_STEPS = 400
 # Two stance curves within this (relative) of each other achieve the MVC together.

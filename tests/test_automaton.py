@@ -501,3 +501,29 @@ def test_point_foot_line_answers_as_the_numpy_path():
             for eng in (fast, FacesEngine(oracle)):
                 assert eng.u_extended_one(x, b, 0) == (float(lo[0]), float(hi[0]))
         assert reference._equality_line(x, 0) is not None  # the line case was taken
+
+
+@pytest.mark.parametrize("runs", [1, 2])
+@pytest.mark.parametrize("compiled", [True, False])
+def test_an_arc_out_of_defect_runs_still_reaches_its_end(monkeypatch, compiled, runs):
+    """With one or two defect runs allowed, hill_single's redone RK45 steps (six
+    with the default 200) exhaust them: the arc keeps its last run as it stands and
+    goes on, untested, to its event or window end. Before, with two, it ended where
+    the redone stretch ended and was taken to have reached the window's end (in
+    the Python path hill_single came out "infeasible", complex with a 0.27 m hole
+    in its profile); in the compiled path, with one, the run was appended twice (a
+    ZeroDivisionError)."""
+    import automaton.extremal as extremal
+    import automaton.integration as integration
+
+    monkeypatch.setattr(extremal, "DEFECT_RUNS", runs)
+    monkeypatch.setattr(integration, "DEFECT_RUNS", runs)
+    sc = load_scenario("hill_single")
+    plan = plan_automaton(sc, verify=False, compiled=compiled)
+    assert plan.status is PlanStatus.SUCCESS, plan.failure
+    assert plan.xi[0] == 0.0 and plan.xi[-1] == pytest.approx(sc.length, abs=1e-12)
+    # no interval longer than the output's sample_step (L / 512), to rounding
+    assert np.max(np.diff(plan.xi)) <= sc.length / 512 * (1 + 1e-9)
+    reference = plan_automaton(sc, verify=False, compiled=compiled)  # the default runs
+    # the untested steps lose at most the defect control's accuracy, not the profile
+    assert plan.duration == pytest.approx(reference.duration, rel=1e-6)

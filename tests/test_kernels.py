@@ -458,3 +458,20 @@ def test_clip_one_is_numpys_clip():
             got = compiled.clip_one(v, hi)
             assert (math.isnan(ref) and math.isnan(got)) or \
                 (ref == got and math.copysign(1.0, ref) == math.copysign(1.0, got))
+
+
+def test_an_arc_ended_at_its_start_has_one_point():
+    """An event root at the first step's start (arming left it at 0) gives the run
+    ``ts = [0, 0]``: its samples are that point twice, as the Python path gives
+    (numpy's 0 / 0 of its chord test is False), not a ZeroDivisionError
+    (tripod_3d's last DB reached one with the defect floor at 1e-9 L)."""
+    sc, eng, data, span, rhs, arc = _rhs_and_run("double_integrator")
+    cap = sc.b_cap
+    out = kernels._rk45_run(data, arc, compiled.empty_reference(cap), 0.0, span, 0.0, 0.0,
+                            math.inf, 1e-8, 1e-15 * cap, 10**9)
+    run = compiled.Run(*out[2:])
+    packed = compiled.ArcSolution([(run, len(run.ts))], int(out[0]), int(out[1])).packed
+    etas, bs, ds = kernels.arc_samples_2d(packed, np.zeros(2), span, span / 512, 1e-8, 1e-3,
+                                          span, 1.0)
+    assert etas.tolist() == [0.0, 0.0] and bs.tolist() == [0.0, 0.0]
+    assert np.all(np.isfinite(ds))

@@ -81,6 +81,15 @@ a plan failed its check:
   solver_error on both backends. A scan's root is now the first of its step
   (:meth:`automaton.scans.Scans.first_bracket`; the HiGHS MI at N = 100:
   0.99400 s, the automaton 0.99746 s).
+* ``fuzz_terrain_s15_139`` and ``fuzz_terrain_s15_198`` (seed 15): at a critical
+  point three to six stances' ``b_max`` curves cross within 1e-8 in ``b``. The
+  DB from it ran 5.6e-8 m in one RK45 step across a stiff band next to a
+  stance's own curve, a step too short for the defect test then (1e-6 L), and
+  ended 4e-8 m^2/s^2 off in ``b``: a chord 0.36 m/s^2 outside its stance, 13 N
+  (2.8 N on 198), rejected as solver_error. Steps down to 1e-9 L are now tested
+  (``DEFECT_FLOOR``). lp-warm and lp-cold stopped earlier: a fixed-``b`` LP
+  2.7e-7 above the stance's ``b_max`` stayed "Unknown" through every retry; an
+  undecided fixed-``b`` LP outside the stance's ``b`` range is now infeasible.
 
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
@@ -136,7 +145,8 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
 @pytest.mark.parametrize("name", ["fuzz_s0_175", "fuzz_s0_518", "fuzz_s0_647",
                                   "fuzz_terrain_s0_066", "fuzz_terrain_s0_149",
                                   "fuzz_terrain_s11_089", "fuzz_terrain_s12_034",
-                                  "fuzz_terrain_s14_058"])
+                                  "fuzz_terrain_s14_058", "fuzz_terrain_s15_139",
+                                  "fuzz_terrain_s15_198"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}
