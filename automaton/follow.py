@@ -324,7 +324,7 @@ class FollowSearch:
             x_stop, idx = self.scans.scan(x, x_end, 1, lambda z, f=sam: f(z)[0], sub,
                                           lambda z, f=sam: (None, f(z)[1], 0.0, ""),
                                           skip_start=first, prefetch=prefetch,
-                                          compiled=(kernels.SCAN_SA, j))
+                                          compiled=(kernels.SCAN_SA, j), sub_sample=True)
             self.ctx.record([sub])
             first = False
             if idx == 1:

@@ -1098,7 +1098,8 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
     ``probe``: the point just past the start where a ``skip_start`` scan decides.
     ``rules``: (side, m_tol, fd_step, b_tol, tie, kink) of the planner. ``sub_step``:
     the step of the bracket's sub-samples (the first root of a grid step, see
-    :meth:`automaton.scans.Scans.first_bracket`).
+    :meth:`automaton.scans.Scans.first_bracket`), and in SA of every grid step's
+    (``sub_sample`` there).
     Returns ``(status, x_stop, failed margin or -1, samples x, beta, d_beta, label
     kind, label a, label b)``; status 1: the Python scan must answer.
     """
@@ -1141,6 +1142,21 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
             s, c0, c1, b_, d_, k_, p_, q_ = _scan_margin(data, mode, x, stances, out_mask, x_lo,
                                                          x_hi, rules, holds, ws)
             status = max(status, s)
+            if mode == SCAN_SA and min(c0, c1) > 0:
+                # SA: a forced stretch can end and start again inside one grid step
+                # (Scans.scan's ``sub_sample``): the first sub-sample that fails ends
+                # the step, bracketed from the one before it
+                n_sub = int(math.ceil(abs(x - x_left) / sub_step))
+                z_ok = x_left
+                for r in range(1, n_sub):
+                    z = x_left + (x - x_left) * r / n_sub
+                    s, h0, h1 = _scan_margin(data, mode, z, stances, out_mask, x_lo,
+                                             x_hi, rules, holds, ws)[:3]
+                    status = max(status, s)
+                    if min(h0, h1) <= 0:
+                        x_left, x, c0, c1 = z_ok, z, h0, h1
+                        break
+                    z_ok = z
             if min(c0, c1) <= 0:
                 root = x_left
                 s, e0, e1 = _scan_margin(data, mode, x_left, stances, out_mask, x_lo, x_hi,

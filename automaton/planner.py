@@ -69,7 +69,8 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
         inside a step; features narrower than a step can be missed, except
         where FF's or a sliding mode's margins fail at an output sample
         inside a step with a kink or a change of holding stances
-        (:meth:`automaton.scans.Scans.dip` ends the piece there).
+        (:meth:`automaton.scans.Scans.dip` ends the piece there), and SA's, which
+        are read at ``sample_step`` inside every step.
     sample_step : largest spacing (m) of the output samples; default ``L / 512``.
     rtol : relative tolerance of the RK45 integration of AF and DB.
     oracle : reuse an already-built :class:`Oracle` (its build time is then not counted).

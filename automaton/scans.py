@@ -13,7 +13,8 @@ margin that dips below zero and recovers within one scan step is missed by the
 scan: that is the one place where an event can be stepped over (state the step
 with ``scan_step``). FF's and a sliding mode's margins are read again at the
 samples of their piece (``sample_step`` apart at most) and the piece is cut at
-the first that fails (:meth:`Scans.dip`). A scan's root is
+the first that fails (:meth:`Scans.dip`); SA, which has no piece, reads them at
+``sample_step`` inside every grid step (``sub_sample``). A scan's root is
 bracketed from its probe point and classified by the margin failing just past
 it.
 
@@ -63,7 +64,8 @@ class Scans:
         self.ctx = ctx
 
     def scan(self, x0, x_end, sigma, margin_fn, piece, sample_fn, skip_start=False,
-             prefetch=None, holders=None, curve=None, compiled=None, steps=None):
+             prefetch=None, holders=None, curve=None, compiled=None, steps=None,
+             sub_sample=False):
         """Walk from ``x0`` towards ``x_end`` until a margin of ``margin_fn`` drops to <= 0.
 
         Samples ``piece`` with ``sample_fn(x) -> (margins, beta, d_beta, label, ...)``.
@@ -76,7 +78,13 @@ class Scans:
         scan FF's or SA's ``margin_fn`` and ``sample_fn`` stand for, run whole by
         :func:`automaton.kernels.scan_mvc_2d` where the engine has kernels. ``steps``,
         if given, receives the scan's own samples ``(x, label)`` in travel order
-        (for :meth:`dip`).
+        (for :meth:`dip`). ``sub_sample`` (SA, which has no output samples for
+        :meth:`dip` to read again): the margins are read at ``sample_step`` inside
+        every grid step whose end passes, and the first sub-sample that fails ends
+        the step (terrain_s19_014: SA passed a valley of the MVC 18 mm wide whose
+        rising wall ends the forced acceleration, between two grid points 14.6 mm
+        apart, both forced; the DB from the next critical point met the valley's
+        wall, and the search found that point again: a cycle).
         """
         span = abs(x_end - x0)
         n = max(1, int(math.ceil(span / self.ctx.scan_step)))
@@ -127,6 +135,10 @@ class Scans:
             ensure(i)
             x = xs[i]
             m = margin_fn(x)
+            if sub_sample and m.min() > 0:
+                z_ok, z_no, m_no = self.first_bracket(margin_fn, x_left, x, m)
+                if m_no.min() <= 0:  # a sub-sample fails: the step ends there
+                    x_left, x, m = z_ok, z_no, m_no
             if m.min() <= 0:
                 if margin_fn(x_left).min() > 0:
                     root, failed = self._first_root(margin_fn, x_left, x, m, sigma)

@@ -90,6 +90,14 @@ a plan failed its check:
   (``DEFECT_FLOOR``). lp-warm and lp-cold stopped earlier: a fixed-``b`` LP
   2.7e-7 above the stance's ``b_max`` stayed "Unknown" through every retry; an
   undecided fixed-``b`` LP outside the stance's ``b`` range is now infeasible.
+* ``fuzz_terrain_s19_014`` (seed 19): after FF on the cap, SA passed a valley of
+  the MVC 18 mm wide, between two grid points 14.6 mm apart that both read
+  forced acceleration; the valley's rising wall, which ends it, lay between
+  them. The DB from the next critical point met that wall, and the search found
+  the same point again: a cycle, solver_error on every backend. SA now reads its
+  margins at ``sample_step`` inside every grid step (``Scans.scan``'s
+  ``sub_sample``); the critical point is at the valley's bottom (xi = 0.93342 m).
+  ``fuzz_terrain_s19_178`` was the same cycle at xi = 0.69855 m.
 
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
@@ -146,7 +154,8 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
                                   "fuzz_terrain_s0_066", "fuzz_terrain_s0_149",
                                   "fuzz_terrain_s11_089", "fuzz_terrain_s12_034",
                                   "fuzz_terrain_s14_058", "fuzz_terrain_s15_139",
-                                  "fuzz_terrain_s15_198"])
+                                  "fuzz_terrain_s15_198", "fuzz_terrain_s19_014",
+                                  "fuzz_terrain_s19_178"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}
