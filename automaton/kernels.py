@@ -1089,6 +1089,29 @@ def _scan_margin(data, mode: int, x: float, stances, out_mask, x_lo, x_hi, rules
 
 
 @njit(cache=True)
+def _first_failing(data, mode: int, a: float, c: float, f_a: float, c0: float, c1: float,
+                   sub_step: float, stances, out_mask, x_lo: float, x_hi: float, rules, holds,
+                   ws):
+    """The first sub-sample of the grid step ``[a, c]`` (``sub_step`` apart at most)
+    whose scan margin fails: ``(status, z_ok, f_ok, z_no, margins at z_no)``, ``z_ok``
+    the one before it (``a``, margin ``f_a``, for the first); where none fails, ``z_no``
+    is ``c`` with its margins ``c0``, ``c1`` (the rule of
+    :meth:`automaton.scans.Scans.first_bracket`)."""
+    status = _ANSWERED
+    n_sub = int(math.ceil(abs(c - a) / sub_step))
+    z_ok, f_ok = a, f_a
+    for r in range(1, n_sub):
+        z = a + (c - a) * r / n_sub
+        s, h0, h1 = _scan_margin(data, mode, z, stances, out_mask, x_lo, x_hi, rules, holds,
+                                 ws)[:3]
+        status = max(status, s)
+        if min(h0, h1) <= 0:
+            return status, z_ok, f_ok, z, h0, h1
+        z_ok, f_ok = z, min(h0, h1)
+    return status, z_ok, f_ok, c, c0, c1
+
+
+@njit(cache=True)
 def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, out_mask,
                 x_lo: float, x_hi: float, rules, sub_step: float):
     """FF or SA along the MVC of one window over the grid ``xs``, compiled: the rules of
@@ -1146,17 +1169,12 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
                 # SA: a forced stretch can end and start again inside one grid step
                 # (Scans.scan's ``sub_sample``): the first sub-sample that fails ends
                 # the step, bracketed from the one before it
-                n_sub = int(math.ceil(abs(x - x_left) / sub_step))
-                z_ok = x_left
-                for r in range(1, n_sub):
-                    z = x_left + (x - x_left) * r / n_sub
-                    s, h0, h1 = _scan_margin(data, mode, z, stances, out_mask, x_lo,
-                                             x_hi, rules, holds, ws)[:3]
-                    status = max(status, s)
-                    if min(h0, h1) <= 0:
-                        x_left, x, c0, c1 = z_ok, z, h0, h1
-                        break
-                    z_ok = z
+                s, z_ok, _, z, h0, h1 = _first_failing(data, mode, x_left, x, 1.0, c0, c1,
+                                                       sub_step, stances, out_mask, x_lo,
+                                                       x_hi, rules, holds, ws)
+                status = max(status, s)
+                if min(h0, h1) <= 0:
+                    x_left, x, c0, c1 = z_ok, z, h0, h1
             if min(c0, c1) <= 0:
                 root = x_left
                 s, e0, e1 = _scan_margin(data, mode, x_left, stances, out_mask, x_lo, x_hi,
@@ -1167,18 +1185,10 @@ def scan_mvc_2d(data, mode: int, xs, skip_start: bool, probe: float, stances, ou
                     # The step's first root: its sub-samples bracket it (the first that
                     # fails and the one before); brentq on the whole step, and again on
                     # that bracket if it converged to a later root of the step.
-                    a, c = x_left, x
-                    n_sub = int(math.ceil(abs(c - a) / sub_step))
-                    z_ok, f_ok, z_no, n0, n1 = a, f_left, c, c0, c1
-                    for r in range(1, n_sub):
-                        z = a + (c - a) * r / n_sub
-                        s, h0, h1 = _scan_margin(data, mode, z, stances, out_mask, x_lo,
-                                                 x_hi, rules, holds, ws)[:3]
-                        status = max(status, s)
-                        if min(h0, h1) <= 0:
-                            z_no, n0, n1 = z, h0, h1
-                            break
-                        z_ok, f_ok = z, min(h0, h1)
+                    s, z_ok, f_ok, z_no, n0, n1 = _first_failing(
+                        data, mode, x_left, x, f_left, c0, c1, sub_step, stances, out_mask,
+                        x_lo, x_hi, rules, holds, ws)
+                    status = max(status, s)
                     for attempt in range(2):
                         f_x = min(c0, c1)
                         if f_x == 0:
