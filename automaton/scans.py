@@ -164,7 +164,31 @@ class Scans:
             x, m = z_no, m_no
             root = brentq(lambda z: float(margin_fn(z).min()), z_ok, z_no,
                           xtol=1e-13, rtol=1e-15)
+        root = self._first_zero(margin_fn, z_ok, root, sigma)
         return root, self._failing(margin_fn, root, x, m, sigma)
+
+    def _first_zero(self, margin_fn, z_ok: float, root: float, sigma: int) -> float:
+        """The first point of a stretch where a margin is zero, brentq's ``root`` in it.
+
+        A margin of a curve clipped at ``s_max^2`` reaches zero and stays there (a
+        slide's cap margin ``s_max^2 - beta`` past the point where its ``b_max``
+        meets the cap), and brentq stops at any zero of that stretch:
+        terrain_s22_166 slid 9 um past the kink, and its last chord cut the corner,
+        10 N outside the stances. Where the margins still fail ``1e-9 max(1, L)``
+        before ``root`` (a transversal root has them positive there), bisection from
+        ``z_ok`` (margins positive) finds the stretch's start to brentq's tolerance.
+        """
+        step = 1e-9 * max(1.0, self.ctx.L)
+        if abs(root - z_ok) <= step or margin_fn(root - sigma * step).min() > 0:
+            return root
+        good, bad = z_ok, root - sigma * step
+        while abs(bad - good) > 1e-13 + 1e-15 * abs(bad):
+            mid = 0.5 * (good + bad)
+            if margin_fn(mid).min() > 0:
+                good = mid
+            else:
+                bad = mid
+        return bad
 
     @staticmethod
     def _failing(margin_fn, root: float, x: float, m: np.ndarray, sigma: int) -> int:

@@ -98,6 +98,12 @@ a plan failed its check:
   margins at ``sample_step`` inside every grid step (``Scans.scan``'s
   ``sub_sample``); the critical point is at the valley's bottom (xi = 0.93342 m).
   ``fuzz_terrain_s19_178`` was the same cycle at xi = 0.69855 m.
+* ``fuzz_terrain_s22_166`` (seed 22): AF slid along a stance's ``b_max`` until it
+  met the speed cap. The slide's cap margin ``s_max^2 - beta`` of the clipped
+  curve is zero from that kink on, and brentq stopped at a zero 9 um past it; the
+  last chord cut the corner, 10 N outside its stances (solver_error on both
+  backends). A scan's root is now the first point of such a zero stretch
+  (``Scans._first_zero``).
 
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
@@ -155,7 +161,7 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
                                   "fuzz_terrain_s11_089", "fuzz_terrain_s12_034",
                                   "fuzz_terrain_s14_058", "fuzz_terrain_s15_139",
                                   "fuzz_terrain_s15_198", "fuzz_terrain_s19_014",
-                                  "fuzz_terrain_s19_178"])
+                                  "fuzz_terrain_s19_178", "fuzz_terrain_s22_166"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}
