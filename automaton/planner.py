@@ -51,7 +51,12 @@ from .engine import Engine, make_engine
 from .machine import Automaton
 from .states import Abort, State
 
-__all__ = ["plan_automaton"]
+__all__ = ["REFINE", "REFINEMENTS", "plan_automaton"]
+
+# A verified plan that fails is planned again with both steps this many times finer,
+# at most this many times (4x and 16x: terrain_s23_082 and 188 pass at 4x).
+REFINE = 4
+REFINEMENTS = 2
 
 
 def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: float | None = None,
@@ -81,7 +86,13 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
         instead if it does not pass the standard tolerances
         (:func:`formulations.plan.check_tolerances`): the automaton is the
         reference of every bound, so it never reports an infeasible profile as
-        a success. ``False`` for timing the planner alone (the benchmarks).
+        a success. With ``verify``, a ``solver_error`` (a failed check, or a
+        failure of the automaton itself) is planned again with both steps
+        ``REFINE`` times finer, up to ``REFINEMENTS`` times: a feature narrower
+        than the steps (a margin's dip between two samples, terrain_s23_082) is
+        resolved there; ``extras["refinement"]`` is the factor of the plan
+        returned (1: the steps given), and ``solve_time`` counts every attempt.
+        ``False`` for timing the planner alone (the benchmarks): one attempt.
     compiled : use the compiled kernels (:mod:`automaton.kernels`) where the engine
         has them (the planar ``faces`` engine): FF / SA / sliding queries and the
         AF / DB arcs (scipy's RK45, compiled). ``False``: every query through the
@@ -97,6 +108,35 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     """
     t0 = time.perf_counter()
     L = scenario.length
+    scan, sample = scan_step or L / 128, sample_step or L / 512
+    factor = 1
+    first = None  # the attempt at the steps given
+    while True:
+        plan, oracle = _plan_once(scenario, backend, scan / factor, sample / factor, rtol,
+                                  oracle, engine, verify, compiled)
+        if first is None:
+            first = plan
+        if plan.status is not PlanStatus.SOLVER_ERROR or not verify \
+                or factor >= REFINE**REFINEMENTS:
+            break
+        factor *= REFINE  # the next attempt reuses this one's oracle
+    if plan.status is PlanStatus.SOLVER_ERROR and plan is not first:
+        reason = f"{first.failure.reason}; at {factor}x finer steps: {plan.failure.reason}"
+        first.failure = Failure(first.failure.xi, reason)
+        plan = first
+    plan.extras["refinement"] = factor
+    plan.build_time = first.build_time
+    plan.solve_time = time.perf_counter() - t0
+    return plan
+
+
+def _plan_once(scenario: Scenario, backend: str, scan_step: float, sample_step: float,
+               rtol: float, oracle: Oracle | None, engine: Engine | None, verify: bool,
+               compiled: bool) -> tuple[Plan, Oracle]:
+    """One attempt of :func:`plan_automaton` at the steps given: the plan, and the
+    oracle it built or was given (for the next attempt)."""
+    t0 = time.perf_counter()
+    L = scenario.length
     if engine is None:
         if oracle is None:
             oracle = Oracle(scenario, backend)
@@ -104,8 +144,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     else:
         oracle = engine.oracle
     t_build = time.perf_counter() - t0
-    auto = Automaton(scenario, engine, scan_step or L / 128, sample_step or L / 512, rtol,
-                     compiled)
+    auto = Automaton(scenario, engine, scan_step, sample_step, rtol, compiled)
     try:
         try:
             pieces = auto.run()
@@ -121,7 +160,8 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
                     failure=Failure(float(exc.xi), exc.reason), events=auto.events,
                     solve_time=time.perf_counter() - t0, build_time=t_build,
                     backend=getattr(oracle, "backend", None),
-                    extras={"oracle_evaluations": engine.evaluations, "trace": auto.trace})
+                    extras={"oracle_evaluations": engine.evaluations,
+                            "trace": auto.trace}), oracle
     xi_a, b_a, d_left, d_right, fid, fn_list, labels, states = assemble(pieces, L)
     T = duration(xi_a, np.maximum(b_a, 0.0), d_left, d_right, fid, fn_list)
     speed = np.sqrt(np.maximum(b_a, 0.0))
@@ -150,7 +190,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
                         solve_time=time.perf_counter() - t0, build_time=t_build,
                         backend=getattr(oracle, "backend", None),
                         extras={"oracle_evaluations": engine.evaluations, "trace": auto.trace,
-                                "rejected": plan})
-    return plan
+                                "rejected": plan}), oracle
+    return plan, oracle
 
 

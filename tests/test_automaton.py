@@ -19,6 +19,7 @@ Tolerances and why:
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,6 +30,7 @@ from formulations.plan import PlanStatus
 from formulations.scenario_io import builtin_names, load_scenario, parse_scenario
 
 FORCE_REL = 1e-3  # of m |g| (see module docstring)
+HERE = Path(__file__).parent
 
 
 @pytest.fixture(scope="module")
@@ -527,3 +529,20 @@ def test_an_arc_out_of_defect_runs_still_reaches_its_end(monkeypatch, compiled, 
     reference = plan_automaton(sc, verify=False, compiled=compiled)  # the default runs
     # the untested steps lose at most the defect control's accuracy, not the profile
     assert plan.duration == pytest.approx(reference.duration, rel=1e-6)
+
+
+def test_a_plan_failing_its_check_is_planned_again_finer():
+    """terrain_s23_082: at the default steps FF on the cap rides through a dip of its
+    stance's margin inside one sample interval, and the check rejects the plan; the
+    verified planner tries 4x finer steps, where the dip is resolved. Unverified,
+    one attempt at the steps given."""
+    sc = load_scenario(str(HERE / "regressions" / "fuzz_terrain_s23_082.toml"))
+    once = plan_automaton(sc, verify=False)
+    assert once.extras["refinement"] == 1
+    assert not once.check().passes(sc), "passes at the default steps now: pick another"
+    plan = plan_automaton(sc)
+    assert plan.status is PlanStatus.SUCCESS, plan.failure
+    assert plan.extras["refinement"] == 4
+    assert plan.check().passes(sc)
+    assert len(plan.xi) > 2 * len(once.xi)  # sampled at the finer step
+    assert plan_automaton(load_scenario("double_integrator")).extras["refinement"] == 1

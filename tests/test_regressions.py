@@ -104,6 +104,12 @@ a plan failed its check:
   last chord cut the corner, 10 N outside its stances (solver_error on both
   backends). A scan's root is now the first point of such a zero stretch
   (``Scans._first_zero``).
+* ``fuzz_terrain_s23_082`` and ``fuzz_terrain_s23_188`` (seed 23): FF on the cap
+  rode through a V-shaped dip of its stance's margin 2.5 mm wide (082), inside
+  one 3.6 mm sample interval and between scan points; the check at that
+  interval's midpoint found it, 0.82 N (188: 1.39 N), solver_error on both
+  backends. A verified plan that fails is now planned again with 4x (then 16x)
+  finer steps (``plan_automaton``'s refinement): both pass at 4x.
 
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
@@ -161,7 +167,8 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
                                   "fuzz_terrain_s11_089", "fuzz_terrain_s12_034",
                                   "fuzz_terrain_s14_058", "fuzz_terrain_s15_139",
                                   "fuzz_terrain_s15_198", "fuzz_terrain_s19_014",
-                                  "fuzz_terrain_s19_178", "fuzz_terrain_s22_166"])
+                                  "fuzz_terrain_s19_178", "fuzz_terrain_s22_166",
+                                  "fuzz_terrain_s23_082", "fuzz_terrain_s23_188"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}
