@@ -15,6 +15,7 @@ import pytest
 from automaton import plan_automaton
 from formulations import load_scenario
 from formulations.oracle import make_stance_oracle
+from formulations.plan import PlanStatus
 
 XI_UNDECIDED = 0.5837922720361254  # found by the lp-warm automaton on gap_hop
 
@@ -69,3 +70,37 @@ def test_undecided_lp_above_the_b_range_is_empty(backend):
         assert apex_lo[0] - 1e-6 <= lo[0] <= apex_hi[0] + 1e-6
     else:
         assert hi[0] == -math.inf
+
+
+REGRESSIONS = Path(__file__).parent / "regressions"
+
+
+@pytest.mark.parametrize("backend", ["lp-cold", "lp-warm"])
+def test_max_b_where_a_polygon_vanishes_is_decided_by_presolve(backend):
+    """terrain_s15_051: ``floor0_1+floor0_4``'s polygon vanishes at this xi, inside its
+    validity window; "max b" stays Unknown through both simplex retries, and the
+    third (presolve) decides it. The face form reads the stance as empty there."""
+    sc = load_scenario(str(REGRESSIONS / "fuzz_terrain_s15_051.toml"))
+    stance = sc.stance("floor0_1+floor0_4")
+    xi = 0.06453524442641725
+    faces = make_stance_oracle(sc, stance, "faces")
+    assert faces.b_range(xi)[1][0] == -math.inf  # empty on the face form
+    oracle = make_stance_oracle(sc, stance, backend)
+    z = oracle.solve(xi, 0.0, -1.0)  # max b: raised SolverError before
+    assert oracle.undecided_retries >= 3, "the LP no longer stalls here: update xi"
+    b_before = faces.b_range(xi - 1e-6)[1][0]  # the polygon's top just before
+    assert z is None or abs(z[oracle.model.col_b] - b_before) <= 1e-3 * b_before
+
+
+def test_an_undecided_min_b_of_a_sliver_is_its_top():
+    """terrain_s15_189: on lp-warm, the one-contact stance ``floor0_2``'s "max b" is
+    decided at xi = 0.66144 m (its live model carries the earlier queries) and its
+    "min b" stays Unknown through every retry; the b range is then the top point
+    alone (inside the true range), not a SolverError, and the automaton reaches the
+    face form's verdict: infeasible, at the same point."""
+    sc = load_scenario(str(REGRESSIONS / "fuzz_terrain_s15_189.toml"))
+    warm = plan_automaton(sc, backend="lp-warm")  # solver_error before
+    faces = plan_automaton(sc, backend="faces")
+    assert faces.status is PlanStatus.INFEASIBLE
+    assert warm.status is PlanStatus.INFEASIBLE, warm.failure
+    assert warm.failure.xi == pytest.approx(faces.failure.xi, abs=1e-6)

@@ -35,8 +35,12 @@ from .base import EMPTY_HI, EMPTY_LO, StanceOracle, order_ccw
 
 _INF = highspy.kHighsInf
 _DEFINITE_STATUSES = (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kInfeasible)
-# Option changes tried, in order, when HiGHS ends an LP undecided.
-_UNDECIDED_RETRIES = (("simplex_scale_strategy", 0), ("simplex_strategy", 4))
+# Option changes tried, in order, when HiGHS ends an LP undecided. Presolve last: where a
+# stance's polygon vanishes inside its validity window (max b exactly there) both simplex
+# retries stay undecided and presolve decides it infeasible, as the face form reads it
+# (terrain seed 15, scenarios 51, 91, 189, 192; seed 19, 78).
+_UNDECIDED_RETRIES = (("simplex_scale_strategy", 0), ("simplex_strategy", 4),
+                      ("presolve", "on"))
 # Relative improvement below which support-function expansion of the polygon
 # stops; HiGHS' primal/dual feasibility tolerance is 1e-7 on O(1) scaled data.
 _SUPPORT_TOL = 1e-9
@@ -301,7 +305,14 @@ class LPStanceOracle(StanceOracle):
         top = self._run(xi, 0.0, -1.0, None)
         if top is None:
             return EMPTY_LO, EMPTY_HI
-        bottom = self._run(xi, 0.0, 1.0, None)
+        try:
+            bottom = self._run(xi, 0.0, 1.0, None)
+        except SolverError:
+            # max b is decided, so the polygon is not empty; min b stays undecided
+            # through every retry where it is a sliver (terrain seed 15, scenario 189,
+            # a one-contact stance): the range is taken as its top point (inside the
+            # true one, to HiGHS' tolerance)
+            bottom = None
         # HiGHS may leave b outside its bounds [0, s_max^2] by its feasibility
         # tolerance; clip so u_range(xi, b_max) (which rejects b outside) agrees.
         cap, col = self.scenario.b_cap, self.model.col_b
