@@ -431,6 +431,13 @@ def _failure_lists(results: list[RunResult], checks: list[Check],
                      f"{what} ({r.wall_time:.2f} s)")
     if not bad:
         lines.append("None.")
+    refined = sorted((r for r in results if r.spec.method == "automaton"
+                      and "finer steps" in r.notes), key=lambda r: (r.scenario,
+                                                                    r.spec.backend or ""))
+    if refined:
+        lines += ["", "Planned again at finer steps (the default steps failed; "
+                  "`plan_automaton`'s refinement):", ""]
+        lines += [f"- {r.scenario} / {r.spec.backend}: {r.status}; {r.notes}" for r in refined]
     lines += ["", "## Failed checks", ""]
     failed = [c for c in checks if c.holds is False
               and c.name not in ("automaton_terminates", "automaton_plan_check")]

@@ -106,6 +106,9 @@ def execute(source: str | dict, spec: RunSpec, timeout: float | None = None) -> 
     solver_status = extras.get("solver_status")
     if solver_status and not notes:
         notes = f"solver status {solver_status}"
+    if extras.get("refinement", 1) > 1:  # the automaton's retry at finer steps
+        notes = (notes + "; " if notes else "") + (
+            f"planned at {extras['refinement']}x finer steps (the given ones failed)")
     texts = sorted({str(w.message).split(".")[0] for w in caught
                     if not issubclass(w.category, DeprecationWarning | RuntimeWarning)})
     if texts:

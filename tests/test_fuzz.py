@@ -343,3 +343,22 @@ def test_fuzz_cli_writes_csv_and_markdown(capsys, tmp_path):
     # exit status 1 exactly when a check failed ("... N checks, K fail; wrote ...")
     n_fail = int(err.split(" checks, ")[1].split(" fail")[0])
     assert code == (1 if n_fail else 0)
+
+
+def test_a_refined_automaton_run_is_named_in_the_report():
+    """terrain_s23_082 fails the check at the default steps and passes at 4x finer
+    ones (see tests/test_automaton.py): the harness' row says so and fuzz.md lists
+    it, so the fuzz keeps seeing what the retry absorbs."""
+    from pathlib import Path
+
+    from comparisons.fuzz import _failure_lists
+    from comparisons.runner import execute
+    from comparisons.runs import RunSpec
+
+    path = Path(__file__).parent / "regressions" / "fuzz_terrain_s23_082.toml"
+    result = execute(str(path), RunSpec("automaton", backend="faces", check=True))
+    assert result.status == "success"
+    assert "planned at 4x finer steps" in result.notes
+    lines = _failure_lists([result], [], {})
+    assert any(line.startswith("- terrain_s23_082 / faces: success; planned at 4x")
+               for line in lines)
