@@ -235,3 +235,21 @@ def test_a_revisit_is_a_solver_error_at_once(monkeypatch: pytest.MonkeyPatch) ->
     assert "cycle" in plan.failure.reason, plan.failure
     assert len(plan.events) < 10
     assert elapsed < 1.0
+
+
+def test_a_no_stance_gap_narrower_than_the_steps_is_found_at_finer_ones() -> None:
+    """terrain_s26_234 (seed 26): untraversable (the relaxation and the HiGHS MI are
+    infeasible too): no stance admits any speed from xi = 0.67068 m on, 1 mm past a
+    point (0.66964 m) where the minimum speed curve touches the MVC. At the default
+    steps faces takes that touch for a critical point and FF and AF then hand over at
+    0.67068 m until the revisit rule ends them (solver_error); the verified planner's
+    retry at 4x finer steps reaches the verdict, infeasible, at the touch. lp-warm
+    decides at the default steps, at the gap. Both places lie on that 1 mm."""
+    sc = load_scenario(str(HERE / "fuzz_terrain_s26_234.toml"))
+    assert plan_automaton(sc, verify=False).status is PlanStatus.SOLVER_ERROR, \
+        "decided at the default steps now: the retry is no longer exercised here"
+    for backend, refinement in (("faces", 4), ("lp-warm", 1)):
+        plan = plan_automaton(sc, backend=backend)
+        assert plan.status is PlanStatus.INFEASIBLE, (backend, plan.failure)
+        assert plan.extras["refinement"] == refinement
+        assert 0.6696 <= plan.failure.xi <= 0.6708, (backend, plan.failure)
