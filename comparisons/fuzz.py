@@ -74,6 +74,7 @@ from comparisons.harness import (
 )
 from comparisons.random_scenarios import scenario_kind
 from comparisons.random_terrain import DEFAULT_CORPUS, corpus_dicts, corpus_label
+from comparisons.runner import REFINED_NOTE
 
 # Relative agreement of automaton durations over oracle backends. The backends
 # answer the same polygon queries to ~1e-9 (LP optimality vs. exact half-spaces);
@@ -431,9 +432,9 @@ def _failure_lists(results: list[RunResult], checks: list[Check],
                      f"{what} ({r.wall_time:.2f} s)")
     if not bad:
         lines.append("None.")
-    refined = sorted((r for r in results if r.spec.method == "automaton"
-                      and "finer steps" in r.notes), key=lambda r: (r.scenario,
-                                                                    r.spec.backend or ""))
+    mark = REFINED_NOTE.split("{}")[1]
+    refined = sorted((r for r in results if r.spec.method == "automaton" and mark in r.notes),
+                     key=lambda r: (r.scenario, r.spec.backend or ""))
     if refined:
         lines += ["", "Planned again at finer steps (the default steps failed; "
                   "`plan_automaton`'s refinement):", ""]

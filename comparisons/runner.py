@@ -43,6 +43,11 @@ def _load(source: str | dict):
 
 
 
+# The note of a row whose automaton plan was made at finer steps than given (the fuzz
+# report lists those rows by it).
+REFINED_NOTE = "planned at {}x finer steps (the given ones failed)"
+
+
 class _RunTimeout(BaseException):
     """The harness' wall-clock limit on one run expired (a BaseException, so a
     method's own ``except Exception`` cannot swallow it)."""
@@ -107,8 +112,7 @@ def execute(source: str | dict, spec: RunSpec, timeout: float | None = None) -> 
     if solver_status and not notes:
         notes = f"solver status {solver_status}"
     if extras.get("refinement", 1) > 1:  # the automaton's retry at finer steps
-        notes = (notes + "; " if notes else "") + (
-            f"planned at {extras['refinement']}x finer steps (the given ones failed)")
+        notes = (notes + "; " if notes else "") + REFINED_NOTE.format(extras["refinement"])
     texts = sorted({str(w.message).split(".")[0] for w in caught
                     if not issubclass(w.category, DeprecationWarning | RuntimeWarning)})
     if texts:
