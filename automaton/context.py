@@ -250,7 +250,7 @@ class Context:
         if not self.bps[j] <= x_p <= self.bps[j + 1]:
             return False
         blo, bhi = self.eng.b_ranges(x_p)
-        return not blo[k] <= bhi[k]
+        return not bhi[k] - blo[k] > SIDE * max(1.0, abs(float(bhi[k])))
 
     def vanished(self, xi: float, b: float, j: int, sigma: int, k: int):
         """Stance ``k``'s polygon ends at ``xi`` inside its window: hand over, or stop.

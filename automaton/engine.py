@@ -162,11 +162,18 @@ class OracleEngine(Engine):
         return hit
 
     def u_ranges(self, xi, b):
+        """Exact slices of the stances whose own b range holds ``b``: an LP's
+        feasibility tolerance also answers a slice up to ~1e-6 b beyond a polygon's
+        tip, where its ``b_ranges`` (and the faces engines) read it empty. A mode
+        taken there integrated outside the polygon and its best-stance event never
+        fired again (terrain_s19_043 on lp-warm: a 9 N residual)."""
         self.evaluations += 1
         lo = np.full(self.n, EMPTY_LO)
         hi = np.full(self.n, EMPTY_HI)
         for k in self._valid(xi):
-            lo[k], hi[k] = self._slice_of(xi, b, int(k))
+            blo, bhi = self._b_range_of(xi, int(k))
+            if blo <= b <= bhi:
+                lo[k], hi[k] = self._slice_of(xi, b, int(k))
         return lo, hi
 
     def _valid(self, xi: float) -> list[int]:

@@ -110,6 +110,20 @@ a plan failed its check:
   interval's midpoint found it, 0.82 N (188: 1.39 N), solver_error on both
   backends. A verified plan that fails is now planned again with 4x (then 16x)
   finer steps (``plan_automaton``'s refinement): both pass at 4x.
+* ``fuzz_terrain_s19_043`` (seed 19, lp-warm and lp-cold): after FF's forced
+  deceleration at a V of the MVC, AF took a stance 5.5e-7 above its ``b_max``:
+  its fixed-``b`` LP is feasible there within HiGHS' tolerance (a polygon's tip),
+  where faces and the LP's own ``b_ranges`` read it empty. The arc ran outside the
+  polygon and its curve event fired 1.7e-6 off the curve: 9 N in the check, at every
+  refinement. The LP engine's ``u_ranges`` now answers only inside each stance's
+  own ``b`` range, as the faces engines do.
+* ``fuzz_terrain_s21_088`` (seed 21, lp-warm): a stance's polygon vanishes at
+  xi = 1.5872278 m, where the LP sees, for 0.8 um before the edge, a sliver
+  ``b_min = b_max`` (the speed cap). DB's ``b_min`` event fired on that jump,
+  read as a curve crossing (the sliver is not "empty" ahead), and the slide along
+  that ``b_min`` started at b = 0 from b = 3.57: the check rejected it by 3.8e12 N
+  (T 2.17 s against 1.27 s). A range of zero width a probe ahead now counts as the
+  polygon ending (``Context.ends_ahead``), and the mode is handed over.
 
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
@@ -168,7 +182,8 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
                                   "fuzz_terrain_s14_058", "fuzz_terrain_s15_139",
                                   "fuzz_terrain_s15_198", "fuzz_terrain_s19_014",
                                   "fuzz_terrain_s19_178", "fuzz_terrain_s22_166",
-                                  "fuzz_terrain_s23_082", "fuzz_terrain_s23_188"])
+                                  "fuzz_terrain_s23_082", "fuzz_terrain_s23_188",
+                                  "fuzz_terrain_s19_043", "fuzz_terrain_s21_088"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}
@@ -179,6 +194,38 @@ def test_fuzz_disagreement_backends_agree(name: str) -> None:
         assert report.passes(sc), (backend, report)
         durations[backend] = plan.duration
     assert durations["lp-warm"] == pytest.approx(durations["faces"], rel=BACKEND_REL_TOL)
+
+
+def test_an_lp_slice_outside_its_stance_b_range_is_empty() -> None:
+    """fuzz_terrain_s19_043's premise and rule: on the MVC at this xi (the
+    ``b_max`` of ``floor0_3+floor0_4``), ``floor0_2+floor0_4``'s own ``b_max`` is
+    5.5e-7 lower, yet its fixed-``b`` LP answers a slice (HiGHS' feasibility
+    tolerance at the polygon's tip). The LP engine reads it empty, as faces does."""
+    import numpy as np
+
+    from automaton.engine import OracleEngine, make_engine
+    from formulations.oracle import Oracle
+
+    sc = load_scenario(str(HERE / "fuzz_terrain_s19_043.toml"))
+    k = [s.name for s in sc.stances].index("floor0_2+floor0_4")
+    xi = 0.245873387198
+    faces = make_engine(Oracle(sc, "faces"))
+    lp = make_engine(Oracle(sc, "lp-warm"))
+    assert isinstance(lp, OracleEngine)
+    b = float(np.max(faces.b_ranges(xi)[1]))  # the MVC there
+    blo, bhi = lp.b_ranges(xi)
+    assert 4e-7 < b - bhi[k] < 7e-7
+    raw_lo, raw_hi = lp.oracle.stances[k].u_range(np.array([xi]), np.array([b]))
+    assert raw_lo[0] <= raw_hi[0], "the LP no longer answers a slice here: premise gone"
+    lo, hi = lp.u_ranges(xi, b)
+    assert not lo[k] <= hi[k]
+    f_lo, f_hi = faces.u_ranges(xi, b)
+    assert not f_lo[k] <= f_hi[k]
+    # inside the range both answer the same slice (HiGHS' 1e-7 tolerance)
+    b_in = float(bhi[k]) - 1e-6
+    lo, hi = lp.u_ranges(xi, b_in)
+    f_lo, f_hi = faces.u_ranges(xi, b_in)
+    assert lo[k] == pytest.approx(f_lo[k], abs=1e-6) and hi[k] == pytest.approx(f_hi[k], abs=1e-6)
 
 
 def test_untraversable_terrain_is_infeasible_on_every_backend_at_one_xi() -> None:
