@@ -104,3 +104,27 @@ def test_an_undecided_min_b_of_a_sliver_is_its_top():
     assert faces.status is PlanStatus.INFEASIBLE
     assert warm.status is PlanStatus.INFEASIBLE, warm.failure
     assert warm.failure.xi == pytest.approx(faces.failure.xi, abs=1e-6)
+
+
+@pytest.mark.parametrize("backend", ["lp-cold", "lp-warm"])
+def test_max_b_undecided_by_each_retry_alone_is_decided_by_both_simplex_changes(backend):
+    """terrain_s22_068 (untraversable): ``floor0_3``'s polygon vanishes here (the face
+    form: b_max 4.0672 at 0.6038 m, empty from 0.60381718 m); "max b" stays Unknown
+    with unscaled simplex, with primal simplex and with presolve, and unscaled primal
+    simplex decides it, within HiGHS' feasibility tolerance of the face form's top
+    just before. Every backend then reaches the face form's verdict at one xi."""
+    sc = load_scenario(str(REGRESSIONS / "fuzz_terrain_s22_068.toml"))
+    stance = sc.stance("floor0_3")
+    xi = 0.6038171882459578  # found by the lp-warm automaton
+    faces = make_stance_oracle(sc, stance, "faces")
+    assert faces.b_range(xi)[1][0] == -math.inf  # empty on the face form
+    oracle = make_stance_oracle(sc, stance, backend)
+    z = oracle.solve(xi, 0.0, -1.0)  # max b: raised SolverError before
+    assert oracle.undecided_retries >= 4, "the LP no longer stalls here: update xi"
+    b_before = faces.b_range(0.6038)[1][0]
+    assert z is None or abs(z[oracle.model.col_b] - b_before) <= 1e-3 * b_before
+    plans = {be: plan_automaton(sc, backend=be) for be in ("faces", backend)}
+    for be, plan in plans.items():
+        assert plan.status is PlanStatus.INFEASIBLE, (be, plan.failure)
+    # the zero-speed point, located by both to the integration's ~1e-8
+    assert plans[backend].failure.xi == pytest.approx(plans["faces"].failure.xi, abs=1e-6)

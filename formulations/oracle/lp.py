@@ -39,8 +39,11 @@ _DEFINITE_STATUSES = (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatu
 # stance's polygon vanishes inside its validity window (max b exactly there) both simplex
 # retries stay undecided and presolve decides it infeasible, as the face form reads it
 # (terrain seed 15, scenarios 51, 91, 189, 192; seed 19, 78).
-_UNDECIDED_RETRIES = (("simplex_scale_strategy", 0), ("simplex_strategy", 4),
-                      ("presolve", "on"))
+# The last, both simplex changes at once: at terrain seed 22, scenario 68 a polygon
+# vanishes at the xi of a "max b" that stays undecided through each alone and presolve.
+_UNDECIDED_RETRIES: tuple[dict[str, int | str], ...] = (
+    {"simplex_scale_strategy": 0}, {"simplex_strategy": 4}, {"presolve": "on"},
+    {"simplex_scale_strategy": 0, "simplex_strategy": 4})
 # Relative improvement below which support-function expansion of the polygon
 # stops; HiGHS' primal/dual feasibility tolerance is 1e-7 on O(1) scaled data.
 _SUPPORT_TOL = 1e-9
@@ -261,12 +264,14 @@ class LPStanceOracle(StanceOracle):
         starts from scratch; the options are restored afterwards so the
         warm model keeps its normal behaviour.
         """
-        for option, value in _UNDECIDED_RETRIES:
-            _, default = h.getOptionValue(option)  # (status, value)
-            h.setOptionValue(option, value)
+        for options in _UNDECIDED_RETRIES:
+            defaults = {option: h.getOptionValue(option)[1] for option in options}
+            for option, value in options.items():
+                h.setOptionValue(option, value)
             h.clearSolver()
             h.run()
-            h.setOptionValue(option, default)
+            for option, value in defaults.items():
+                h.setOptionValue(option, value)
             self.undecided_retries += 1
             status = h.getModelStatus()
             if status in _DEFINITE_STATUSES:
