@@ -51,16 +51,19 @@ from .engine import Engine, make_engine
 from .machine import Automaton
 from .states import Abort, State
 
-__all__ = ["REFINE", "REFINEMENTS", "plan_automaton"]
+__all__ = ["REFINE", "REFINEMENTS", "RTOL", "plan_automaton"]
 
 # A verified plan that fails is planned again with both steps this many times finer,
-# at most this many times (4x and 16x: terrain_s23_082 and 188 pass at 4x).
+# at most this many times (4x and 16x: terrain_s23_082 and 188 pass at 4x), and at an
+# RK45 rtol no looser than the default (a looser one samples the arcs only as finely
+# as it resolves them: hill_single at rtol 1e-6 failed the check at every step size).
 REFINE = 4
 REFINEMENTS = 2
+RTOL = 1e-8
 
 
 def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: float | None = None,
-                   sample_step: float | None = None, rtol: float = 1e-8,
+                   sample_step: float | None = None, rtol: float = RTOL,
                    oracle: Oracle | None = None, engine: Engine | None = None,
                    verify: bool = True, compiled: bool = True) -> Plan:
     """Minimum-time speed profile by the hybrid bang-bang automaton (paper §IV, Fig. 7).
@@ -88,10 +91,11 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
         reference of every bound, so it never reports an infeasible profile as
         a success. With ``verify``, a ``solver_error`` (a failed check, or a
         failure of the automaton itself) is planned again with both steps
-        ``REFINE`` times finer, up to ``REFINEMENTS`` times: a feature narrower
-        than the steps (a margin's dip between two samples, terrain_s23_082) is
-        resolved there; ``extras["refinement"]`` is the factor of the plan
-        returned (1: the steps given), and ``solve_time`` counts every attempt.
+        ``REFINE`` times finer, up to ``REFINEMENTS`` times, and at an ``rtol``
+        no looser than ``RTOL``: a feature narrower than the steps (a margin's
+        dip between two samples, terrain_s23_082) is resolved there;
+        ``extras["refinement"]`` is the factor of the plan returned (1: the steps
+        given), ``extras["rtol"]`` its rtol, and ``solve_time`` counts every attempt.
         ``False`` for timing the planner alone (the benchmarks): one attempt.
     compiled : use the compiled kernels (:mod:`automaton.kernels`) where the engine
         has them (the planar ``faces`` engine): FF / SA / sliding queries and the
@@ -112,7 +116,8 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     factor = 1
     first = None  # the attempt at the steps given
     while True:
-        plan, oracle = _plan_once(scenario, backend, scan / factor, sample / factor, rtol,
+        rtol_now = rtol if factor == 1 else min(rtol, RTOL)
+        plan, oracle = _plan_once(scenario, backend, scan / factor, sample / factor, rtol_now,
                                   oracle, engine, verify, compiled)
         if first is None:
             first = plan
@@ -125,6 +130,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
         first.failure = Failure(first.failure.xi, reason)
         plan = first
     plan.extras["refinement"] = factor
+    plan.extras["rtol"] = rtol if plan is first else rtol_now
     plan.build_time = first.build_time
     plan.solve_time = time.perf_counter() - t0
     return plan

@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from automaton import plan_automaton
+from automaton.planner import REFINE, RTOL
 from formulations.oracle import Oracle, available_backends
 from formulations.plan import PlanStatus
 from formulations.scenario_io import builtin_names, load_scenario, parse_scenario
@@ -546,3 +547,21 @@ def test_a_plan_failing_its_check_is_planned_again_finer():
     assert plan.check().passes(sc)
     assert len(plan.xi) > 2 * len(once.xi)  # sampled at the finer step
     assert plan_automaton(load_scenario("double_integrator")).extras["refinement"] == 1
+
+
+def test_a_loose_rtol_failing_the_check_is_planned_again_at_the_default():
+    """hill_single at rtol 1e-6: the arcs are sampled only as finely as that rtol
+    resolves them, and the check rejects the chords at every step size; the retry
+    runs at the default rtol and passes, within the default plan's duration to its
+    own accuracy (rtol 1e-8 integration, ~1e-6 relative duration: the assembly's
+    quadrature at the default steps vs 4x finer)."""
+    sc = load_scenario("hill_single")
+    loose = plan_automaton(sc, rtol=1e-6, verify=False)
+    assert not loose.check().passes(sc), "passes at rtol 1e-6 now: pick a looser rtol"
+    plan = plan_automaton(sc, rtol=1e-6)
+    assert plan.status is PlanStatus.SUCCESS, plan.failure
+    assert plan.extras["rtol"] == RTOL and plan.extras["refinement"] == REFINE
+    assert plan.check().passes(sc)
+    default = plan_automaton(sc)
+    assert default.extras["rtol"] == RTOL and default.extras["refinement"] == 1
+    assert plan.duration == pytest.approx(default.duration, rel=1e-6)
