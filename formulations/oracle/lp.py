@@ -270,8 +270,8 @@ class LPStanceOracle(StanceOracle):
                 h.setOptionValue(option, value)
             h.clearSolver()
             h.run()
-            for option, value in defaults.items():
-                h.setOptionValue(option, value)
+            for option, default in defaults.items():
+                h.setOptionValue(option, default)
             self.undecided_retries += 1
             status = h.getModelStatus()
             if status in _DEFINITE_STATUSES:
