@@ -495,6 +495,113 @@ def _breakdown_markdown(rows: list[dict], scenarios: list[str]) -> list[str]:
     return out
 
 
+# The speed targets the report is read against (each evaluated from this run's rows).
+TOPPRA_TARGET = 5.0  # toppra / faces at accuracy, every single-stance built-in
+COPP_TARGET = 1.0  # COPP / faces at accuracy (faster than COPP)
+LP_COLD_TARGET = 300.0  # lp-cold / faces, every built-in
+QUERY_TARGET = 100.0  # lp-warm engine query / compiled faces query, 2-D and 3-D
+CLI_TARGET_S = 1.0  # warm-cache `mctopp plan gap_hop` overhead, wall ("well under" it)
+LINEAR_TARGET = 2.0  # plan time / k at k copies of the path (quadratic growth reads k)
+# The stages of the breakdown that run outside compiled kernels: what a plan costs
+# even if every kernel took no time.
+PYTHON_STAGES = ("build", "other", "assembly")
+
+
+def _row_value(rows: Sequence[dict], section: str, scenario: str | None, metric: str,
+               size=None) -> float | None:
+    vals = [r["value"] for r in rows if r.get("section") == section and r["metric"] == metric
+            and (scenario is None or r["scenario"] == scenario)
+            and (size is None or r.get("size") == size)]
+    return float(vals[-1]) if vals else None
+
+
+def targets_markdown(rows: Sequence[dict]) -> list[str]:
+    """The "Targets" section: each speed target, this run's value, met or not, and for
+    a missed plan-time target what stands in the way, from the same run's breakdown.
+
+    ``rows``: every section's rows (each with its ``section``). A target whose section
+    was not measured is left out."""
+    backends = [r for r in rows if r.get("section") == "backends"]
+    table: list[str] = []
+
+    def verdict(ok: bool) -> str:
+        return "met" if ok else "**not met**"
+
+    blockers: list[str] = []
+    for sc in [s for s in SINGLE_STANCE if _value(backends, s, "automaton", "faces", "time_s")]:
+        faces = _value(backends, sc, "automaton", "faces", "time_s")
+        budgets = []
+        for method, target, label in (("toppra", TOPPRA_TARGET, "toppra / faces"),
+                                      ("copp", COPP_TARGET, "COPP / faces")):
+            acc = _at_accuracy(backends, sc, method)
+            if acc is None:
+                table.append(f"| {sc}: {label} at accuracy | >= {target:g}x | not reached | - |")
+                continue
+            ratio = acc["time"] / faces
+            op = ">=" if method == "toppra" else ">"
+            ok = ratio >= target if method == "toppra" else ratio > target
+            table.append(f"| {sc}: {label} at accuracy | {op} {target:g}x | {ratio:.2f}x "
+                         f"| {verdict(ok)} |")
+            if not ok:
+                budgets.append((acc["time"] / target, label))
+        total = _value(backends, sc, "automaton", "faces", "instrumented_time_s")
+        if budgets and total:
+            budget, label = min(budgets)
+            shares = {k: (_value(backends, sc, "automaton", "faces",
+                                 f"share_{k.replace(' ', '_')}_s") or 0.0) / total
+                      for k in BREAKDOWN}
+            python = sum(shares[k] for k in PYTHON_STAGES) * faces
+            blockers.append(
+                f"- {sc}: budget {budget * 1e3:.3f} ms ({label}), plan {faces * 1e3:.3f} ms; "
+                f"its stages outside compiled kernels ({', '.join(PYTHON_STAGES)}: "
+                f"{python * 1e3:.3f} ms, the breakdown's shares of the plan time) "
+                + ("alone exceed the budget." if python > budget else
+                   f"leave {(budget - python) * 1e3:.3f} ms for everything else (now "
+                   f"{(faces - python) * 1e3:.3f} ms)."))
+    cold_rows = [(sc, _value(backends, sc, "automaton", "lp-cold", "time_s"),
+                  _value(backends, sc, "automaton", "faces", "time_s"))
+                 for sc in dict.fromkeys(r["scenario"] for r in backends)]
+    for sc, cold, faces in cold_rows:
+        if cold and faces:
+            table.append(f"| {sc}: lp-cold / faces | >= {LP_COLD_TARGET:g}x "
+                         f"| {cold / faces:.0f}x | {verdict(cold / faces >= LP_COLD_TARGET)} |")
+    for sc in dict.fromkeys(r["scenario"] for r in rows if r.get("section") == "queries"):
+        lp = _row_value(rows, "queries", sc, "engine_query_us", "lp-warm")
+        comp = _row_value(rows, "queries", sc, "compiled_query_us", "faces")
+        if lp and comp:
+            table.append(f"| {sc}: lp-warm engine query / compiled faces query "
+                         f"| >= {QUERY_TARGET:g}x | {lp / comp:.0f}x "
+                         f"| {verdict(lp / comp >= QUERY_TARGET)} |")
+    cli = _row_value(rows, "compile", None, "cli_overhead_s")
+    command = next((r.get("text") for r in rows if r.get("section") == "compile"
+                    and r["metric"] == "cli_command"), None)
+    if cli is not None and command:
+        table.append(f"| `{command}`, warm cache: overhead (wall) "
+                     f"| < {CLI_TARGET_S * 1e3:.0f} ms | {cli * 1e3:.0f} ms "
+                     f"| {verdict(cli < CLI_TARGET_S)} |")
+    sizes = sorted({r["size"] for r in rows
+                    if r.get("section") == "scaling" and r["metric"] == "length_time_s"})
+    if len(sizes) > 1:
+        base = _row_value(rows, "scaling", None, "length_time_s", sizes[0])
+        worst = max(_row_value(rows, "scaling", None, "length_time_s", k) / base / k
+                    for k in sizes[1:])
+        table.append(f"| plan time / k at k copies of the path (k = "
+                     f"{', '.join(str(k) for k in sizes[1:])}) | <= {LINEAR_TARGET:g} (linear) "
+                     f"| {worst:.2f} (worst) | {verdict(worst <= LINEAR_TARGET)} |")
+    if not table:
+        return []
+    out = ["", "## Targets", "",
+           "Each speed target against this run's numbers (the tables below). toppra / "
+           "faces and COPP / faces: the peer's end-to-end time at the accuracy above over "
+           "the automaton's (faces, oracle build included).", "",
+           "| target | wanted | measured | |", "|---|---|---:|---|", *table]
+    if blockers:
+        out += ["", "What stands in the way of the missed plan-time targets (the budget is "
+                "the tightest missed target's time: the peer's time over the wanted "
+                "ratio):", "", *blockers]
+    return out
+
+
 SECTIONS = ("backends", "compile", "workers", "scaling", "3d", "queries")
 
 
@@ -559,6 +666,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = "python -m comparisons.bench_automaton " + " ".join(sys.argv[1:] if argv is None
                                                                   else argv)
     text = markdown(rows, command.strip(), args.accuracy, cpu=cpu, versions=vers)
+    text += "\n".join(targets_markdown(everything)) + "\n"
     extra = bench_compile.markdown(compile_rows, worker_rows, runs) \
         + bench_scaling.markdown(scale_rows, three_rows, query_rows)
     (out / "bench_automaton.md").write_text(text + "\n".join(extra) + "\n" if extra else text,

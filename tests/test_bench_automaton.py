@@ -124,3 +124,34 @@ def test_scaling_3d_and_queries(report):
     for heading in ("## Scaling", "ms per m", "ms per stance", "## 3-D", "prebuilt oracle",
                     "## Per-query time", "engine lp-warm", "compiled faces"):
         assert heading in md
+
+
+def test_targets_are_read_from_the_run_and_a_miss_names_its_blocker(report):
+    """The Targets section: met / not met per target from the rows, and for a missed
+    plan-time target the budget against the stages outside compiled kernels."""
+    from comparisons.bench_automaton import BREAKDOWN, PYTHON_STAGES, targets_markdown
+
+    def row(metric, value, method="automaton", backend="faces", grid="", sc="lipm"):
+        return {"section": "backends", "scenario": sc, "method": method, "backend": backend,
+                "grid": grid, "metric": metric, "value": value}
+
+    shares = {k: 0.0 for k in BREAKDOWN}
+    shares.update({"build": 0.2e-3, "other": 0.3e-3, "assembly": 0.1e-3, "arcs": 0.4e-3})
+    rows = [row("time_s", 1e-3), row("time_s", 0.5, backend="lp-cold"),
+            row("instrumented_time_s", 1e-3),
+            *(row(f"share_{k.replace(' ', '_')}_s", v) for k, v in shares.items()),
+            row("time_at_accuracy_s", 10e-3, method="toppra", backend="seidel", grid=50),
+            row("time_at_accuracy_s", 0.5e-3, method="copp", backend="topp2_ra", grid=50)]
+    text = "\n".join(targets_markdown(rows))
+    assert "| lipm: toppra / faces at accuracy | >= 5x | 10.00x | met |" in text
+    assert "| lipm: COPP / faces at accuracy | > 1x | 0.50x | **not met** |" in text
+    assert "| lipm: lp-cold / faces | >= 300x | 500x | met |" in text
+    # budget: COPP's 0.5 ms; the stages outside kernels take 0.6 of the 1 ms plan
+    assert set(PYTHON_STAGES) == {"build", "other", "assembly"}
+    assert "- lipm: budget 0.500 ms (COPP / faces), plan 1.000 ms" in text
+    assert "0.600 ms, the breakdown's shares of the plan time) alone exceed the budget." in text
+    # the quick run's report has the section, from its own rows
+    _, md = report
+    assert "## Targets" in md and "| double_integrator: toppra / faces at accuracy |" in md
+    assert "| `mctopp plan double_integrator`, warm cache: overhead (wall) | < 1000 ms |" in md
+    assert "| plan time / k at k copies of the path (k = 2) | <= 2 (linear) |" in md
