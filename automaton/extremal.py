@@ -67,6 +67,7 @@ from .tolerances import (
     M_TOL,
     PROBE,
     SAME_XI,
+    SLIDE_START,
     STIFF_STEPS,
 )
 
@@ -122,7 +123,14 @@ class Extremal:
                 piece, xi, b, what, info = self._integrate(xi, b, j, sigma, mode.k, state, ref,
                                                            mode.keep, mode.left)
             else:
+                x_in, b_in = xi, b
                 piece, xi, b, what, info = self.scans.slide(xi, j, sigma, mode, state, ref)
+                starts_at = piece.b[0] if piece is not None and len(piece.xi) else b
+                if abs(starts_at - b_in) > SLIDE_START * max(1.0, b_in):
+                    raise Abort(x_in, f"discontinuous profile: {state} slide on "
+                                f"{self.ctx.names[mode.k]}'s b_{mode.kind} starts at b = "
+                                f"{starts_at:.9g}, reached at b = {b_in:.9g}",
+                                PlanStatus.SOLVER_ERROR)
             if piece is not None and len(piece.xi) > 1:
                 pieces.append(piece)
             if what == Outcome.MVC and ref is not None and ref[1] <= xi <= ref[2] \

@@ -46,6 +46,11 @@ M_TOL = 1e-7
 # tangency between the DB curve and the MVC there, whose second-order contact
 # rounding and finite-difference slopes cannot resolve (changes T by ~1e-7).
 CP_OFFSET = 1e-6
+# A sliding mode starts on its curve where the profile reached it: a start farther
+# off the profile's b than this (relative, in b; events are located to ~1e-12) is a
+# jump of the profile at one point, never a verdict (terrain_s21_088 on lp-warm: a
+# b_min read across a polygon's sliver edge, a slide from b = 0 at b = 3.57).
+SLIDE_START = 1e-6
 # Backstop only: termination rests on the revisit rule (see Automaton.enter);
 # a plan of the built-ins or the fuzz corpus makes well under 100 transitions.
 MAX_TRANSITIONS = 5000

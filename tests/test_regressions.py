@@ -300,3 +300,38 @@ def test_a_no_stance_gap_narrower_than_the_steps_is_found_at_finer_ones() -> Non
         assert plan.status is PlanStatus.INFEASIBLE, (backend, plan.failure)
         assert plan.extras["refinement"] == refinement
         assert 0.6696 <= plan.failure.xi <= 0.6708, (backend, plan.failure)
+
+
+def test_a_slide_starting_off_the_profile_is_a_solver_error(monkeypatch) -> None:
+    """fuzz_terrain_s21_088 on lp-warm under the two rules before its fixes (a polygon
+    is "ending" only where its range is empty; the LP engine's slices are answered
+    outside a stance's own b range): DB's b_min event fires on a sliver's edge and
+    the slide along that b_min starts at b = 0 where the profile is at b = 3.57. The
+    plan was a "success" of 2.17 s unverified (the check rejected it by 3.8e12 N);
+    the slide's start is now checked against the profile, and a jump is an honest
+    solver_error even without the check."""
+    import numpy as np
+
+    from automaton import context, engine
+    from automaton.tolerances import PROBE
+
+    def ends_ahead_before(self, xi, j, sigma, k):
+        x_p = xi + sigma * PROBE * max(1.0, self.L)
+        if not self.bps[j] <= x_p <= self.bps[j + 1]:
+            return False
+        blo, bhi = self.eng.b_ranges(x_p)
+        return not blo[k] <= bhi[k]
+
+    def u_ranges_before(self, xi, b):
+        lo, hi = np.full(self.n, engine.EMPTY_LO), np.full(self.n, engine.EMPTY_HI)
+        for k in self._valid(xi):
+            lo[k], hi[k] = self._slice_of(xi, b, int(k))
+        return lo, hi
+
+    monkeypatch.setattr(context.Context, "ends_ahead", ends_ahead_before)
+    monkeypatch.setattr(engine.OracleEngine, "u_ranges", u_ranges_before)
+    sc = load_scenario(str(HERE / "fuzz_terrain_s21_088.toml"))
+    plan = plan_automaton(sc, backend="lp-warm", verify=False)
+    assert plan.status is PlanStatus.SOLVER_ERROR, (plan.status, plan.duration)
+    assert "discontinuous profile" in plan.failure.reason
+    assert plan.failure.xi == pytest.approx(1.5872278, abs=1e-6)
