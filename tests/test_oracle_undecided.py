@@ -14,6 +14,7 @@ import pytest
 
 from automaton import plan_automaton
 from formulations import load_scenario
+from formulations.errors import SolverError
 from formulations.oracle import make_stance_oracle
 from formulations.plan import PlanStatus
 
@@ -128,3 +129,27 @@ def test_max_b_undecided_by_each_retry_alone_is_decided_by_both_simplex_changes(
         assert plan.status is PlanStatus.INFEASIBLE, (be, plan.failure)
     # the zero-speed point, located by both to the integration's ~1e-8
     assert plans[backend].failure.xi == pytest.approx(plans["faces"].failure.xi, abs=1e-6)
+
+
+@pytest.mark.parametrize("backend", ["lp-cold", "lp-warm"])
+def test_max_b_undecided_through_every_retry_reads_as_empty(backend):
+    """terrain_s37_175: ``floor0_3+wall_0``'s polygon vanishes between 1.22017 m (the
+    face form: b_max 4.2166) and this xi (empty); "max b" here stays Unknown through
+    every retry (only HiGHS' PDLP answers, at a tolerance that also answers slices
+    outside polygons: terrain_s15_139's above). The b range reads empty, as the face
+    form's, and the backends plan the scenario as faces does."""
+    sc = load_scenario(str(REGRESSIONS / "fuzz_terrain_s37_175.toml"))
+    stance = sc.stance("floor0_3+wall_0")
+    xi = 1.220172809495866  # found by the lp-warm automaton
+    faces = make_stance_oracle(sc, stance, "faces")
+    assert faces.b_range(xi)[1][0] == -math.inf  # empty on the face form
+    oracle = make_stance_oracle(sc, stance, backend)
+    with pytest.raises(SolverError):
+        oracle.solve(xi, 0.0, -1.0)  # max b alone: undecided (the premise)
+    lo, hi = oracle.b_range(xi)  # raised SolverError before
+    assert lo[0] == math.inf and hi[0] == -math.inf
+    plans = {be: plan_automaton(sc, backend=be) for be in ("faces", backend)}
+    for be, plan in plans.items():
+        assert plan.status is PlanStatus.SUCCESS, (be, plan.failure)
+        assert plan.extras["refinement"] == 1
+    assert plans[backend].duration == pytest.approx(plans["faces"].duration, rel=1e-6)

@@ -39,8 +39,8 @@ _DEFINITE_STATUSES = (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatu
 # stance's polygon vanishes inside its validity window (max b exactly there) both simplex
 # retries stay undecided and presolve decides it infeasible, as the face form reads it
 # (terrain seed 15, scenarios 51, 91, 189, 192; seed 19, 78).
-# The last, both simplex changes at once: at terrain seed 22, scenario 68 a polygon
-# vanishes at the xi of a "max b" that stays undecided through each alone and presolve.
+# Last, both simplex changes at once: at terrain seed 22, scenario 68 a polygon vanishes
+# at the xi of a "max b" that stays undecided through each alone and presolve.
 _UNDECIDED_RETRIES: tuple[dict[str, int | str], ...] = (
     {"simplex_scale_strategy": 0}, {"simplex_strategy": 4}, {"presolve": "on"},
     {"simplex_scale_strategy": 0, "simplex_strategy": 4})
@@ -307,7 +307,15 @@ class LPStanceOracle(StanceOracle):
         return lo.reshape(xi_arr.shape), hi.reshape(xi_arr.shape)
 
     def _b_range_one(self, xi: float) -> tuple[float, float]:
-        top = self._run(xi, 0.0, -1.0, None)
+        try:
+            top = self._run(xi, 0.0, -1.0, None)
+        except SolverError:
+            # max b undecided through every retry: the polygon is at the verge of
+            # emptiness, where the face form reads it empty (terrain seed 37, scenario
+            # 175: a polygon vanishing within 3e-6 m before; only HiGHS' first-order
+            # PDLP answers, and its tolerance also answers slices outside polygons).
+            # Empty loses a sliver of measure zero at most.
+            top = None
         if top is None:
             return EMPTY_LO, EMPTY_HI
         try:
