@@ -76,17 +76,23 @@ def test_undecided_lp_above_the_b_range_is_empty(backend):
 REGRESSIONS = Path(__file__).parent / "regressions"
 
 
+def _vanishing(name: str, stance_name: str, xi: float, backend: str):
+    """``(scenario, faces oracle, backend's oracle)`` of a regression where the stance's
+    polygon has vanished at ``xi``: the premise, the face form reads it empty there."""
+    sc = load_scenario(str(REGRESSIONS / f"{name}.toml"))
+    stance = sc.stance(stance_name)
+    faces = make_stance_oracle(sc, stance, "faces")
+    assert faces.b_range(xi)[1][0] == -math.inf  # empty on the face form
+    return sc, faces, make_stance_oracle(sc, stance, backend)
+
+
 @pytest.mark.parametrize("backend", ["lp-cold", "lp-warm"])
 def test_max_b_where_a_polygon_vanishes_is_decided_by_presolve(backend):
     """terrain_s15_051: ``floor0_1+floor0_4``'s polygon vanishes at this xi, inside its
     validity window; "max b" stays Unknown through both simplex retries, and the
     third (presolve) decides it. The face form reads the stance as empty there."""
-    sc = load_scenario(str(REGRESSIONS / "fuzz_terrain_s15_051.toml"))
-    stance = sc.stance("floor0_1+floor0_4")
     xi = 0.06453524442641725
-    faces = make_stance_oracle(sc, stance, "faces")
-    assert faces.b_range(xi)[1][0] == -math.inf  # empty on the face form
-    oracle = make_stance_oracle(sc, stance, backend)
+    _, faces, oracle = _vanishing("fuzz_terrain_s15_051", "floor0_1+floor0_4", xi, backend)
     z = oracle.solve(xi, 0.0, -1.0)  # max b: raised SolverError before
     assert oracle.undecided_retries >= 3, "the LP no longer stalls here: update xi"
     b_before = faces.b_range(xi - 1e-6)[1][0]  # the polygon's top just before
@@ -114,12 +120,8 @@ def test_max_b_undecided_by_each_retry_alone_is_decided_by_both_simplex_changes(
     with unscaled simplex, with primal simplex and with presolve, and unscaled primal
     simplex decides it, within HiGHS' feasibility tolerance of the face form's top
     just before. Every backend then reaches the face form's verdict at one xi."""
-    sc = load_scenario(str(REGRESSIONS / "fuzz_terrain_s22_068.toml"))
-    stance = sc.stance("floor0_3")
     xi = 0.6038171882459578  # found by the lp-warm automaton
-    faces = make_stance_oracle(sc, stance, "faces")
-    assert faces.b_range(xi)[1][0] == -math.inf  # empty on the face form
-    oracle = make_stance_oracle(sc, stance, backend)
+    sc, faces, oracle = _vanishing("fuzz_terrain_s22_068", "floor0_3", xi, backend)
     z = oracle.solve(xi, 0.0, -1.0)  # max b: raised SolverError before
     assert oracle.undecided_retries >= 4, "the LP no longer stalls here: update xi"
     b_before = faces.b_range(0.6038)[1][0]
@@ -138,12 +140,8 @@ def test_max_b_undecided_through_every_retry_reads_as_empty(backend):
     every retry (only HiGHS' PDLP answers, at a tolerance that also answers slices
     outside polygons: terrain_s15_139's above). The b range reads empty, as the face
     form's, and the backends plan the scenario as faces does."""
-    sc = load_scenario(str(REGRESSIONS / "fuzz_terrain_s37_175.toml"))
-    stance = sc.stance("floor0_3+wall_0")
     xi = 1.220172809495866  # found by the lp-warm automaton
-    faces = make_stance_oracle(sc, stance, "faces")
-    assert faces.b_range(xi)[1][0] == -math.inf  # empty on the face form
-    oracle = make_stance_oracle(sc, stance, backend)
+    sc, _, oracle = _vanishing("fuzz_terrain_s37_175", "floor0_3+wall_0", xi, backend)
     with pytest.raises(SolverError):
         oracle.solve(xi, 0.0, -1.0)  # max b alone: undecided (the premise)
     lo, hi = oracle.b_range(xi)  # raised SolverError before
