@@ -245,7 +245,10 @@ class Context:
         return int(ties[np.argmax(p2[ties])])
 
     def ends_ahead(self, xi: float, j: int, sigma: int, k: int) -> bool:
-        """Stance ``k``'s polygon is empty a probe ``PROBE L`` past ``xi`` (in window ``j``)."""
+        """Stance ``k``'s polygon is empty a probe ``PROBE L`` past ``xi`` (in window ``j``),
+        or a sliver: a b range no wider than ``SIDE max(1, b_max)``, which no profile
+        runs inside (an LP's answer for 0.8 um before a polygon's edge, ``b_min =
+        b_max``: terrain_s21_088 on lp-warm)."""
         x_p = xi + sigma * PROBE * max(1.0, self.L)
         if not self.bps[j] <= x_p <= self.bps[j + 1]:
             return False
