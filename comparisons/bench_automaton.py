@@ -500,7 +500,9 @@ TOPPRA_TARGET = 5.0  # toppra / faces at accuracy, every single-stance built-in
 COPP_TARGET = 1.0  # COPP / faces at accuracy (faster than COPP)
 LP_COLD_TARGET = 300.0  # lp-cold / faces, every built-in
 QUERY_TARGET = 100.0  # lp-warm engine query / compiled faces query, 2-D and 3-D
-CLI_TARGET_S = 1.0  # warm-cache `mctopp plan gap_hop` overhead, wall ("well under" it)
+# warm-cache `mctopp plan gap_hop` overhead, wall: "well under 1 s", read as at most
+# half of it (an overhead just under 1 s is under, not well under)
+CLI_TARGET_S = 0.5
 LINEAR_TARGET = 2.0  # plan time / k at k copies of the path (quadratic growth reads k)
 # The stages of the breakdown that run outside compiled kernels: what a plan costs
 # even if every kernel took no time.
@@ -527,10 +529,9 @@ def targets_markdown(rows: Sequence[dict]) -> list[str]:
     def verdict(ok: bool) -> str:
         return "met" if ok else "**not met**"
 
-    blockers: list[str] = []
+    budgets: dict[str, list[tuple[float, str]]] = {}  # scenario -> missed (budget s, target)
     for sc in [s for s in SINGLE_STANCE if _value(backends, s, "automaton", "faces", "time_s")]:
         faces = _value(backends, sc, "automaton", "faces", "time_s")
-        budgets = []
         for method, target, label in (("toppra", TOPPRA_TARGET, "toppra / faces"),
                                       ("copp", COPP_TARGET, "COPP / faces")):
             acc = _at_accuracy(backends, sc, method)
@@ -543,28 +544,35 @@ def targets_markdown(rows: Sequence[dict]) -> list[str]:
             table.append(f"| {sc}: {label} at accuracy | {op} {target:g}x | {ratio:.2f}x "
                          f"| {verdict(ok)} |")
             if not ok:
-                budgets.append((acc["time"] / target, label))
-        total = _value(backends, sc, "automaton", "faces", "instrumented_time_s")
-        if budgets and total:
-            budget, label = min(budgets)
-            shares = {k: (_value(backends, sc, "automaton", "faces",
-                                 f"share_{k.replace(' ', '_')}_s") or 0.0) / total
-                      for k in BREAKDOWN}
-            python = sum(shares[k] for k in PYTHON_STAGES) * faces
-            blockers.append(
-                f"- {sc}: budget {budget * 1e3:.3f} ms ({label}), plan {faces * 1e3:.3f} ms; "
-                f"its stages outside compiled kernels ({', '.join(PYTHON_STAGES)}: "
-                f"{python * 1e3:.3f} ms, the breakdown's shares of the plan time) "
-                + ("alone exceed the budget." if python > budget else
-                   f"leave {(budget - python) * 1e3:.3f} ms for everything else (now "
-                   f"{(faces - python) * 1e3:.3f} ms)."))
-    cold_rows = [(sc, _value(backends, sc, "automaton", "lp-cold", "time_s"),
-                  _value(backends, sc, "automaton", "faces", "time_s"))
-                 for sc in dict.fromkeys(r["scenario"] for r in backends)]
-    for sc, cold, faces in cold_rows:
+                budgets.setdefault(sc, []).append((acc["time"] / target, label))
+    for sc in dict.fromkeys(r["scenario"] for r in backends):
+        cold = _value(backends, sc, "automaton", "lp-cold", "time_s")
+        faces = _value(backends, sc, "automaton", "faces", "time_s")
         if cold and faces:
+            ok = cold / faces >= LP_COLD_TARGET
             table.append(f"| {sc}: lp-cold / faces | >= {LP_COLD_TARGET:g}x "
-                         f"| {cold / faces:.0f}x | {verdict(cold / faces >= LP_COLD_TARGET)} |")
+                         f"| {cold / faces:.0f}x | {verdict(ok)} |")
+            if not ok:
+                budgets.setdefault(sc, []).append((cold / LP_COLD_TARGET, "lp-cold / faces"))
+    blockers: list[str] = []
+    for sc, missed in budgets.items():
+        faces = _value(backends, sc, "automaton", "faces", "time_s")
+        total = _value(backends, sc, "automaton", "faces", "instrumented_time_s")
+        if not total:
+            continue
+        budget, label = min(missed)
+        shares = {k: (_value(backends, sc, "automaton", "faces",
+                             f"share_{k.replace(' ', '_')}_s") or 0.0) / total
+                  for k in BREAKDOWN}
+        python = sum(shares[k] for k in PYTHON_STAGES) * faces
+        blockers.append(
+            f"- {sc}: budget {budget * 1e3:.3f} ms ({label}), plan {faces * 1e3:.3f} ms; "
+            f"its stages outside compiled kernels ({', '.join(PYTHON_STAGES)}: "
+            f"{python * 1e3:.3f} ms, of which build {shares['build'] * faces * 1e3:.3f} ms; "
+            "the breakdown's shares of the plan time) "
+            + ("alone exceed the budget." if python > budget else
+               f"leave {(budget - python) * 1e3:.3f} ms for everything else (now "
+               f"{(faces - python) * 1e3:.3f} ms)."))
     for sc in dict.fromkeys(r["scenario"] for r in rows if r.get("section") == "queries"):
         lp = _row_value(rows, "queries", sc, "engine_query_us", "lp-warm")
         comp = _row_value(rows, "queries", sc, "compiled_query_us", "faces")
@@ -577,8 +585,16 @@ def targets_markdown(rows: Sequence[dict]) -> list[str]:
                     and r["metric"] == "cli_command"), None)
     if cli is not None and command:
         table.append(f"| `{command}`, warm cache: overhead (wall) "
-                     f"| < {CLI_TARGET_S * 1e3:.0f} ms | {cli * 1e3:.0f} ms "
-                     f"| {verdict(cli < CLI_TARGET_S)} |")
+                     f"| well under 1000 ms (<= {CLI_TARGET_S * 1e3:.0f}) | {cli * 1e3:.0f} ms "
+                     f"| {verdict(cli <= CLI_TARGET_S)} |")
+        floor = _row_value(rows, "compile", None, "library_floor_s")
+        if cli > CLI_TARGET_S and floor is not None:
+            blockers.append(
+                f"- `{command}`: overhead {cli * 1e3:.0f} ms, of which the libraries' own "
+                f"floor {floor * 1e3:.0f} ms (a process importing numpy, scipy.interpolate "
+                "and numba and making numba's first call; see Compile cost): "
+                + ("the floor alone exceeds the target." if floor > CLI_TARGET_S else
+                   f"{(cli - floor) * 1e3:.0f} ms above it."))
     sizes = sorted({r["size"] for r in rows
                     if r.get("section") == "scaling" and r["metric"] == "length_time_s"})
     if len(sizes) > 1:
@@ -596,8 +612,8 @@ def targets_markdown(rows: Sequence[dict]) -> list[str]:
            "the automaton's (faces, oracle build included).", "",
            "| target | wanted | measured | |", "|---|---|---:|---|", *table]
     if blockers:
-        out += ["", "What stands in the way of the missed plan-time targets (the budget is "
-                "the tightest missed target's time: the peer's time over the wanted "
+        out += ["", "What stands in the way of the missed targets (a plan's budget is its "
+                "tightest missed target's time: the other side's time over the wanted "
                 "ratio):", "", *blockers]
     return out
 

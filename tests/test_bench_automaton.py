@@ -149,9 +149,18 @@ def test_targets_are_read_from_the_run_and_a_miss_names_its_blocker(report):
     # budget: COPP's 0.5 ms; the stages outside kernels take 0.6 of the 1 ms plan
     assert set(PYTHON_STAGES) == {"build", "other", "assembly"}
     assert "- lipm: budget 0.500 ms (COPP / faces), plan 1.000 ms" in text
-    assert "0.600 ms, the breakdown's shares of the plan time) alone exceed the budget." in text
+    assert "0.600 ms, of which build 0.200 ms; the breakdown's shares of the plan time) " \
+           "alone exceed the budget." in text
+    # a missed lp-cold target has its budget too, the tightest one named
+    rows[1]["value"] = 0.15  # lp-cold 150x: budget 0.5 ms, as COPP's
+    rows[-1]["value"] = 0.9e-3  # COPP at 0.9x: budget 0.9 ms, lp-cold's is tighter
+    text = "\n".join(targets_markdown(rows))
+    assert "| lipm: lp-cold / faces | >= 300x | 150x | **not met** |" in text
+    assert "- lipm: budget 0.500 ms (lp-cold / faces), plan 1.000 ms" in text
+    assert "leave" not in text
     # the quick run's report has the section, from its own rows
     _, md = report
     assert "## Targets" in md and "| double_integrator: toppra / faces at accuracy |" in md
-    assert "| `mctopp plan double_integrator`, warm cache: overhead (wall) | < 1000 ms |" in md
+    assert "| `mctopp plan double_integrator`, warm cache: overhead (wall) " \
+           "| well under 1000 ms (<= 500) |" in md
     assert "| plan time / k at k copies of the path (k = 2) | <= 2 (linear) |" in md
