@@ -316,7 +316,7 @@ def values(data, arc, ref, eta: float, b: float) -> tuple[int, float, np.ndarray
 def solve(data, arc, ref, span: float, b0: float, first_step: float | None, max_step: float,
           rtol: float, atol: float, u_tol: float, floor: float, defect_runs: int,
           stiff_steps: int, probes_at: np.ndarray, sample_step: float, length: float,
-          kappa: float) -> ArcSolution | None:
+          kappa: float, probe_events: bool = False) -> ArcSolution | None:
     """RK45 runs under defect control (the planner's ``_solve`` rule), compiled.
 
     From the first step whose dense output misses the ODE by more than ``u_tol``
@@ -329,10 +329,12 @@ def solve(data, arc, ref, span: float, b0: float, first_step: float | None, max_
     (:attr:`ArcSolution.samples`, the rules of :func:`automaton.integration.arc_samples`
     with ``sample_step``, ``rtol``, ``u_tol``, the path ``length`` and curvature
     ``kappa``); a failed integration is a solution with a negative status and no steps.
+    ``probe_events``: a step whose events cross inside it and back is redone too (the
+    planner's refinement attempts, :class:`automaton.context.Context`).
     """
     out = kernels.arc_solve_2d(data, arc, ref, span, b0, first_step or 0.0, max_step, rtol,
                                atol, u_tol, floor, defect_runs, stiff_steps, probes_at,
-                               sample_step, length, kappa)
+                               sample_step, length, kappa, bool(probe_events))
     code = out[0]
     if code == 1:
         return None

@@ -48,8 +48,11 @@ class Context:
     """
 
     def __init__(self, scenario: Scenario, engine: Engine, scan_step: float, sample_step: float,
-                 rtol: float, compiled: bool = True):
+                 rtol: float, compiled: bool = True, probe_events: bool = False):
         self.sc = scenario
+        # The arcs' defect control also redoes a step whose events cross inside it and
+        # back (automaton.integration.first_defective_step; the refinement attempts).
+        self.probe_events = probe_events
         self.eng = engine
         self.L = scenario.length
         self.cap = scenario.b_cap

@@ -214,7 +214,7 @@ class Extremal:
                                      1e-15 * max(1.0, cap), self.ctx.u_tol,
                                      DEFECT_FLOOR * max(1.0, self.ctx.L), DEFECT_RUNS, STIFF_STEPS,
                                      DEFECT_AT, self.ctx.sample_step, self.ctx.L,
-                                     self.ctx.kappa)
+                                     self.ctx.kappa, self.ctx.probe_events)
                 if sol is not None:
                     names = compiled.EVENT_NAMES
                     if sol.status < 0:

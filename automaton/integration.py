@@ -105,7 +105,8 @@ def solve(ctx: Context, rhs, span, b0, events, first_step, x0, max_step=math.inf
                 sol = stiff
         if sol.status < 0:
             raise Abort(x0, f"integrator failed: {sol.message}", PlanStatus.SOLVER_ERROR)
-        bad = first_defective_step(ctx, sol, rhs, floor) if controlled else None
+        bad = first_defective_step(ctx, sol, rhs, floor,
+                                   events if ctx.probe_events else None) if controlled else None
         # Out of runs: the last one as it stands, and then (a redone stretch ends short
         # of the arc's end) free steps without defect control to its event or the end.
         exhausted = controlled and n_done >= DEFECT_RUNS
@@ -126,9 +127,16 @@ def solve(ctx: Context, rhs, span, b0, events, first_step, x0, max_step=math.inf
         until, fs = float(sol.t[bad + 1]), None
     return Composite(parts)
 
-def first_defective_step(ctx: Context, sol, rhs, floor: float) -> int | None:
+def first_defective_step(ctx: Context, sol, rhs, floor: float, events=None) -> int | None:
     """Index of the first step of ``sol`` longer than ``floor`` whose dense output
-    misses the ODE by more than ``u_tol`` (see :func:`solve`), else ``None``."""
+    misses the ODE by more than ``u_tol`` (see :func:`solve`), else ``None``.
+
+    ``events`` (the run's, ``Context.probe_events``): also a step where an event below
+    zero at its start is at or above zero at a probe. Events are found where they
+    change sign between step ends; one that crosses and returns inside a step goes
+    unseen (terrain_s41_068 on lp-warm: AF 4.9 mm above its stance's ``b_max`` inside
+    one 6.7 mm step, 5 N in the check at every step size), and the redone step's ends
+    land inside it."""
     t = sol.t
     if len(t) < 2:
         return None
@@ -145,8 +153,18 @@ def first_defective_step(ctx: Context, sol, rhs, floor: float) -> int | None:
     defect = np.array([abs(0.5 * g - 0.5 * rhs(e, [bb])[0])
                        for e, bb, g in zip(probes.tolist(), v[:m].tolist(), slope.tolist(),
                                            strict=True)]).reshape(len(h), -1).max(axis=1)
-    bad = np.flatnonzero((defect > ctx.u_tol) & (h > floor))
-    return int(bad[0]) if bad.size else None
+    bad = (defect > ctx.u_tol) & (h > floor)
+    if events:
+        starts, ends = t[:-1].tolist(), sol.sol(t[:-1])[0].tolist()
+        for i in np.flatnonzero(~bad & (h > floor)).tolist():
+            g0 = [ev(starts[i], [ends[i]]) for ev in events]
+            at = range(i * len(DEFECT_AT), (i + 1) * len(DEFECT_AT))
+            if any(g0[j] < 0 <= ev(probes[q], [v[q]]) for q in at
+                   for j, ev in enumerate(events)):
+                bad[i] = True
+                break
+    where = np.flatnonzero(bad)
+    return int(where[0]) if where.size else None
 
 def h_acc(ctx: Context, b):
     """Shortest sample interval (m) whose chord ``u`` the integration resolves.

@@ -1844,12 +1844,15 @@ DEFECT_FD = 0.2
 
 
 @njit(cache=True)
-def defect_2d(data, arc, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float,
-              floor: float) -> int:
+def defect_2d(data, arc, ref, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float,
+              floor: float, probe_events: bool) -> int:
     """First step of a run longer than ``floor`` whose dense output misses the ODE by
     more than ``u_tol`` (m/s^2) at a probe (fractions ``probes_at`` of the step), or
     -1: ``|db/deta / 2 - p|`` with the slope a central difference of the output
-    (the planner's defect control, see its ``_solve``). -2: an equality row."""
+    (the planner's defect control, see its ``_solve``). -2: an equality row.
+    ``probe_events``: also a step where an event below zero at the step's start is
+    at or above it at a probe (a crossing and its return inside one step, which the
+    step ends do not see: :func:`automaton.integration.first_defective_step`)."""
     n = ts.shape[0]
     if n < 2:
         return -1
@@ -1857,6 +1860,9 @@ def defect_2d(data, arc, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float
     k, sigma, x0, fused = arc[0], arc[1], arc[2], arc[16]
     p = np.empty(4)
     M = np.empty((_wrench_rows(data), 3))
+    g0 = np.empty(N_EVENTS)
+    g = np.empty(N_EVENTS)
+    ws = _workspace(data)
     for i in range(n - 1):
         h = ts[i + 1] - ts[i]
         # inside the step: its own quartic's slope (a step of no length is never tested)
@@ -1875,6 +1881,18 @@ def defect_2d(data, arc, seg_t, seg_h, seg_y, seg_q, ts, probes_at, u_tol: float
                 worst = dev
         if worst > u_tol and h > floor:
             return i
+        if probe_events and h > floor:
+            y_i = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, ts[i], p, fused)
+            if _events(data, arc, ref, ts[i], y_i, g0, ws) != _ANSWERED:
+                return -2
+            for q in range(probes_at.shape[0]):
+                e = ts[i] + h * probes_at[q]
+                v = _dense_eval(seg_t, seg_h, seg_y, seg_q, ts, e, p, fused)
+                if _events(data, arc, ref, e, v, g, ws) != _ANSWERED:
+                    return -2
+                for j in range(N_EVENTS):
+                    if g0[j] < 0 and g[j] >= 0:
+                        return i
     return -1
 
 
@@ -2351,7 +2369,7 @@ def arc_probes_2d(data, arc, ref, b0: float, delta: float):
 def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
                  max_step: float, rtol: float, atol: float, u_tol: float, floor: float,
                  defect_runs: int, stiff_steps: int, probes_at, sample_step: float,
-                 length: float, kappa: float):
+                 length: float, kappa: float, probe_events: bool):
     """:func:`automaton.compiled.solve`'s loop in one call: :func:`_rk45_run` runs
     under the defect control of :func:`defect_2d` (from the first defective step the
     run is redone across it with a quarter of its length as ``max_step``, then free
@@ -2366,7 +2384,8 @@ def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
     :attr:`automaton.compiled.ArcSolution.packed` lays them out, and the output
     samples of :func:`arc_samples_2d` on ``[0, span]`` with ``sample_step``, ``rtol``,
     ``u_tol``, ``length``, ``kappa``), 1 hand the arc back (an equality row, a stiff
-    stretch), 2 the integrator failed.
+    stretch), 2 the integrator failed. ``probe_events``: the defect control also
+    redoes a step whose events cross inside it and back (:func:`defect_2d`).
     """
     z, zi = np.zeros(0), np.zeros(0, np.int64)
     runs = []
@@ -2387,8 +2406,8 @@ def arc_solve_2d(data, arc, ref, span: float, b0: float, first_step: float,
             return 2, status, fired, z, 0.0, 0.0, (z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z), \
                 (z, z, z)
         ts, ys = out[2], out[3]
-        bad = defect_2d(data, arc, out[4], out[5], out[6], out[7], ts, probes_at, u_tol,
-                        floor) if controlled else -1
+        bad = defect_2d(data, arc, ref, out[4], out[5], out[6], out[7], ts, probes_at, u_tol,
+                        floor, probe_events) if controlled else -1
         if bad == -2:
             return 1, status, fired, z, 0.0, 0.0, (z, zi, zi, zi, z, z, z, np.zeros((0, 4)), z), \
                 (z, z, z)

@@ -79,8 +79,9 @@ class Automaton:
     :class:`Extremal` arcs and the :class:`FollowSearch` scans of one :class:`Context`."""
 
     def __init__(self, scenario: Scenario, engine: Engine, scan_step: float, sample_step: float,
-                 rtol: float, compiled: bool = True):
-        self.ctx = Context(scenario, engine, scan_step, sample_step, rtol, compiled)
+                 rtol: float, compiled: bool = True, probe_events: bool = False):
+        self.ctx = Context(scenario, engine, scan_step, sample_step, rtol, compiled,
+                           probe_events)
         self.scans = Scans(self.ctx)
         self.arcs = Extremal(self.ctx, self.scans)
         self.ff = FollowSearch(self.ctx, self.scans)

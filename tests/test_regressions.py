@@ -124,6 +124,12 @@ a plan failed its check:
   that ``b_min`` started at b = 0 from b = 3.57: the check rejected it by 3.8e12 N
   (T 2.17 s against 1.27 s). A range of zero width a probe ahead now counts as the
   polygon ending (``Context.ends_ahead``), and the mode is handed over.
+* ``fuzz_terrain_s41_068`` (seed 41, lp-warm): an AF ran 4.9 mm above its stance's
+  ``b_max`` (a V of that curve) inside one 6.7 mm RK45 step, whose two ends both
+  read below it: the event was never seen, at any step size, and the check failed
+  by 5 N (6.5 N at 16x). The refinement attempts now also read the arcs' events at
+  the defect control's probes inside every step and redo a step that crosses and
+  returns; lp-warm then passes at 4x.
 
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
@@ -140,6 +146,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from automaton import plan_automaton
@@ -183,7 +190,8 @@ def test_reproducer_succeeds_and_passes_the_check(name: str, backend: str) -> No
                                   "fuzz_terrain_s15_198", "fuzz_terrain_s19_014",
                                   "fuzz_terrain_s19_178", "fuzz_terrain_s22_166",
                                   "fuzz_terrain_s23_082", "fuzz_terrain_s23_188",
-                                  "fuzz_terrain_s19_043", "fuzz_terrain_s21_088"])
+                                  "fuzz_terrain_s19_043", "fuzz_terrain_s21_088",
+                                  "fuzz_terrain_s41_068"])
 def test_fuzz_disagreement_backends_agree(name: str) -> None:
     sc = load_scenario(str(HERE / f"{name}.toml"))
     durations = {}
@@ -201,7 +209,6 @@ def test_an_lp_slice_outside_its_stance_b_range_is_empty() -> None:
     ``b_max`` of ``floor0_3+floor0_4``), ``floor0_2+floor0_4``'s own ``b_max`` is
     5.5e-7 lower, yet its fixed-``b`` LP answers a slice (HiGHS' feasibility
     tolerance at the polygon's tip). The LP engine reads it empty, as faces does."""
-    import numpy as np
 
     from automaton.engine import OracleEngine, make_engine
     from formulations.oracle import Oracle
@@ -243,7 +250,6 @@ def test_untraversable_terrain_is_infeasible_on_every_backend_at_one_xi() -> Non
 def test_a_polygon_ending_inside_its_window_is_handed_over() -> None:
     """fuzz_s0_518's premise: stance f3f4 is valid from 0.659554 but its polygon is
     empty until ~0.659606 (every backend), and DB crosses that edge at b ~ 0.503."""
-    import numpy as np
 
     from formulations.oracle import Oracle
 
@@ -310,7 +316,6 @@ def test_a_slide_starting_off_the_profile_is_a_solver_error(monkeypatch) -> None
     plan was a "success" of 2.17 s unverified (the check rejected it by 3.8e12 N);
     the slide's start is now checked against the profile, and a jump is an honest
     solver_error even without the check."""
-    import numpy as np
 
     from automaton import context, engine
     from automaton.tolerances import PROBE
@@ -335,3 +340,51 @@ def test_a_slide_starting_off_the_profile_is_a_solver_error(monkeypatch) -> None
     assert plan.status is PlanStatus.SOLVER_ERROR, (plan.status, plan.duration)
     assert "discontinuous profile" in plan.failure.reason
     assert plan.failure.xi == pytest.approx(1.5872278, abs=1e-6)
+
+
+def test_an_event_crossing_and_returning_inside_one_step_is_seen_by_probing() -> None:
+    """fuzz_terrain_s41_068's arc on lp-warm (the Python integration): AF in
+    ``floor0_1+floor0_2`` from lp-warm's start reaches the stance's ``b_max`` (the MVC)
+    at 0.41635 m and is above it until 0.4212 m, all inside one RK45 step; plain, the
+    arc runs on to its window's end. With the events read at the defect probes it
+    stops where faces' arc does (its steps happen to have an end inside)."""
+    from automaton.engine import make_engine
+    from automaton.machine import Automaton
+    from formulations.oracle import Oracle
+
+    sc = load_scenario(str(HERE / "fuzz_terrain_s41_068.toml"))
+    L, k = sc.length, [s.name for s in sc.stances].index("floor0_1+floor0_2")
+    x0, b0 = 0.116482807038, 0.967719681  # lp-warm's AF start
+    ends = {}
+    for backend, probe in (("faces", False), ("lp-warm", False), ("lp-warm", True)):
+        auto = Automaton(sc, make_engine(Oracle(sc, backend)), L / 128, L / 512, 1e-8,
+                         probe_events=probe)
+        _, xi, b, what, _ = auto.arcs._integrate(x0, b0, auto.ctx.window(x0, 1), 1, k,
+                                                 State.AF, None)
+        ends[backend, probe] = (xi, what)
+    assert ends["faces", False][1] is Outcome.MVC
+    assert ends["lp-warm", False][1] is Outcome.WINDOW  # the miss (the premise)
+    assert ends["lp-warm", False][0] > 0.5
+    assert ends["lp-warm", True][1] is Outcome.MVC
+    # the same point, to the backends' agreement (LP answers at HiGHS' 1e-7 tolerance)
+    assert ends["lp-warm", True][0] == pytest.approx(ends["faces", False][0], abs=1e-7)
+
+
+def test_the_kernels_probe_events_as_the_python_path_does() -> None:
+    """terrain_s0_067 (faces): reading the events inside the steps redoes one step of
+    an arc (a sample more, T 2.3e-11 s shorter); the compiled arcs and scipy's do the
+    same to rounding."""
+    from automaton.planner import _plan_once
+
+    sc = load_scenario(str(HERE / "fuzz_terrain_s0_067.toml"))
+    L = sc.length
+    plans = {(compiled, probe): _plan_once(sc, "faces", L / 128, L / 512, 1e-8, None, None,
+                                           False, compiled, probe_events=probe)[0]
+             for compiled in (True, False) for probe in (False, True)}
+    plain, probed = plans[True, False], plans[True, True]
+    assert len(probed.xi) != len(plain.xi), "probing changes nothing here now: pick another"
+    python = plans[False, True]
+    assert len(python.xi) == len(probed.xi)
+    assert np.max(np.abs(python.xi - probed.xi)) <= 1e-12
+    assert python.duration == pytest.approx(probed.duration, rel=1e-12)
+    assert plans[False, False].duration == pytest.approx(plain.duration, rel=1e-12)
