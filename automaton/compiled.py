@@ -329,8 +329,8 @@ def solve(data, arc, ref, span: float, b0: float, first_step: float | None, max_
     (:attr:`ArcSolution.samples`, the rules of :func:`automaton.integration.arc_samples`
     with ``sample_step``, ``rtol``, ``u_tol``, the path ``length`` and curvature
     ``kappa``); a failed integration is a solution with a negative status and no steps.
-    ``probe_events``: a step whose events cross inside it and back is redone too (the
-    planner's refinement attempts, :class:`automaton.context.Context`).
+    ``probe_events``: a step whose events cross inside it and back is redone too
+    (:class:`automaton.context.Context`'s, on by default).
     """
     out = kernels.arc_solve_2d(data, arc, ref, span, b0, first_step or 0.0, max_step, rtol,
                                atol, u_tol, floor, defect_runs, stiff_steps, probes_at,

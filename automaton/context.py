@@ -48,10 +48,10 @@ class Context:
     """
 
     def __init__(self, scenario: Scenario, engine: Engine, scan_step: float, sample_step: float,
-                 rtol: float, compiled: bool = True, probe_events: bool = False):
+                 rtol: float, compiled: bool = True, probe_events: bool = True):
         self.sc = scenario
         # The arcs' defect control also redoes a step whose events cross inside it and
-        # back (automaton.integration.first_defective_step; the refinement attempts).
+        # back (automaton.integration.first_defective_step; off: the rule before it).
         self.probe_events = probe_events
         self.eng = engine
         self.L = scenario.length

@@ -76,7 +76,9 @@ def solve(ctx: Context, rhs, span, b0, events, first_step, x0, max_step=math.inf
     longer than ``DEFECT_FLOOR L`` (m/s^2); from the first step where it
     exceeds the output's chord tolerance the run is redone across that step
     with a quarter of its length as ``max_step``, then continues with free
-    steps (at most ``max_step``). After ``DEFECT_RUNS`` runs the last one is
+    steps (at most ``max_step``); with ``Context.probe_events`` (the default) a
+    step whose events cross inside it and back is redone the same way
+    (:func:`first_defective_step`). After ``DEFECT_RUNS`` runs the last one is
     kept as it stands and free steps without the test carry the arc on to its
     event or ``span`` (a redone stretch ends short of them: the arc must not
     end there as if it had reached ``span``). Returns a :class:`Composite` of

@@ -79,7 +79,7 @@ class Automaton:
     :class:`Extremal` arcs and the :class:`FollowSearch` scans of one :class:`Context`."""
 
     def __init__(self, scenario: Scenario, engine: Engine, scan_step: float, sample_step: float,
-                 rtol: float, compiled: bool = True, probe_events: bool = False):
+                 rtol: float, compiled: bool = True, probe_events: bool = True):
         self.ctx = Context(scenario, engine, scan_step, sample_step, rtol, compiled,
                            probe_events)
         self.scans = Scans(self.ctx)

@@ -54,11 +54,9 @@ from .states import Abort, State
 __all__ = ["REFINE", "REFINEMENTS", "RTOL", "plan_automaton"]
 
 # A verified plan that fails is planned again with both steps this many times finer,
-# at most this many times (4x and 16x: terrain_s23_082 and 188 pass at 4x), at an
+# at most this many times (4x and 16x: terrain_s23_082 and 188 pass at 4x), and at an
 # RK45 rtol no looser than the default (a looser one samples the arcs only as finely
-# as it resolves them: hill_single at rtol 1e-6 failed the check at every step size),
-# and with the arcs' events also read inside their steps (an event that crosses and
-# returns inside one RK45 step is unseen at any step size: terrain_s41_068 on lp-warm).
+# as it resolves them: hill_single at rtol 1e-6 failed the check at every step size).
 REFINE = 4
 REFINEMENTS = 2
 RTOL = 1e-8
@@ -93,11 +91,9 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
         reference of every bound, so it never reports an infeasible profile as
         a success. With ``verify``, a ``solver_error`` (a failed check, or a
         failure of the automaton itself) is planned again with both steps
-        ``REFINE`` times finer, up to ``REFINEMENTS`` times, at an ``rtol``
-        no looser than ``RTOL`` and with the arcs' events read at the defect
-        control's probes inside each step too: a feature narrower than the steps
-        (a margin's dip between two samples, terrain_s23_082; an event crossing
-        and returning inside one RK45 step, terrain_s41_068) is resolved there;
+        ``REFINE`` times finer, up to ``REFINEMENTS`` times, and at an ``rtol``
+        no looser than ``RTOL``: a feature narrower than the steps (a margin's
+        dip between two samples, terrain_s23_082) is resolved there;
         ``extras["refinement"]`` is the factor of the plan returned (1: the steps
         given), ``extras["rtol"]`` its rtol, and ``solve_time`` counts every attempt.
         ``False`` for timing the planner alone (the benchmarks): one attempt.
@@ -122,7 +118,7 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
     while True:
         rtol_now = rtol if factor == 1 else min(rtol, RTOL)
         plan, oracle = _plan_once(scenario, backend, scan / factor, sample / factor, rtol_now,
-                                  oracle, engine, verify, compiled, probe_events=factor > 1)
+                                  oracle, engine, verify, compiled)
         if first is None:
             first = plan
         if plan.status is not PlanStatus.SOLVER_ERROR or not verify \
@@ -142,10 +138,11 @@ def plan_automaton(scenario: Scenario, backend: str = "faces", *, scan_step: flo
 
 def _plan_once(scenario: Scenario, backend: str, scan_step: float, sample_step: float,
                rtol: float, oracle: Oracle | None, engine: Engine | None, verify: bool,
-               compiled: bool, probe_events: bool = False) -> tuple[Plan, Oracle]:
+               compiled: bool, probe_events: bool = True) -> tuple[Plan, Oracle]:
     """One attempt of :func:`plan_automaton` at the steps given: the plan, and the
     oracle it built or was given (for the next attempt). ``probe_events``: the arcs'
-    defect control also redoes steps whose events cross inside them and back."""
+    defect control also redoes steps whose events cross inside them and back (off:
+    the rule before it, for comparisons)."""
     t0 = time.perf_counter()
     L = scenario.length
     if engine is None:

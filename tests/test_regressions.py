@@ -127,9 +127,8 @@ a plan failed its check:
 * ``fuzz_terrain_s41_068`` (seed 41, lp-warm): an AF ran 4.9 mm above its stance's
   ``b_max`` (a V of that curve) inside one 6.7 mm RK45 step, whose two ends both
   read below it: the event was never seen, at any step size, and the check failed
-  by 5 N (6.5 N at 16x). The refinement attempts now also read the arcs' events at
-  the defect control's probes inside every step and redo a step that crosses and
-  returns; lp-warm then passes at 4x.
+  by 5 N (6.5 N at 16x). The arcs' defect control now also reads their events at
+  its probes inside every step and redoes a step that crosses and returns.
 
 For these the answer is backend agreement: every backend succeeds, passes the
 check, and the durations agree within ``BACKEND_REL_TOL`` (1e-6: the backends
