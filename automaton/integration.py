@@ -155,18 +155,19 @@ def first_defective_step(ctx: Context, sol, rhs, floor: float, events=None) -> i
     defect = np.array([abs(0.5 * g - 0.5 * rhs(e, [bb])[0])
                        for e, bb, g in zip(probes.tolist(), v[:m].tolist(), slope.tolist(),
                                            strict=True)]).reshape(len(h), -1).max(axis=1)
-    bad = (defect > ctx.u_tol) & (h > floor)
+    bad = np.flatnonzero((defect > ctx.u_tol) & (h > floor))
+    first = int(bad[0]) if bad.size else None
     if events:
-        starts, ends = t[:-1].tolist(), sol.sol(t[:-1])[0].tolist()
-        for i in np.flatnonzero(~bad & (h > floor)).tolist():
-            g0 = [ev(starts[i], [ends[i]]) for ev in events]
+        # the steps before the first defective one, in order (an event is an LP query
+        # on the LP backends): the first whose events cross inside it and back
+        t_start, b_start = t[:-1].tolist(), sol.sol(t[:-1])[0].tolist()
+        for i in np.flatnonzero(h[:first] > floor).tolist():
+            g0 = [ev(t_start[i], [b_start[i]]) for ev in events]
             at = range(i * len(DEFECT_AT), (i + 1) * len(DEFECT_AT))
             if any(g0[j] < 0 <= ev(probes[q], [v[q]]) for q in at
                    for j, ev in enumerate(events)):
-                bad[i] = True
-                break
-    where = np.flatnonzero(bad)
-    return int(where[0]) if where.size else None
+                return i
+    return first
 
 def h_acc(ctx: Context, b):
     """Shortest sample interval (m) whose chord ``u`` the integration resolves.

@@ -509,21 +509,18 @@ LINEAR_TARGET = 2.0  # plan time / k at k copies of the path (quadratic growth r
 PYTHON_STAGES = ("build", "other", "assembly")
 
 
-def _row_value(rows: Sequence[dict], section: str, scenario: str | None, metric: str,
-               size=None) -> float | None:
-    vals = [r["value"] for r in rows if r.get("section") == section and r["metric"] == metric
-            and (scenario is None or r["scenario"] == scenario)
-            and (size is None or r.get("size") == size)]
-    return float(vals[-1]) if vals else None
-
-
 def targets_markdown(rows: Sequence[dict]) -> list[str]:
     """The "Targets" section: each speed target, this run's value, met or not, and for
     a missed plan-time target what stands in the way, from the same run's breakdown.
 
     ``rows``: every section's rows (each with its ``section``). A target whose section
     was not measured is left out."""
+    from comparisons.bench_scaling import _get  # the sections' own row lookup
+
     backends = [r for r in rows if r.get("section") == "backends"]
+    compile_rows = [r for r in rows if r.get("section") == "compile"]
+    query_rows = [r for r in rows if r.get("section") == "queries"]
+    scale_rows = [r for r in rows if r.get("section") == "scaling"]
     table: list[str] = []
 
     def verdict(ok: bool) -> str:
@@ -573,21 +570,20 @@ def targets_markdown(rows: Sequence[dict]) -> list[str]:
             + ("alone exceed the budget." if python > budget else
                f"leave {(budget - python) * 1e3:.3f} ms for everything else (now "
                f"{(faces - python) * 1e3:.3f} ms)."))
-    for sc in dict.fromkeys(r["scenario"] for r in rows if r.get("section") == "queries"):
-        lp = _row_value(rows, "queries", sc, "engine_query_us", "lp-warm")
-        comp = _row_value(rows, "queries", sc, "compiled_query_us", "faces")
+    for sc in dict.fromkeys(r["scenario"] for r in query_rows):
+        lp = _get(query_rows, sc, "engine_query_us", "lp-warm")
+        comp = _get(query_rows, sc, "compiled_query_us", "faces")
         if lp and comp:
             table.append(f"| {sc}: lp-warm engine query / compiled faces query "
                          f"| >= {QUERY_TARGET:g}x | {lp / comp:.0f}x "
                          f"| {verdict(lp / comp >= QUERY_TARGET)} |")
-    cli = _row_value(rows, "compile", None, "cli_overhead_s")
-    command = next((r.get("text") for r in rows if r.get("section") == "compile"
-                    and r["metric"] == "cli_command"), None)
+    cli = _get(compile_rows, None, "cli_overhead_s")
+    command = next((r.get("text") for r in compile_rows if r["metric"] == "cli_command"), None)
     if cli is not None and command:
         table.append(f"| `{command}`, warm cache: overhead (wall) "
                      f"| well under 1000 ms (<= {CLI_TARGET_S * 1e3:.0f}) | {cli * 1e3:.0f} ms "
                      f"| {verdict(cli <= CLI_TARGET_S)} |")
-        floor = _row_value(rows, "compile", None, "library_floor_s")
+        floor = _get(compile_rows, None, "library_floor_s")
         if cli > CLI_TARGET_S and floor is not None:
             blockers.append(
                 f"- `{command}`: overhead {cli * 1e3:.0f} ms, of which the libraries' own "
@@ -595,11 +591,10 @@ def targets_markdown(rows: Sequence[dict]) -> list[str]:
                 "and numba and making numba's first call; see Compile cost): "
                 + ("the floor alone exceeds the target." if floor > CLI_TARGET_S else
                    f"{(cli - floor) * 1e3:.0f} ms above it."))
-    sizes = sorted({r["size"] for r in rows
-                    if r.get("section") == "scaling" and r["metric"] == "length_time_s"})
+    sizes = sorted({r["size"] for r in scale_rows if r["metric"] == "length_time_s"})
     if len(sizes) > 1:
-        base = _row_value(rows, "scaling", None, "length_time_s", sizes[0])
-        worst = max(_row_value(rows, "scaling", None, "length_time_s", k) / base / k
+        base = _get(scale_rows, None, "length_time_s", sizes[0])
+        worst = max(_get(scale_rows, None, "length_time_s", k) / base / k
                     for k in sizes[1:])
         table.append(f"| plan time / k at k copies of the path (k = "
                      f"{', '.join(str(k) for k in sizes[1:])}) | <= {LINEAR_TARGET:g} (linear) "
